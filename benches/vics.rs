@@ -7,7 +7,10 @@
 //! Environment: `VICS_EPISODES`, `VICS_PAPER_EPISODES`, `VICS_FIRST_SEED`,
 //! `VICS_BUDGET_MS` (applies to both; the paper's own solver ran unbounded, so
 //! `VICS_PAPER_BUDGET_MS` defaults to 60000), `VICS_ONLY` (`vics` or `vics-paper`),
-//! `VICS_VERBOSE=1` (one line per episode).
+//! `VICS_VERBOSE=1` (one line per episode). Experiments on the fallback's settings (see
+//! `fallback_with_overrides`), and the modes `VICS_TRACE=SEED` (print an episode),
+//! `VICS_STATS=1` (solver statistics in closed loop) and `VICS_GAP=1` (our solver against
+//! SLSQP on closed-loop states, `VICS_MAX_IT` iterations).
 
 use crossway::control::vics::closed_loop::{run_episode, EpisodeRun};
 use crossway::control::vics::{Vics, VicsConfig};
@@ -203,8 +206,8 @@ fn fallback_with_overrides() -> VicsConfig {
     if let Some(ex) = c.exclusion.as_mut() {
         ex.margin_m = env_or("VICS_MARGIN_M", ex.margin_m);
         ex.stop_decel_mps2 = env_or("VICS_STOP_DECEL", ex.stop_decel_mps2);
-        if env_or("VICS_RANK_EXIT", 0u32) == 1 {
-            ex.priority = crossway::control::vics::PriorityRule::BoxExit;
+        if env_or("VICS_RANK_ENTRY", 0u32) == 1 {
+            ex.priority = crossway::control::vics::PriorityRule::BoxEntry;
         }
     }
     if let crossway::control::vics::RiskDistance::ToStretch { past_gain } = &mut c.risk_distance {
@@ -217,6 +220,16 @@ fn fallback_with_overrides() -> VicsConfig {
     c.risk_to_yielding = env_or("VICS_RISK_YIELD", 1u32) == 1;
     c.max_iterations = env_or("VICS_MAX_IT", c.max_iterations);
     c.weights.risk_alpha_per_m2 = env_or("VICS_ALPHA", c.weights.risk_alpha_per_m2);
+    // Ablations: take one documented change back out.
+    if env_or("VICS_NO_CAR_FOLLOWING", 0u32) == 1 {
+        c.car_following = None;
+    }
+    if env_or("VICS_NO_EXCLUSION", 0u32) == 1 {
+        c.exclusion = None;
+    }
+    if env_or("VICS_RISK_AT_POINT", 0u32) == 1 {
+        c.risk_distance = crossway::control::vics::RiskDistance::ToPoint;
+    }
     c.weights.risk_h = env_or("VICS_H", c.weights.risk_h);
     c
 }

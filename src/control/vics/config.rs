@@ -1,5 +1,23 @@
 //! Settings of VICS: the paper's formulation (Table III), the fallback's documented changes,
 //! the solver and its wall-clock budget.
+//!
+//! `vics` ([`VicsConfig::fallback`]) keeps the paper's horizon, bounds, prediction and cost
+//! (`w_v = 1, w_a = 5, v_d = 8, H = 1000, alpha = 0.005`) and changes exactly this:
+//! 1. Car following in a shared lane ([`CarFollowing`]): on a shared approach (same
+//!    route included) and, after a merge, on the shared exit lane, the follower keeps a
+//!    gap that grows with its speed, and at the end of the horizon it can stop behind the
+//!    leader's stopping point. Same-lane pairs get this instead of a risk at their
+//!    diverging point (two vehicles in one lane have no crossing point).
+//! 2. Risk over the stretch ([`RiskDistance::ToStretch`]): `d` is the distance to the part
+//!    of the route where the two bodies can overlap (0 inside), fading quickly behind it.
+//! 3. A priority order with hard stretch exclusion ([`StretchExclusion`]): first come,
+//!    first served by the earliest possible time to pass; the vehicle that yields does not
+//!    enter its stretch before the other has left its own (at a merge: before the other is
+//!    a following gap ahead), and can stop before it at the end of the horizon otherwise.
+//!    With the order, each pair's risk is charged to the vehicle that yields
+//!    (`risk_to_yielding`), so the vehicle first in line is never deterred.
+//! 4. A terminal progress term `-w_p (s(T) + tau_c v(T))`: the value of getting further,
+//!    which the paper's 2 s horizon does not see.
 
 pub use super::order::PriorityRule;
 
@@ -14,7 +32,8 @@ pub enum SolverKind {
     /// other constraint (speed limits, car following, stretch exclusion).
     AugLagLbfgs,
     /// The same augmented Lagrangian with its inner problem solved by block-coordinate
-    /// projected Newton, one vehicle at a time in priority order (the fallback's solver).
+    /// projected Newton, one group of vehicles tied by car following at a time, in
+    /// priority order (the fallback's solver, [`super::newton`]).
     BlockNewton,
 }
 
@@ -61,8 +80,11 @@ pub enum RiskDistance {
 }
 
 /// Car following between two vehicles in one lane (fallback change 1): the follower keeps
-/// `s_lead - s_follow >= body length + standstill_gap_m + headway_s * v_follow` at every
-/// predicted step while the leader is still where their bodies can overlap.
+/// `u_lead - u_follow >= gap + standstill_gap_m + headway_s * v_follow` at every predicted
+/// step while the two can still touch, in lane coordinates `u` (`s` on a shared approach,
+/// `s - s_merge` on a shared exit), where `gap` is the least overlap-free lead derived from
+/// the geometry ([`super::lanes`]; 4.7 to 5.4 m), and at `T` the follower can stop behind
+/// the leader's stopping point.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CarFollowing {
     /// Gap between bumpers at standstill (m).
@@ -73,8 +95,9 @@ pub struct CarFollowing {
 
 /// The fallback's hard safety layer (fallback change 3): a priority order over vehicles and,
 /// for every conflicting pair in another lane, the constraint that the later vehicle does
-/// not enter its stretch until the earlier one has left its own, with the later one able to
-/// stop before the stretch at the end of the horizon if the earlier one is still in it.
+/// not enter its stretch until the earlier one has left its own (for a merge: until the
+/// earlier one is a following gap ahead, then it follows), with the later one able to stop
+/// before the stretch at the end of the horizon if the earlier one is still in it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StretchExclusion {
     /// Safety margin added to both ends of every stretch (m); covers the position noise
@@ -121,8 +144,8 @@ pub struct VicsConfig {
     /// Wall-clock budget per solve (ms): when it runs out the best feasible iterate so far
     /// is applied and `DecisionInfo::budget_exhausted` is set.
     pub budget_ms: f64,
-    /// Stopping tolerance of the solver (SLSQP: `ftol_rel`; ours: projected-gradient norm
-    /// relative to the initial one, and constraint violation in m or m/s).
+    /// Stopping tolerance of the solver (SLSQP: SciPy's `ftol`, absolute change of the
+    /// objective; ours: largest projected-gradient step of a block, m/s^2).
     pub tolerance: f64,
     /// Most solver iterations per solve (besides the budget).
     pub max_iterations: u32,
@@ -186,10 +209,15 @@ impl VicsConfig {
     }
 
     /// The same settings with another wall-clock budget (ms; non-finite or non-positive
-    /// values keep the current one).
+    /// values keep the current one, with a warning).
     pub fn with_budget_ms(mut self, budget_ms: f64) -> Self {
         if budget_ms.is_finite() && budget_ms > 0.0 {
             self.budget_ms = budget_ms;
+        } else {
+            tracing::warn!(
+                "ignoring VICS budget {budget_ms} ms (must be a positive number of ms); keeping {} ms",
+                self.budget_ms
+            );
         }
         self
     }

@@ -6,15 +6,22 @@
 //!
 //! Two variants share the problem code ([`problem`]):
 //! - `vics-paper` ([`VicsConfig::paper`]): the paper's formulation exactly, solved with
-//!   SLSQP ([`slsqp_solver`]).
+//!   SLSQP ([`slsqp_solver`]), the paper's algorithm.
 //! - `vics` ([`VicsConfig::fallback`]): the real-time fallback, with the documented changes
-//!   (see [`config`] and README): car following in shared lanes, risk over the overlap
-//!   stretch, a first-come-first-served priority order with hard stretch exclusion, and a
-//!   terminal progress term; solved by our augmented Lagrangian / projected L-BFGS
-//!   ([`auglag`], [`lbfgs`]).
+//!   listed in [`config`] (car following in shared lanes, risk over the overlap stretch, a
+//!   first-come-first-served priority order with hard stretch exclusion, a terminal
+//!   progress term), solved by our structure-aware augmented Lagrangian with block
+//!   projected Newton ([`newton`]); [`compare`] checks it against SLSQP.
+//!
+//! The either-or safety conditions (wait until the other has left, or go) are decided from
+//! the warm start and kept as commitments from cycle to cycle ([`problem::Commitments`]);
+//! when a solve misses one, they are decided again from its solution and solved again.
 //!
 //! Both work for any set of vehicles on any of the twelve routes, keep per-vehicle warm
-//! starts keyed by [`SceneVehicle::key`], and stop within their wall-clock budget.
+//! starts (plans and multipliers) keyed by [`SceneVehicle::key`], and stop within their
+//! wall-clock budget (`vics` checks the clock before every Newton iteration and line-search
+//! step; `vics-paper` runs SLSQP in chunks sized from its measured iteration time, since an
+//! SLSQP iteration cannot be interrupted).
 
 pub mod auglag;
 pub mod clock;
@@ -44,6 +51,9 @@ use order::PriorityOrder;
 use problem::{Commitments, Problem, RowId, StartState};
 use slsqp_solver::SlsqpSolver;
 use std::collections::HashMap;
+
+/// Share of the wall-clock budget given to the solver.
+const SOLVER_SHARE_OF_BUDGET: f64 = 0.9;
 
 /// Most re-decisions of the either-or conditions within one cycle.
 const MAX_BRANCH_PASSES: usize = 3;
@@ -282,7 +292,9 @@ impl Controller for Vics {
         if scene.vehicles.is_empty() {
             return Ok(DecisionInfo::default());
         }
-        let deadline = Deadline::after_ms(self.config.budget_ms);
+        // The solver gets 90% of the budget: the rest covers the iteration under way when
+        // the clock runs out, the final choice of plan and the bookkeeping below.
+        let deadline = Deadline::after_ms(SOLVER_SHARE_OF_BUDGET * self.config.budget_ms);
         let fresh = scene
             .vehicles
             .iter()

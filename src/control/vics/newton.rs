@@ -399,6 +399,9 @@ impl BlockNewton {
             let mut alpha = 1.0;
             let mut accepted = false;
             for _ in 0..30 {
+                if deadline.expired() {
+                    break;
+                }
                 let mut decrease = 0.0;
                 for k in 0..nv {
                     self.xt[k] =
