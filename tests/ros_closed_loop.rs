@@ -19,8 +19,6 @@ const FIRST_SEED: u64 = 11;
 const EPISODES: u64 = 3;
 
 #[test]
-#[ignore = "known issue: in about one run in three one episode's length differs from the offline \
-            run without a deadline miss (seen for seeds 12 and 13, never 11); run with --ignored"]
 fn closed_loop_equals_offline_evaluation() {
     if skip("ros_closed_loop") {
         return;

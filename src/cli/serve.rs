@@ -61,8 +61,11 @@ pub struct ServeArgs {
     /// Cycle latency beyond which a cycle counts as a deadline miss (ms).
     #[arg(long, value_name = "MS", default_value_t = 100.0)]
     pub deadline_ms: f64,
-    /// Longest wait for the rest of a cycle's states after the first one arrived (ms).
-    #[arg(long, value_name = "MS", default_value_t = 5.0)]
+    /// Longest wait for the rest of a cycle's states after the first one arrived (ms). A
+    /// cycle runs as soon as every expected vehicle has sent its state, so this only costs
+    /// time when a vehicle's state is late or lost; a vehicle that missed a cycle is not
+    /// waited for again until it sends.
+    #[arg(long, value_name = "MS", default_value_t = 25.0)]
     pub gather_ms: f64,
     /// Run the `policy` link bare, without the predictive safety shield that hands an episode
     /// to the next link when the policy's own prediction collides (see `control::shield`).

@@ -42,12 +42,17 @@ pub struct Track {
     pub state: Option<TrackedState>,
     /// A valid state arrived since the last cycle.
     pub fresh: bool,
+    /// When the first of those arrived.
+    fresh_at: Option<Instant>,
     /// Key in the current episode, once it entered the scene.
     pub key: Option<usize>,
     /// It has passed the box; its states are ignored from then on.
     pub passed: bool,
     /// Whether it was in the scene at the last check (for join/leave logs).
     was_active: bool,
+    /// It was expected at the last cycle and sent nothing in time: later cycles do not wait
+    /// for it until it sends again (one silent vehicle delays one cycle, not every cycle).
+    late: bool,
 }
 
 /// Result of accepting a valid state.
@@ -86,14 +91,17 @@ pub struct TriggerConfig {
 impl Default for TriggerConfig {
     fn default() -> Self {
         Self {
-            gather: Duration::from_millis(5),
+            gather: Duration::from_millis(25),
             idle_period: Duration::from_millis(150),
         }
     }
 }
 
 /// Whether a cycle is due now: every expected vehicle sent a fresh state; or the first fresh
-/// state waited `gather`; or vehicles are in the scene and no cycle ran for `idle_period`.
+/// state waited `gather`; or no fresh state is pending, vehicles are in the scene and no
+/// cycle ran for `idle_period`. While fresh states are pending only the first two rules
+/// apply, so the first states of a new episode (after a long quiet) are gathered into one
+/// scene instead of starting an idle cycle with whichever arrived first.
 pub fn cycle_due(
     view: &TriggerView,
     since_last_cycle: Duration,
@@ -104,11 +112,9 @@ pub fn cycle_due(
         if view.all_expected_fresh {
             return true;
         }
-        if let Some(first) = view.first_fresh {
-            if now.duration_since(first) >= cfg.gather {
-                return true;
-            }
-        }
+        return view
+            .first_fresh
+            .is_some_and(|first| now.duration_since(first) >= cfg.gather);
     }
     view.active > 0 && since_last_cycle >= cfg.idle_period
 }
@@ -132,7 +138,6 @@ pub struct Registry {
     tracks: BTreeMap<String, Track>,
     next_key: usize,
     stale_after: Duration,
-    first_fresh: Option<Instant>,
 }
 
 impl Registry {
@@ -142,7 +147,6 @@ impl Registry {
             tracks: BTreeMap::new(),
             next_key: 0,
             stale_after,
-            first_fresh: None,
         }
     }
 
@@ -153,9 +157,11 @@ impl Registry {
             discovered: now,
             state: None,
             fresh: false,
+            fresh_at: None,
             key: None,
             passed: false,
             was_active: false,
+            late: false,
         });
     }
 
@@ -203,11 +209,12 @@ impl Registry {
         if valid.s_m >= valid.route.passed_s_m() {
             track.passed = true;
             track.fresh = false;
+            track.fresh_at = None;
             return Accepted::Passed;
         }
         if !track.fresh {
             track.fresh = true;
-            self.first_fresh.get_or_insert(received);
+            track.fresh_at = Some(received);
         }
         Accepted::Updated
     }
@@ -226,21 +233,29 @@ impl Registry {
             .count()
     }
 
-    /// Inputs of the cycle trigger. Expected are the vehicles in the scene and those that
-    /// were discovered but never sent a valid state (the first states of a new episode).
+    /// Whether the cycle trigger waits for `t`: a vehicle in the scene, or one discovered
+    /// that never sent a valid state (the first states of a new episode), unless it missed
+    /// the last cycle.
+    fn is_expected(&self, t: &Track, now: Instant) -> bool {
+        !t.late && (self.is_active(t, now) || (!t.passed && t.state.is_none()))
+    }
+
+    /// Inputs of the cycle trigger (see [`Registry::is_expected`]).
     pub fn trigger_view(&self, now: Instant) -> TriggerView {
         let mut view = TriggerView {
             any_fresh: false,
             all_expected_fresh: true,
-            first_fresh: self.first_fresh,
+            first_fresh: None,
             active: 0,
         };
         for t in self.tracks.values() {
             let active = self.is_active(t, now);
             view.active += usize::from(active);
             view.any_fresh |= t.fresh;
-            let expected = active || (!t.passed && t.state.is_none());
-            if expected && !t.fresh {
+            if let Some(at) = t.fresh_at.filter(|_| t.fresh) {
+                view.first_fresh = Some(view.first_fresh.map_or(at, |f| f.min(at)));
+            }
+            if self.is_expected(t, now) && !t.fresh {
                 view.all_expected_fresh = false;
             }
         }
@@ -258,8 +273,14 @@ impl Registry {
         out.clear();
         let mut joined = Vec::new();
         let mut left = Vec::new();
+        let expected_late: Vec<bool> = self
+            .tracks
+            .values()
+            .map(|t| !t.fresh && (t.late || self.is_expected(t, now)))
+            .collect();
         let stale_after = self.stale_after;
-        for t in self.tracks.values_mut() {
+        for (t, late) in self.tracks.values_mut().zip(expected_late) {
+            t.late = late;
             let active = !t.passed
                 && t.state
                     .is_some_and(|s| now.saturating_duration_since(s.received) <= stale_after);
@@ -276,6 +297,7 @@ impl Registry {
                 t.was_active = active;
             }
             t.fresh = false;
+            t.fresh_at = None;
             if let (true, Some(s), Some(key)) = (active, t.state, t.key) {
                 out.push(SceneEntry {
                     id: t.id.clone(),
@@ -290,7 +312,6 @@ impl Registry {
                 });
             }
         }
-        self.first_fresh = None;
         out.sort_by_key(|e| e.vehicle.key);
         (joined, left)
     }
@@ -343,7 +364,7 @@ mod tests {
         assert!(cycle_due(
             &v,
             Duration::ZERO,
-            t0 + Duration::from_millis(6),
+            t0 + cfg.gather,
             &cfg
         ));
         r.accept("a", &valid(Route::UD, 12.0, 1), t0);
@@ -381,5 +402,58 @@ mod tests {
         r.accept("c", &valid(Route::RL, 5.0, 4), t2);
         r.take_scene(t2, &mut scene);
         assert_eq!(scene[0].vehicle.key, 0);
+    }
+
+    #[test]
+    fn a_vehicle_that_missed_a_cycle_is_not_waited_for_again_until_it_sends() {
+        let t0 = Instant::now();
+        let cfg = TriggerConfig::default();
+        let mut r = Registry::new(Duration::from_millis(300));
+        r.add("a", t0);
+        r.add("b", t0);
+        r.add("silent", t0);
+        r.accept("a", &valid(Route::DL, 10.0, 1), t0);
+        r.accept("b", &valid(Route::UD, 10.0, 1), t0);
+        // The never-heard "silent" is expected: the first cycle waits the gather window,
+        // even after a long quiet (no idle cycle while fresh states are pending).
+        assert!(!cycle_due(&r.trigger_view(t0), Duration::ZERO, t0, &cfg));
+        assert!(!cycle_due(
+            &r.trigger_view(t0),
+            Duration::from_secs(5),
+            t0,
+            &cfg
+        ));
+        let t1 = t0 + cfg.gather;
+        assert!(cycle_due(&r.trigger_view(t1), Duration::ZERO, t1, &cfg));
+        let mut scene = Vec::new();
+        r.take_scene(t1, &mut scene);
+        assert_eq!(scene.len(), 2);
+        // Next tick: a and b arrive, and the cycle runs at once.
+        let t2 = t0 + Duration::from_millis(100);
+        r.accept("a", &valid(Route::DL, 11.0, 2), t2);
+        assert!(!cycle_due(&r.trigger_view(t2), Duration::ZERO, t2, &cfg));
+        r.accept("b", &valid(Route::UD, 11.0, 2), t2);
+        assert!(cycle_due(&r.trigger_view(t2), Duration::ZERO, t2, &cfg));
+        r.take_scene(t2, &mut scene);
+        // b misses the next tick: that cycle waits for it once, the one after does not.
+        let t3 = t0 + Duration::from_millis(200);
+        r.accept("a", &valid(Route::DL, 12.0, 3), t3);
+        assert!(!cycle_due(&r.trigger_view(t3), Duration::ZERO, t3, &cfg));
+        let t3g = t3 + cfg.gather;
+        assert!(cycle_due(&r.trigger_view(t3g), Duration::ZERO, t3g, &cfg));
+        r.take_scene(t3g, &mut scene);
+        let t4 = t0 + Duration::from_millis(300);
+        r.accept("a", &valid(Route::DL, 13.0, 4), t4);
+        assert!(cycle_due(&r.trigger_view(t4), Duration::ZERO, t4, &cfg));
+        r.take_scene(t4, &mut scene);
+        // b is back: it is expected again from the cycle after its state.
+        let t5 = t0 + Duration::from_millis(400);
+        r.accept("b", &valid(Route::UD, 12.0, 5), t5);
+        r.accept("a", &valid(Route::DL, 14.0, 5), t5);
+        assert!(cycle_due(&r.trigger_view(t5), Duration::ZERO, t5, &cfg));
+        r.take_scene(t5, &mut scene);
+        let t6 = t0 + Duration::from_millis(500);
+        r.accept("a", &valid(Route::DL, 15.0, 6), t6);
+        assert!(!cycle_due(&r.trigger_view(t6), Duration::ZERO, t6, &cfg));
     }
 }
