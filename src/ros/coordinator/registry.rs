@@ -361,12 +361,7 @@ mod tests {
         assert!(v.any_fresh && !v.all_expected_fresh);
         assert!(!cycle_due(&v, Duration::ZERO, t0, &cfg));
         // The gather window expires.
-        assert!(cycle_due(
-            &v,
-            Duration::ZERO,
-            t0 + cfg.gather,
-            &cfg
-        ));
+        assert!(cycle_due(&v, Duration::ZERO, t0 + cfg.gather, &cfg));
         r.accept("a", &valid(Route::UD, 12.0, 1), t0);
         assert!(cycle_due(&r.trigger_view(t0), Duration::ZERO, t0, &cfg));
         let mut scene = Vec::new();
