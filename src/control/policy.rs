@@ -10,7 +10,7 @@ pub mod file;
 pub mod observation;
 
 pub use file::{
-    Algo, EvalFigures, Hyperparameters, NetworkInfo, ObservationLayout, PolicyFile,
+    Algo, EvalFigures, Hyperparameters, ImitationSettings, NetworkInfo, ObservationLayout, PolicyFile,
     PolicyFileError, Provenance, POLICY_FORMAT, POLICY_FORMAT_VERSION, POLICY_SIZES, VALUE_SIZES,
 };
 pub use observation::{encode_vehicles, slot_of_route, ACTION_DIM, OBS_DIM};
@@ -112,9 +112,9 @@ impl Controller for PolicyController {
                 )));
             }
             observation::write_slot(&mut self.obs, slot, v.route, v.s_m, v.speed_mps);
-            if self.slot_of_vehicle.len() < self.slot_of_vehicle.capacity() {
-                self.slot_of_vehicle.push(slot);
-            }
+            // At most one vehicle per slot (checked above), so at most eight entries; the
+            // buffer keeps its capacity across calls (no allocation after the first).
+            self.slot_of_vehicle.push(slot);
         }
         let mut actions = [0.0f32; ACTION_DIM];
         let obs = self.obs;
@@ -198,5 +198,21 @@ mod tests {
         assert_eq!(oa[0], ob[1]);
         assert_eq!(oa[1], ob[0]);
         assert!(oa[0] != oa[1]);
+    }
+
+    #[test]
+    fn a_cloned_controller_decides_like_the_original() {
+        let mut c = controller();
+        let mut d = c.clone();
+        let scene = [veh(0, Route::UD), veh(1, Route::DL)];
+        let sc = Scene {
+            vehicles: &scene,
+            cycle: 0,
+        };
+        let (mut oc, mut od) = ([f64::NAN; 2], [f64::NAN; 2]);
+        c.decide(&sc, &mut oc).unwrap();
+        d.decide(&sc, &mut od).unwrap();
+        assert!(oc.iter().all(|a| a.is_finite()));
+        assert_eq!(oc, od);
     }
 }
