@@ -3,7 +3,7 @@
 //! RustDDS keeps every remote writer it learned through SEDP in its discovery
 //! database; `DomainParticipant::discovered_writers()` returns a snapshot,
 //! and a writer disappears from it when its participant leaves or its lease
-//! expires. The coordinator polls this once per cycle and subscribes to each
+//! expires. The coordinator polls this every 20 ms and subscribes to each
 //! new `/crossway/vehicle/<id>/state` writer. (ros2-client's
 //! `Node::status_receiver()` graph events carry only GUIDs on the DDS
 //! backend, so they cannot tell the topic name.)

@@ -4,7 +4,9 @@
 //! which publishing still returns Ok but nothing flows. So: asynchronous
 //! signals are blocked while the DDS context is created (its threads inherit
 //! the mask and never run a handler), and SIGINT/SIGTERM are received on a
-//! thread of our own ([`ShutdownSignal`]).
+//! thread of our own ([`ShutdownSignal`]), which wakes synchronous waiters
+//! ([`ShutdownSignal::wait_timeout`]) and asynchronous ones
+//! ([`ShutdownSignal::wait`], the coordinator's tokio loop) alike.
 
 use std::{
     sync::{Arc, Condvar, Mutex},
@@ -12,6 +14,7 @@ use std::{
 };
 
 use signal_hook::consts::{SIGINT, SIGTERM};
+use tokio::sync::watch;
 
 /// Failure to change the signal mask or install handlers.
 #[derive(Debug, thiserror::Error)]
@@ -96,6 +99,7 @@ type Shared = Arc<(Mutex<Option<i32>>, Condvar)>;
 #[derive(Clone)]
 pub struct ShutdownSignal {
     shared: Shared,
+    watch: watch::Receiver<Option<i32>>,
     handle: signal_hook::iterator::Handle,
 }
 
@@ -107,6 +111,7 @@ impl ShutdownSignal {
         let handle = signals.handle();
         let shared: Shared = Arc::new((Mutex::new(None), Condvar::new()));
         let for_thread = Arc::clone(&shared);
+        let (notify, watch) = watch::channel(None);
         std::thread::Builder::new()
             .name("crossway-signals".into())
             .spawn(move || {
@@ -117,10 +122,19 @@ impl ShutdownSignal {
                         got.get_or_insert(signal);
                     }
                     cvar.notify_all();
+                    notify.send_if_modified(|first| {
+                        let unset = first.is_none();
+                        first.get_or_insert(signal);
+                        unset
+                    });
                 }
             })
             .map_err(SignalError::Thread)?;
-        Ok(ShutdownSignal { shared, handle })
+        Ok(ShutdownSignal {
+            shared,
+            watch,
+            handle,
+        })
     }
 
     /// The first signal received, if any.
@@ -135,6 +149,17 @@ impl ShutdownSignal {
         match cvar.wait_timeout_while(guard, timeout, |got| got.is_none()) {
             Ok((got, _)) => *got,
             Err(_) => None,
+        }
+    }
+
+    /// Waits (asynchronously, on any runtime) for the first signal. Never completes when
+    /// the signal thread has stopped without one.
+    pub async fn wait(&self) -> i32 {
+        let mut rx = self.watch.clone();
+        let first = rx.wait_for(Option::is_some).await.ok().and_then(|got| *got);
+        match first {
+            Some(signal) => signal,
+            None => std::future::pending().await,
         }
     }
 
@@ -162,5 +187,25 @@ mod tests {
         assert!(
             !with_signals_blocked(|| is_blocked_in_current_thread(libc::SIGSEGV).unwrap()).unwrap()
         );
+    }
+
+    #[test]
+    fn a_signal_wakes_async_and_sync_waiters() {
+        let shutdown = ShutdownSignal::install().unwrap();
+        assert_eq!(shutdown.received(), None);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .unwrap();
+        // To this thread only; the handler (signal-hook's) just wakes the signal thread.
+        // SAFETY: raise(3) with a signal whose handler is installed.
+        assert_eq!(unsafe { libc::raise(SIGTERM) }, 0);
+        let got = rt.block_on(async {
+            tokio::time::timeout(Duration::from_secs(5), shutdown.wait()).await
+        });
+        assert_eq!(got.ok(), Some(SIGTERM));
+        assert_eq!(shutdown.wait_timeout(Duration::from_secs(1)), Some(SIGTERM));
+        assert_eq!(shutdown.received(), Some(SIGTERM));
+        shutdown.close();
     }
 }

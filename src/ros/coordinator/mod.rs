@@ -3,19 +3,30 @@
 //! and publishes commands, a status per cycle and every rejected input.
 //!
 //! - [`raw`]: vehicle states are read as raw CDR bytes (decoded here, recorded as received).
+//! - [`inputs`]: one tokio task per reader, forwarding samples as they arrive.
 //! - [`validate`]: decoding, checks and map matching of one state.
 //! - [`registry`]: which vehicles are in the scene, their keys, and when a cycle is due.
 //! - [`chain`]: the fallback chain (policy -> VICS -> brake by default).
 //! - [`shadow`]: `--shadow-vics`, VICS timed on every cycle's states on its own thread.
 //! - [`rejects`]: counters by reason and rate-limited logs.
-//! - [`node`]: the loop tying them to DDS.
+//! - `intake`: discovery of vehicle topics, and every received sample checked and recorded.
+//! - `cycle`: one cycle, from the scene to the commands and the status.
+//! - `pending`: statuses waiting for their shadow result.
+//! - `io`: the node's topics, readers and publishers, and the recording tap.
+//! - [`node`]: the event loop tying them together on a tokio runtime.
 //!
-//! A cycle runs as soon as every expected vehicle has sent a new state (or 5 ms after the
-//! first one came), so commands leave within a few milliseconds of the newest state; with
-//! vehicles publishing every 0.1 s this is the 0.1 s control cycle.
+//! The coordinator is event-driven: a state is taken as soon as RustDDS has it, and a cycle
+//! runs as soon as every expected vehicle has sent a new state (or `--gather-ms`, 25 ms,
+//! after the first one came), so commands leave within a few milliseconds of the newest
+//! state; with vehicles publishing every 0.1 s this is the 0.1 s control cycle.
 
 pub mod chain;
+mod cycle;
+pub mod inputs;
+mod intake;
+mod io;
 pub mod node;
+mod pending;
 pub mod raw;
 pub mod registry;
 pub mod rejects;

@@ -77,6 +77,9 @@ pub struct TriggerView {
     pub first_fresh: Option<Instant>,
     /// Vehicles in the scene.
     pub active: usize,
+    /// Earliest instant at which an expected vehicle that sent nothing since the last cycle
+    /// goes stale (and so stops being expected): [`next_due`] needs it, [`cycle_due`] not.
+    pub expected_stale_at: Option<Instant>,
 }
 
 /// When a cycle runs.
@@ -117,6 +120,27 @@ pub fn cycle_due(
             .is_some_and(|first| now.duration_since(first) >= cfg.gather);
     }
     view.active > 0 && since_last_cycle >= cfg.idle_period
+}
+
+/// The earliest instant at which [`cycle_due`] can become true if nothing else happens (no
+/// state arrives, no vehicle is discovered or lost): the end of the gather window, or an
+/// expected vehicle going stale, while fresh states are pending; otherwise, with vehicles in
+/// the scene, the end of the idle period after `last_cycle`. `None`: only new input can make
+/// a cycle due. An instant in the past means due already. The coordinator sleeps until this
+/// instant instead of polling the trigger; waking up earlier than needed is harmless
+/// (vehicles may have gone stale meanwhile: the caller evaluates [`cycle_due`] again).
+pub fn next_due(view: &TriggerView, last_cycle: Instant, cfg: &TriggerConfig) -> Option<Instant> {
+    if view.any_fresh {
+        if view.all_expected_fresh {
+            return view.first_fresh.or(Some(last_cycle));
+        }
+        let gathered = view.first_fresh.map(|first| first + cfg.gather);
+        return match (gathered, view.expected_stale_at) {
+            (Some(g), Some(s)) => Some(g.min(s)),
+            (g, s) => g.or(s),
+        };
+    }
+    (view.active > 0).then(|| last_cycle + cfg.idle_period)
 }
 
 /// One scene vehicle with what the commands need.
@@ -247,6 +271,7 @@ impl Registry {
             all_expected_fresh: true,
             first_fresh: None,
             active: 0,
+            expected_stale_at: None,
         };
         for t in self.tracks.values() {
             let active = self.is_active(t, now);
@@ -257,6 +282,14 @@ impl Registry {
             }
             if self.is_expected(t, now) && !t.fresh {
                 view.all_expected_fresh = false;
+                // Active until `stale_after` has passed (inclusive), stale 1 ns later.
+                let stale_at = t
+                    .state
+                    .filter(|_| active)
+                    .map(|s| s.received + self.stale_after + Duration::from_nanos(1));
+                if let Some(at) = stale_at {
+                    view.expected_stale_at = Some(view.expected_stale_at.map_or(at, |e| e.min(at)));
+                }
             }
         }
         view
@@ -450,5 +483,72 @@ mod tests {
         let t6 = t0 + Duration::from_millis(500);
         r.accept("a", &valid(Route::DL, 15.0, 6), t6);
         assert!(!cycle_due(&r.trigger_view(t6), Duration::ZERO, t6, &cfg));
+    }
+
+    /// Asserts that, with no further input, no cycle is due from `from` until the instant
+    /// [`next_due`] names, and that one is due then; returns that instant.
+    fn assert_wakes_in_time(
+        r: &Registry,
+        last_cycle: Instant,
+        from: Instant,
+        cfg: &TriggerConfig,
+    ) -> Option<Instant> {
+        let due_at = |t: Instant| cycle_due(&r.trigger_view(t), t - last_cycle, t, cfg);
+        let next = next_due(&r.trigger_view(from), last_cycle, cfg);
+        let horizon = next.unwrap_or(from + Duration::from_secs(2));
+        let mut t = from;
+        while t < horizon {
+            assert!(!due_at(t), "due at {:?} before {next:?}", t - from);
+            t += Duration::from_micros(100);
+        }
+        if let Some(n) = next {
+            assert!(due_at(n), "not due at the instant next_due named");
+        }
+        next
+    }
+
+    #[test]
+    fn next_due_names_the_first_instant_a_cycle_becomes_due() {
+        let t0 = Instant::now();
+        let cfg = TriggerConfig::default();
+        let stale_after = Duration::from_millis(300);
+        let mut r = Registry::new(stale_after);
+        assert_eq!(assert_wakes_in_time(&r, t0, t0, &cfg), None);
+        r.add("a", t0);
+        r.add("b", t0);
+        // Discovered but silent: only input can make a cycle due.
+        assert_eq!(assert_wakes_in_time(&r, t0, t0, &cfg), None);
+        // One of two: the gather window.
+        let t1 = t0 + Duration::from_millis(10);
+        r.accept("b", &valid(Route::DL, 10.0, 1), t1);
+        assert_eq!(
+            assert_wakes_in_time(&r, t0, t1, &cfg),
+            Some(t1 + cfg.gather)
+        );
+        // Both: due at once.
+        r.accept("a", &valid(Route::UD, 10.0, 1), t1);
+        let now = next_due(&r.trigger_view(t1), t0, &cfg).unwrap();
+        assert!(now <= t1 && cycle_due(&r.trigger_view(t1), t1 - t0, t1, &cfg));
+        let mut scene = Vec::new();
+        r.take_scene(t1, &mut scene);
+        // Vehicles in the scene and nothing fresh: the idle period.
+        assert_eq!(
+            assert_wakes_in_time(&r, t1, t1, &cfg),
+            Some(t1 + cfg.idle_period)
+        );
+        // a sends late in a long quiet spell: b, expected and silent, goes stale before the
+        // gather window ends, and from then on a is all the cycle waits for.
+        let t2 = t1 + Duration::from_millis(290);
+        r.accept("a", &valid(Route::UD, 11.0, 2), t2);
+        assert_eq!(
+            assert_wakes_in_time(&r, t1, t2, &cfg),
+            Some(t1 + stale_after + Duration::from_nanos(1))
+        );
+        r.take_scene(t2 + Duration::from_millis(20), &mut scene);
+        // Everyone stale: nothing to wait for.
+        let t3 = t2 + Duration::from_secs(1);
+        r.take_scene(t3, &mut scene);
+        assert!(scene.is_empty());
+        assert_eq!(assert_wakes_in_time(&r, t3, t3, &cfg), None);
     }
 }

@@ -4,12 +4,15 @@
 //! never delays commands. It takes one job at a time: when it is still busy with an earlier
 //! cycle the new one is skipped (its VICS time is then NaN), so it can never fall behind.
 //! Results come back tagged with their cycle, so the status of a cycle carries the policy's
-//! and VICS's compute times on identical states.
+//! and VICS's compute times on identical states. The results channel is a tokio one, so the
+//! coordinator's loop awaits results ([`Shadow::next_result`]) instead of polling for them.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{self, Receiver, Sender, SyncSender, TrySendError};
+use std::sync::mpsc::{self, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::time::Instant;
+
+use tokio::sync::mpsc::{unbounded_channel, UnboundedReceiver};
 
 use crate::control::{Controller, Scene, SceneVehicle};
 
@@ -31,7 +34,7 @@ struct Job {
 /// Handle of the shadow thread.
 pub struct Shadow {
     jobs: Option<SyncSender<Job>>,
-    results: Receiver<ShadowResult>,
+    results: UnboundedReceiver<ShadowResult>,
     reset: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
     name: String,
@@ -41,7 +44,7 @@ impl Shadow {
     /// Starts the thread running `controller`.
     pub fn spawn(mut controller: Box<dyn Controller>) -> std::io::Result<Shadow> {
         let (job_tx, job_rx) = mpsc::sync_channel::<Job>(1);
-        let (res_tx, res_rx): (Sender<ShadowResult>, Receiver<ShadowResult>) = mpsc::channel();
+        let (res_tx, res_rx) = unbounded_channel::<ShadowResult>();
         let reset = Arc::new(AtomicBool::new(false));
         let reset_flag = Arc::clone(&reset);
         let name = controller.name().to_string();
@@ -105,8 +108,13 @@ impl Shadow {
     }
 
     /// Results that arrived since the last call.
-    pub fn try_results(&self) -> Vec<ShadowResult> {
-        self.results.try_iter().collect()
+    pub fn try_results(&mut self) -> Vec<ShadowResult> {
+        std::iter::from_fn(|| self.results.try_recv().ok()).collect()
+    }
+
+    /// The next result, waiting for it (asynchronously); `None` once the thread has ended.
+    pub async fn next_result(&mut self) -> Option<ShadowResult> {
+        self.results.recv().await
     }
 }
 
@@ -126,22 +134,24 @@ mod tests {
     use crate::scenario::Route;
     use std::time::Duration;
 
+    /// One vehicle approaching the box.
+    const ONE: [SceneVehicle; 1] = [SceneVehicle {
+        key: 0,
+        route: Route::DU,
+        s_m: 20.0,
+        speed_mps: 6.0,
+    }];
+    const SCENE: Scene<'static> = Scene {
+        vehicles: &ONE,
+        cycle: 0,
+    };
+
     #[test]
     fn times_offered_scenes_and_skips_when_busy() {
-        let shadow = Shadow::spawn(Box::new(Brake)).unwrap();
-        let v = [SceneVehicle {
-            key: 0,
-            route: Route::DU,
-            s_m: 20.0,
-            speed_mps: 6.0,
-        }];
-        let scene = Scene {
-            vehicles: &v,
-            cycle: 0,
-        };
+        let mut shadow = Shadow::spawn(Box::new(Brake)).unwrap();
         let mut offered = Vec::new();
         for c in 0..50 {
-            if shadow.offer(c, &scene) {
+            if shadow.offer(c, &SCENE) {
                 offered.push(c);
             }
         }
@@ -157,5 +167,21 @@ mod tests {
         assert!(got
             .iter()
             .all(|r| r.compute_s.is_finite() && r.compute_s >= 0.0));
+    }
+
+    #[test]
+    fn results_can_be_awaited() {
+        let mut shadow = Shadow::spawn(Box::new(Brake)).unwrap();
+        assert!(shadow.offer(7, &SCENE));
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .unwrap();
+        let got = rt.block_on(async {
+            tokio::time::timeout(Duration::from_secs(5), shadow.next_result()).await
+        });
+        let r = got.ok().flatten().unwrap();
+        assert_eq!(r.cycle, 7);
+        assert!(r.compute_s.is_finite());
     }
 }
