@@ -106,7 +106,7 @@ fn run_controller(
 
 /// Prints the scene every `every` steps of one episode (diagnostics).
 fn trace(config: VicsConfig, seed: u64, every: u32) {
-    use crossway::control::{Controller, Scene, SceneVehicle};
+    use crossway::control::{simulator_scene, Controller, Scene};
     let mut c = Vics::new(config);
     let mut fcfs = crossway::control::fcfs::Fcfs::default();
     let use_fcfs = env_or("VICS_TRACE_FCFS", 0u32) == 1;
@@ -115,18 +115,8 @@ fn trace(config: VicsConfig, seed: u64, every: u32) {
     let mut out = vec![0.0; 8];
     let mut cmd = vec![0.0; 8];
     loop {
-        let scene: Vec<SceneVehicle> = sim
-            .vehicles()
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.in_scene)
-            .map(|(k, v)| SceneVehicle {
-                key: k,
-                route: v.route,
-                s_m: v.s_m,
-                speed_mps: v.speed_mps,
-            })
-            .collect();
+        let mut scene = Vec::new();
+        simulator_scene(sim.vehicles(), &mut scene);
         let sc = Scene {
             vehicles: &scene,
             cycle: sim.steps() as u64,
@@ -239,7 +229,7 @@ fn fallback_with_overrides() -> VicsConfig {
 fn gap(first: u64, episodes: u64, every: u32) {
     use crossway::control::vics::compare::compare_with_slsqp;
     use crossway::control::vics::problem::Problem;
-    use crossway::control::{Controller, Scene, SceneVehicle};
+    use crossway::control::{simulator_scene, Controller, Scene};
     let config = VicsConfig::fallback();
     let paper = VicsConfig::paper();
     let mut c = Vics::new(config);
@@ -252,18 +242,8 @@ fn gap(first: u64, episodes: u64, every: u32) {
         let mut out = vec![0.0; 8];
         let mut cmd = vec![0.0; 8];
         loop {
-            let scene: Vec<SceneVehicle> = sim
-                .vehicles()
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.in_scene)
-                .map(|(k, v)| SceneVehicle {
-                    key: k,
-                    route: v.route,
-                    s_m: v.s_m,
-                    speed_mps: v.speed_mps,
-                })
-                .collect();
+            let mut scene = Vec::new();
+            simulator_scene(sim.vehicles(), &mut scene);
             let sc = Scene {
                 vehicles: &scene,
                 cycle: sim.steps() as u64,
@@ -311,7 +291,7 @@ fn gap(first: u64, episodes: u64, every: u32) {
 /// to SLSQP with the controller's own warm multipliers.
 fn stats(first: u64, episodes: u64, with_gap: bool) {
     use crossway::control::vics::compare::compare_with_slsqp;
-    use crossway::control::{Controller, Scene, SceneVehicle};
+    use crossway::control::{simulator_scene, Controller, Scene};
     let config = fallback_with_overrides();
     let mut c = Vics::new(config);
     let mut sim = Simulator::new(WorldParams::default());
@@ -322,18 +302,8 @@ fn stats(first: u64, episodes: u64, with_gap: bool) {
         let mut out = vec![0.0; 8];
         let mut cmd = vec![0.0; 8];
         loop {
-            let scene: Vec<SceneVehicle> = sim
-                .vehicles()
-                .iter()
-                .enumerate()
-                .filter(|(_, v)| v.in_scene)
-                .map(|(k, v)| SceneVehicle {
-                    key: k,
-                    route: v.route,
-                    s_m: v.s_m,
-                    speed_mps: v.speed_mps,
-                })
-                .collect();
+            let mut scene = Vec::new();
+            simulator_scene(sim.vehicles(), &mut scene);
             let sc = Scene {
                 vehicles: &scene,
                 cycle: sim.steps() as u64,

@@ -35,6 +35,25 @@ pub struct Scene<'a> {
     pub cycle: u64,
 }
 
+/// Fills `out` with the scene of simulator vehicles: those still in the scene, in simulator
+/// order, keyed by their simulator index (how the offline harnesses, tests and benchmarks
+/// present an episode to a controller). Reuses `out`'s buffer.
+pub fn simulator_scene(vehicles: &[crate::scenario::VehicleState], out: &mut Vec<SceneVehicle>) {
+    out.clear();
+    out.extend(
+        vehicles
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.in_scene)
+            .map(|(k, v)| SceneVehicle {
+                key: k,
+                route: v.route,
+                s_m: v.s_m,
+                speed_mps: v.speed_mps,
+            }),
+    );
+}
+
 /// Side information about one decision, for step records and status messages.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DecisionInfo {

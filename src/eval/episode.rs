@@ -2,7 +2,7 @@
 
 use super::trace::{TraceLine, TraceWriter};
 use super::EvalError;
-use crate::control::{Controller, Scene, SceneVehicle};
+use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
 use crate::scenario::params::MAX_VEHICLES;
 use crate::scenario::{free_flow_bound, EpisodeSpec, Outcome, Simulator, WorldParams};
 use std::time::Instant;
@@ -74,17 +74,7 @@ impl EpisodeRunner {
         let mut reward = 0.0;
         let mut budget_exhausted_steps = 0;
         let outcome = loop {
-            self.scene.clear();
-            for (k, v) in self.sim.vehicles().iter().enumerate() {
-                if v.in_scene {
-                    self.scene.push(SceneVehicle {
-                        key: k,
-                        route: v.route,
-                        s_m: v.s_m,
-                        speed_mps: v.speed_mps,
-                    });
-                }
-            }
+            simulator_scene(self.sim.vehicles(), &mut self.scene);
             self.commands.clear();
             self.commands.resize(self.scene.len(), 0.0);
             let scene = Scene {

@@ -1,7 +1,7 @@
 //! Behaviour of `fcfs` on crafted scenes and on evaluation episodes.
 
 use super::*;
-use crate::control::SceneVehicle;
+use crate::control::simulator_scene;
 use crate::scenario::{EpisodeSpec, InitialVehicle, Outcome, Simulator, WorldParams};
 
 /// Runs one episode with `fcfs` on the simulator directly; returns (outcome, steps).
@@ -10,23 +10,10 @@ fn run(spec: &EpisodeSpec, params: WorldParams, fcfs: &mut Fcfs) -> (Outcome, u3
     sim.reset(spec);
     fcfs.reset();
     let mut scene = Vec::new();
-    let mut idx = Vec::new();
     let mut cmd = Vec::new();
     let mut full = vec![0.0; spec.vehicles.len()];
     loop {
-        scene.clear();
-        idx.clear();
-        for (k, v) in sim.vehicles().iter().enumerate() {
-            if v.in_scene {
-                scene.push(SceneVehicle {
-                    key: k,
-                    route: v.route,
-                    s_m: v.s_m,
-                    speed_mps: v.speed_mps,
-                });
-                idx.push(k);
-            }
-        }
+        simulator_scene(sim.vehicles(), &mut scene);
         cmd.clear();
         cmd.resize(scene.len(), 0.0);
         fcfs.decide(
@@ -37,8 +24,8 @@ fn run(spec: &EpisodeSpec, params: WorldParams, fcfs: &mut Fcfs) -> (Outcome, u3
             &mut cmd,
         )
         .unwrap();
-        for (c, &k) in cmd.iter().zip(&idx) {
-            full[k] = *c;
+        for (c, v) in cmd.iter().zip(&scene) {
+            full[v.key] = *c;
         }
         if let Some(o) = sim.step(&full).outcome {
             return (o, sim.steps());

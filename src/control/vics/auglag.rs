@@ -19,6 +19,21 @@ pub const FEASIBILITY_TOL: f64 = 0.02;
 /// Violation (m or m/s) at which the outer loop counts as converged.
 const TARGET_VIOLATION: f64 = 1e-3;
 const RHO_START: f64 = 1000.0;
+
+/// Fills `mu` with one multiplier per constraint row from a warm start: missing or
+/// non-finite entries become 0 and negative ones are raised to 0 (the rows are
+/// inequalities, whose multipliers are never negative). Shared by both AL solvers.
+pub(super) fn warm_multipliers(initial_mu: &[f64], rows: usize, mu: &mut Vec<f64>) {
+    mu.clear();
+    mu.extend((0..rows).map(|k| {
+        initial_mu
+            .get(k)
+            .copied()
+            .filter(|m| m.is_finite())
+            .unwrap_or(0.0)
+            .max(0.0)
+    }));
+}
 const RHO_MAX: f64 = 1e7;
 const MAX_OUTER: usize = 12;
 const LBFGS_MEMORY: usize = 8;
@@ -188,15 +203,7 @@ impl AugLag {
     ) -> SolveOutcome {
         let n = problem.dim();
         problem.prepare(&mut self.scratch);
-        self.mu.clear();
-        self.mu.extend((0..problem.rows.len()).map(|k| {
-            initial_mu
-                .get(k)
-                .copied()
-                .filter(|m| m.is_finite())
-                .unwrap_or(0.0)
-                .max(0.0)
-        }));
+        warm_multipliers(initial_mu, problem.rows.len(), &mut self.mu);
         self.lb.clear();
         self.lb.resize(n, -ACCEL_MAX_MPS2);
         self.ub.clear();

@@ -2,7 +2,7 @@
 //! simulated episode; every decision is timed. (The evaluation harness in `eval` is the
 //! full-featured version; this one exists so the controller can be checked on its own.)
 
-use crate::control::{Controller, Scene, SceneVehicle};
+use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
 use crate::scenario::{EpisodeSpec, Outcome, Simulator};
 use std::time::Instant;
 
@@ -30,7 +30,6 @@ pub fn run_episode(
     sim.reset(spec);
     controller.reset();
     let mut scene_buf: Vec<SceneVehicle> = Vec::with_capacity(spec.vehicles.len());
-    let mut index: Vec<usize> = Vec::with_capacity(spec.vehicles.len());
     let mut commands = vec![0.0; spec.vehicles.len()];
     let mut out = vec![0.0; spec.vehicles.len()];
     let mut run = EpisodeRun {
@@ -41,19 +40,7 @@ pub fn run_episode(
         budget_exhausted: 0,
     };
     loop {
-        scene_buf.clear();
-        index.clear();
-        for (k, v) in sim.vehicles().iter().enumerate() {
-            if v.in_scene {
-                scene_buf.push(SceneVehicle {
-                    key: k,
-                    route: v.route,
-                    s_m: v.s_m,
-                    speed_mps: v.speed_mps,
-                });
-                index.push(k);
-            }
-        }
+        simulator_scene(sim.vehicles(), &mut scene_buf);
         let scene = Scene {
             vehicles: &scene_buf,
             cycle: sim.steps() as u64,
@@ -67,8 +54,8 @@ pub fn run_episode(
             Err(_) => break,
         }
         commands.iter_mut().for_each(|c| *c = 0.0);
-        for (j, &k) in index.iter().enumerate() {
-            commands[k] = out[j];
+        for (v, a) in scene_buf.iter().zip(&out) {
+            commands[v.key] = *a;
         }
         let report = sim.step(&commands);
         if let Some(outcome) = report.outcome {

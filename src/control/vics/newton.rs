@@ -20,7 +20,7 @@
 //! Outer loop as in [`super::auglag`]: `mu <- max(0, mu + rho g)`, `rho` tenfold when the
 //! violation did not fall to a quarter; warm multipliers and penalty from the last cycle.
 
-use super::auglag::{SolveOutcome, FEASIBILITY_TOL};
+use super::auglag::{warm_multipliers, SolveOutcome, FEASIBILITY_TOL};
 use super::clock::Deadline;
 use super::problem::{Prediction, Problem, Row};
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
@@ -239,15 +239,7 @@ impl BlockNewton {
                 0.0
             };
         }
-        self.mu.clear();
-        self.mu.extend((0..problem.rows.len()).map(|k| {
-            initial_mu
-                .get(k)
-                .copied()
-                .filter(|m| m.is_finite())
-                .unwrap_or(0.0)
-                .max(0.0)
-        }));
+        warm_multipliers(initial_mu, problem.rows.len(), &mut self.mu);
         self.rho = initial_rho
             .filter(|r| r.is_finite() && *r > 0.0)
             .unwrap_or(RHO_START)

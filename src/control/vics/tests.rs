@@ -4,7 +4,7 @@
 use super::closed_loop::run_episode;
 use super::problem::{Problem, Row, Scratch, StartState};
 use super::*;
-use crate::control::{Controller, Scene, SceneVehicle};
+use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
 use crate::scenario::params::{WorldParams, APPROACH_M};
 use crate::scenario::{EpisodeSpec, InitialVehicle, Outcome, Route, Simulator};
 use rand::{Rng, SeedableRng};
@@ -192,18 +192,8 @@ fn our_solver_reaches_the_slsqp_optimum() {
     let mut out = vec![0.0; 8];
     let mut checked = 0;
     for step in 0..31u64 {
-        let scene: Vec<SceneVehicle> = sim
-            .vehicles()
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| v.in_scene)
-            .map(|(k, v)| SceneVehicle {
-                key: k,
-                route: v.route,
-                s_m: v.s_m,
-                speed_mps: v.speed_mps,
-            })
-            .collect();
+        let mut scene = Vec::new();
+        simulator_scene(sim.vehicles(), &mut scene);
         let sc = Scene {
             vehicles: &scene,
             cycle: step,
