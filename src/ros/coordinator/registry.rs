@@ -40,10 +40,8 @@ pub struct Track {
     pub discovered: Instant,
     /// Last accepted state.
     pub state: Option<TrackedState>,
-    /// A valid state arrived since the last cycle.
-    pub fresh: bool,
-    /// When the first of those arrived.
-    fresh_at: Option<Instant>,
+    /// Arrival of the first valid state since the last cycle (`Some`: the track is fresh).
+    pub fresh_since: Option<Instant>,
     /// Key in the current episode, once it entered the scene.
     pub key: Option<usize>,
     /// It has passed the box; its states are ignored from then on.
@@ -53,6 +51,28 @@ pub struct Track {
     /// It was expected at the last cycle and sent nothing in time: later cycles do not wait
     /// for it until it sends again (one silent vehicle delays one cycle, not every cycle).
     late: bool,
+}
+
+impl Track {
+    /// A valid state arrived since the last cycle.
+    pub fn is_fresh(&self) -> bool {
+        self.fresh_since.is_some()
+    }
+
+    /// In the scene: not passed, and its last valid state is at most `stale_after` old.
+    fn is_active(&self, now: Instant, stale_after: Duration) -> bool {
+        !self.passed
+            && self
+                .state
+                .is_some_and(|s| now.saturating_duration_since(s.received) <= stale_after)
+    }
+
+    /// Whether the cycle trigger waits for it: a vehicle in the scene, or one discovered
+    /// that never sent a valid state (the first states of a new episode), unless it missed
+    /// the last cycle.
+    fn is_expected(&self, now: Instant, stale_after: Duration) -> bool {
+        !self.late && (self.is_active(now, stale_after) || (!self.passed && self.state.is_none()))
+    }
 }
 
 /// Result of accepting a valid state.
@@ -180,8 +200,7 @@ impl Registry {
             id: id.to_string(),
             discovered: now,
             state: None,
-            fresh: false,
-            fresh_at: None,
+            fresh_since: None,
             key: None,
             passed: false,
             was_active: false,
@@ -232,39 +251,22 @@ impl Registry {
         });
         if valid.s_m >= valid.route.passed_s_m() {
             track.passed = true;
-            track.fresh = false;
-            track.fresh_at = None;
+            track.fresh_since = None;
             return Accepted::Passed;
         }
-        if !track.fresh {
-            track.fresh = true;
-            track.fresh_at = Some(received);
-        }
+        track.fresh_since.get_or_insert(received);
         Accepted::Updated
-    }
-
-    fn is_active(&self, t: &Track, now: Instant) -> bool {
-        !t.passed
-            && t.state
-                .is_some_and(|s| now.saturating_duration_since(s.received) <= self.stale_after)
     }
 
     /// Number of vehicles in the scene now.
     pub fn active_count(&self, now: Instant) -> usize {
         self.tracks
             .values()
-            .filter(|t| self.is_active(t, now))
+            .filter(|t| t.is_active(now, self.stale_after))
             .count()
     }
 
-    /// Whether the cycle trigger waits for `t`: a vehicle in the scene, or one discovered
-    /// that never sent a valid state (the first states of a new episode), unless it missed
-    /// the last cycle.
-    fn is_expected(&self, t: &Track, now: Instant) -> bool {
-        !t.late && (self.is_active(t, now) || (!t.passed && t.state.is_none()))
-    }
-
-    /// Inputs of the cycle trigger (see [`Registry::is_expected`]).
+    /// Inputs of the cycle trigger (which vehicles it waits for: `Track::is_expected`).
     pub fn trigger_view(&self, now: Instant) -> TriggerView {
         let mut view = TriggerView {
             any_fresh: false,
@@ -274,13 +276,13 @@ impl Registry {
             expected_stale_at: None,
         };
         for t in self.tracks.values() {
-            let active = self.is_active(t, now);
+            let active = t.is_active(now, self.stale_after);
             view.active += usize::from(active);
-            view.any_fresh |= t.fresh;
-            if let Some(at) = t.fresh_at.filter(|_| t.fresh) {
+            if let Some(at) = t.fresh_since {
+                view.any_fresh = true;
                 view.first_fresh = Some(view.first_fresh.map_or(at, |f| f.min(at)));
             }
-            if self.is_expected(t, now) && !t.fresh {
+            if t.is_expected(now, self.stale_after) && !t.is_fresh() {
                 view.all_expected_fresh = false;
                 // Active until `stale_after` has passed (inclusive), stale 1 ns later.
                 let stale_at = t
@@ -306,17 +308,10 @@ impl Registry {
         out.clear();
         let mut joined = Vec::new();
         let mut left = Vec::new();
-        let expected_late: Vec<bool> = self
-            .tracks
-            .values()
-            .map(|t| !t.fresh && (t.late || self.is_expected(t, now)))
-            .collect();
         let stale_after = self.stale_after;
-        for (t, late) in self.tracks.values_mut().zip(expected_late) {
-            t.late = late;
-            let active = !t.passed
-                && t.state
-                    .is_some_and(|s| now.saturating_duration_since(s.received) <= stale_after);
+        for t in self.tracks.values_mut() {
+            t.late = !t.is_fresh() && (t.late || t.is_expected(now, stale_after));
+            let active = t.is_active(now, stale_after);
             if active && t.key.is_none() {
                 t.key = Some(self.next_key);
                 self.next_key += 1;
@@ -329,8 +324,7 @@ impl Registry {
                 }
                 t.was_active = active;
             }
-            t.fresh = false;
-            t.fresh_at = None;
+            t.fresh_since = None;
             if let (true, Some(s), Some(key)) = (active, t.state, t.key) {
                 out.push(SceneEntry {
                     id: t.id.clone(),
