@@ -9,7 +9,7 @@ use super::intake::Intake;
 use super::io::{create_err, Io};
 use super::node::{CoordinatorConfig, CoordinatorError, CoordinatorSummary};
 use super::pending::PendingStatuses;
-use super::registry::{cycle_due, next_due, SceneEntry, TriggerConfig};
+use super::registry::{cycle_due, earliest, next_due, SceneEntry, TriggerConfig};
 use super::shadow::{Shadow, ShadowResult};
 use crate::control::{Controller, Scene, SceneVehicle};
 use crate::ros::msgs::{AccelerationCommand, CoordinatorStatus, Header, Time};
@@ -106,11 +106,7 @@ impl Cycler {
     pub(super) fn next_wake(&self, intake: &Intake, now: Instant) -> Option<Instant> {
         let view = intake.registry.trigger_view(now);
         let cycle = next_due(&view, self.last_cycle, &self.trigger);
-        let status = self.pending.next_expiry(self.shadow_wait);
-        match (cycle, status) {
-            (Some(c), Some(s)) => Some(c.min(s)),
-            (c, s) => c.or(s),
-        }
+        earliest(cycle, self.pending.next_expiry(self.shadow_wait))
     }
 
     /// Runs a cycle if one is due at `now`; true when it commanded vehicles.

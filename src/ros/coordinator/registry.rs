@@ -142,6 +142,14 @@ pub fn cycle_due(
     view.active > 0 && since_last_cycle >= cfg.idle_period
 }
 
+/// The earlier of two optional instants (`None` is "never").
+pub fn earliest(a: Option<Instant>, b: Option<Instant>) -> Option<Instant> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
 /// The earliest instant at which [`cycle_due`] can become true if nothing else happens (no
 /// state arrives, no vehicle is discovered or lost): the end of the gather window, or an
 /// expected vehicle going stale, while fresh states are pending; otherwise, with vehicles in
@@ -155,10 +163,7 @@ pub fn next_due(view: &TriggerView, last_cycle: Instant, cfg: &TriggerConfig) ->
             return view.first_fresh.or(Some(last_cycle));
         }
         let gathered = view.first_fresh.map(|first| first + cfg.gather);
-        return match (gathered, view.expected_stale_at) {
-            (Some(g), Some(s)) => Some(g.min(s)),
-            (g, s) => g.or(s),
-        };
+        return earliest(gathered, view.expected_stale_at);
     }
     (view.active > 0).then(|| last_cycle + cfg.idle_period)
 }
@@ -280,7 +285,7 @@ impl Registry {
             view.active += usize::from(active);
             if let Some(at) = t.fresh_since {
                 view.any_fresh = true;
-                view.first_fresh = Some(view.first_fresh.map_or(at, |f| f.min(at)));
+                view.first_fresh = earliest(view.first_fresh, Some(at));
             }
             if t.is_expected(now, self.stale_after) && !t.is_fresh() {
                 view.all_expected_fresh = false;
@@ -289,9 +294,7 @@ impl Registry {
                     .state
                     .filter(|_| active)
                     .map(|s| s.received + self.stale_after + Duration::from_nanos(1));
-                if let Some(at) = stale_at {
-                    view.expected_stale_at = Some(view.expected_stale_at.map_or(at, |e| e.min(at)));
-                }
+                view.expected_stale_at = earliest(view.expected_stale_at, stale_at);
             }
         }
         view
