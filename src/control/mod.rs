@@ -54,6 +54,19 @@ pub fn simulator_scene(vehicles: &[crate::scenario::VehicleState], out: &mut Vec
     );
 }
 
+/// The scene of an episode's initial state, keyed by slot (for warm-ups and tests).
+pub fn initial_scene(spec: &crate::scenario::EpisodeSpec) -> Vec<SceneVehicle> {
+    spec.vehicles
+        .iter()
+        .map(|v| SceneVehicle {
+            key: v.slot,
+            route: v.route,
+            s_m: v.s,
+            speed_mps: v.v,
+        })
+        .collect()
+}
+
 /// Side information about one decision, for step records and status messages.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DecisionInfo {

@@ -264,16 +264,7 @@ mod tests {
     #[test]
     fn the_shield_refuses_a_controller_heading_for_a_collision_and_stays_refusing() {
         let spec = EpisodeSpec::generate(1_000_000);
-        let scene: Vec<SceneVehicle> = spec
-            .vehicles
-            .iter()
-            .map(|v| SceneVehicle {
-                key: v.slot,
-                route: v.route,
-                s_m: v.s,
-                speed_mps: v.v,
-            })
-            .collect();
+        let scene = crate::control::initial_scene(&spec);
         let mut shield = Shield::new(
             Cruise::default(),
             &WorldParams::default(),

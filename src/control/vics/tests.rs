@@ -4,27 +4,15 @@
 use super::closed_loop::run_episode;
 use super::problem::{Problem, Row, Scratch, StartState};
 use super::*;
-use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
+use crate::control::{initial_scene, simulator_scene, Controller, Scene, SceneVehicle};
 use crate::scenario::params::{WorldParams, APPROACH_M};
 use crate::scenario::{EpisodeSpec, InitialVehicle, Outcome, Route, Simulator};
 use rand::{Rng, SeedableRng};
 
-fn scene_of(spec: &EpisodeSpec) -> Vec<SceneVehicle> {
-    spec.vehicles
-        .iter()
-        .map(|v| SceneVehicle {
-            key: v.slot,
-            route: v.route,
-            s_m: v.s,
-            speed_mps: v.v,
-        })
-        .collect()
-}
-
 /// The paper's eight vehicles plus two more on the same route as others (DL behind DL, UD
 /// behind UD) and one on a route outside the slots (UR, touching DL).
 fn crowded_scene() -> Vec<SceneVehicle> {
-    let mut v = scene_of(&EpisodeSpec::generate(1_000_003));
+    let mut v = initial_scene(&EpisodeSpec::generate(1_000_003));
     let mut add = |key, route, s_m, speed_mps| {
         v.push(SceneVehicle {
             key,
@@ -227,7 +215,7 @@ fn our_solver_reaches_the_slsqp_optimum() {
 
 #[test]
 fn an_exhausted_budget_is_reported_and_still_gives_commands() {
-    let vehicles = scene_of(&EpisodeSpec::generate(1_000_002));
+    let vehicles = initial_scene(&EpisodeSpec::generate(1_000_002));
     for config in [VicsConfig::fallback(), VicsConfig::paper()] {
         let mut c = Vics::new(VicsConfig {
             budget_ms: 1e-6,
@@ -261,7 +249,7 @@ fn an_exhausted_budget_is_reported_and_still_gives_commands() {
 
 #[test]
 fn warm_starts_follow_the_vehicle_key_and_reset_clears_them() {
-    let vehicles = scene_of(&EpisodeSpec::generate(1_000_004));
+    let vehicles = initial_scene(&EpisodeSpec::generate(1_000_004));
     let mut c = Vics::new(fallback_unhurried());
     let mut out = vec![0.0; vehicles.len()];
     c.decide(

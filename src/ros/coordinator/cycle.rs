@@ -39,17 +39,7 @@ impl Cycler {
         shadow: Option<Box<dyn Controller>>,
         config: &CoordinatorConfig,
     ) -> Result<Self, CoordinatorError> {
-        let warm: Vec<SceneVehicle> = crate::scenario::EpisodeSpec::generate(0)
-            .vehicles
-            .iter()
-            .enumerate()
-            .map(|(k, v)| SceneVehicle {
-                key: k,
-                route: v.route,
-                s_m: v.s,
-                speed_mps: v.v,
-            })
-            .collect();
+        let warm = crate::control::initial_scene(&crate::scenario::EpisodeSpec::generate(0));
         let warm_scene = Scene {
             vehicles: &warm,
             cycle: 0,
