@@ -4,7 +4,7 @@
 use anyhow::{bail, Context};
 use clap::{Args, ValueEnum};
 use crossway::control::policy::{Algo, Hyperparameters};
-use crossway::learn::{TrainOptions, Trainer};
+use crossway::learn::{ResumeOverrides, TrainOptions, Trainer};
 use crossway::scenario::WorldParams;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -67,6 +67,21 @@ pub struct TrainArgs {
     /// Held-out evaluation (1000 episodes, mean action) every N iterations (0: at the end).
     #[arg(long, default_value_t = 10)]
     eval_every: u32,
+    /// Entropy bonus coefficient (paper: 0). With --resume, replaces the checkpoint's.
+    #[arg(long)]
+    entropy_coef: Option<f32>,
+    /// MA-PPO: fraction of the virtual batch drawn from real states that preceded a
+    /// collision (within 30 steps) instead of uniformly from the buffer (paper: 0).
+    /// With --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "FRACTION")]
+    focus_failures: Option<f64>,
+    /// Initial learning rate (paper: 3e-4). With --resume, replaces the checkpoint's.
+    #[arg(long)]
+    lr_start: Option<f32>,
+    /// With --resume: restart the linear learning-rate schedule at the checkpoint's
+    /// iteration (from --lr-start, or the checkpoint's, down to 0 at --iterations).
+    #[arg(long, requires = "resume")]
+    restart_lr: bool,
     /// No progress bar (one log line per iteration on stderr instead).
     #[arg(long)]
     no_progress: bool,
@@ -97,6 +112,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .virtual_batch
         .unwrap_or(args.workers * args.steps_per_worker);
     hp.buffer_capacity = 8 * args.workers * args.steps_per_worker;
+    if let Some(c) = args.entropy_coef {
+        hp.entropy_coef = c;
+    }
+    if let Some(f) = args.focus_failures {
+        hp.focus_failures = f;
+    }
+    if let Some(lr) = args.lr_start {
+        hp.lr_start = lr;
+    }
+    if let Err(e) = hp.validate() {
+        bail!("{e}");
+    }
     let mut world = WorldParams::default();
     if let Some(c1) = args.noise {
         if !(c1.is_finite() && c1 >= 0.0) {
@@ -125,7 +152,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         eval_every: args.eval_every,
     };
     let mut trainer = match &args.resume {
-        Some(ckpt) => Trainer::resume(opts, ckpt)?,
+        Some(ckpt) => {
+            let overrides = ResumeOverrides {
+                entropy_coef: args.entropy_coef,
+                focus_failures: args.focus_failures,
+                lr_start: args.lr_start,
+                restart_lr_schedule: args.restart_lr,
+            };
+            Trainer::resume(opts, ckpt, &overrides)?
+        }
         None => Trainer::new(opts)?,
     };
     let total = trainer.options().hp.iterations;

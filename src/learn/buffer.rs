@@ -50,6 +50,11 @@ impl StateBuffer {
     /// Draws `count` states uniformly with replacement into `out` (cleared first).
     pub fn sample(&self, count: usize, rng: &mut ChaCha8Rng, out: &mut Vec<VehicleState>) {
         out.clear();
+        self.sample_append(count, rng, out);
+    }
+
+    /// Draws `count` states uniformly with replacement, appended to `out`.
+    pub fn sample_append(&self, count: usize, rng: &mut ChaCha8Rng, out: &mut Vec<VehicleState>) {
         let n = self.len();
         if n == 0 {
             return;

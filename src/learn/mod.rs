@@ -21,7 +21,7 @@ pub mod trainer;
 #[cfg(test)]
 mod tests;
 
-pub use trainer::{IterationRecord, TrainOptions, Trainer};
+pub use trainer::{IterationRecord, ResumeOverrides, TrainOptions, Trainer};
 
 /// Errors of training, checkpoints and logs.
 #[derive(Debug, thiserror::Error)]

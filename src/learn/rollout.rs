@@ -47,6 +47,10 @@ pub struct Segment {
     pub states: Vec<VehicleState>,
     /// Episodes finished during the segment.
     pub episodes: Vec<EpisodeStat>,
+    /// Indices of the steps that ended an episode (any outcome), in order.
+    pub episode_ends: Vec<usize>,
+    /// Indices of the steps that ended an episode with a collision, in order.
+    pub collisions: Vec<usize>,
 }
 
 impl Segment {
@@ -60,6 +64,28 @@ impl Segment {
         self.ends.clear();
         self.states.clear();
         self.episodes.clear();
+        self.episode_ends.clear();
+        self.collisions.clear();
+    }
+
+    /// States (SLOT_COUNT vehicles each) of the steps that preceded a collision: for every
+    /// collision, at most `window` steps of its own episode up to and including the step
+    /// that collided. Empty when states were not kept.
+    pub fn failure_states(&self, window: usize) -> impl Iterator<Item = &[VehicleState]> + '_ {
+        let kept = self.states.len() / SLOT_COUNT == self.len();
+        self.collisions
+            .iter()
+            .filter(move |_| kept)
+            .flat_map(move |&t| {
+                let episode_start = self
+                    .episode_ends
+                    .iter()
+                    .rev()
+                    .find(|&&e| e < t)
+                    .map_or(0, |&e| e + 1);
+                let first = episode_start.max((t + 1).saturating_sub(window));
+                (first..=t).map(move |k| &self.states[k * SLOT_COUNT..(k + 1) * SLOT_COUNT])
+            })
     }
 
     /// Steps in the segment.
@@ -202,6 +228,11 @@ impl EnvWorker {
             };
             seg.ends.push(end);
             if let Some(outcome) = report.outcome {
+                let t = seg.len() - 1;
+                seg.episode_ends.push(t);
+                if outcome == Outcome::Collision {
+                    seg.collisions.push(t);
+                }
                 seg.episodes.push(EpisodeStat {
                     reward: self.ep_reward,
                     length: self.sim.steps(),
@@ -256,4 +287,49 @@ pub fn collect_all(
             }
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::SLOT_ROUTES;
+
+    fn segment(steps: usize) -> Segment {
+        let mut seg = Segment::default();
+        for k in 0..steps {
+            seg.rewards.push(-1.0);
+            seg.states.extend(
+                SLOT_ROUTES
+                    .iter()
+                    .enumerate()
+                    .map(|(slot, &route)| VehicleState {
+                        slot,
+                        route,
+                        s_m: k as f64,
+                        speed_mps: 5.0,
+                        in_scene: true,
+                    }),
+            );
+        }
+        seg
+    }
+
+    fn steps_of(seg: &Segment, window: usize) -> Vec<usize> {
+        seg.failure_states(window)
+            .map(|st| st[0].s_m as usize)
+            .collect()
+    }
+
+    #[test]
+    fn failure_states_stay_inside_the_colliding_episode() {
+        let mut seg = segment(10);
+        seg.episode_ends = vec![3, 8];
+        seg.collisions = vec![8];
+        assert_eq!(steps_of(&seg, 3), vec![6, 7, 8]);
+        assert_eq!(steps_of(&seg, 30), vec![4, 5, 6, 7, 8]);
+        seg.collisions = vec![3, 8];
+        assert_eq!(steps_of(&seg, 2), vec![2, 3, 7, 8]);
+        seg.states.clear();
+        assert_eq!(steps_of(&seg, 30), Vec::<usize>::new());
+    }
 }

@@ -96,7 +96,8 @@ fn resume_continues_from_checkpoint() {
     t.run(|_| {}).unwrap();
     let mut more = opts.clone();
     more.hp.iterations = 3;
-    let mut r = Trainer::resume(more.clone(), &opts.checkpoint_path()).unwrap();
+    let mut r =
+        Trainer::resume(more.clone(), &opts.checkpoint_path(), &Default::default()).unwrap();
     assert_eq!(r.iterations_done(), 2);
     r.run(|_| {}).unwrap();
     assert_eq!(r.iterations_done(), 3);
@@ -106,7 +107,7 @@ fn resume_continues_from_checkpoint() {
     // A checkpoint of another algorithm is refused.
     let mut other = opts.clone();
     other.hp.algo = Algo::Ppo;
-    assert!(Trainer::resume(other, &opts.checkpoint_path()).is_err());
+    assert!(Trainer::resume(other, &opts.checkpoint_path(), &Default::default()).is_err());
 }
 
 #[test]

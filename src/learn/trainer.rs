@@ -78,6 +78,20 @@ fn sibling(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}.{suffix}"))
 }
 
+/// Hyperparameters a resumed run may change; every change is kept in the checkpoint and
+/// policy file (`hp`, and the command line in `commands`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ResumeOverrides {
+    /// New entropy bonus coefficient.
+    pub entropy_coef: Option<f32>,
+    /// New fraction of the virtual batch drawn from states before collisions.
+    pub focus_failures: Option<f64>,
+    /// New initial learning rate of the schedule.
+    pub lr_start: Option<f32>,
+    /// Restart the linear learning-rate schedule at the checkpoint's iteration.
+    pub restart_lr_schedule: bool,
+}
+
 /// Everything needed to continue a run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint {
@@ -148,6 +162,9 @@ pub struct IterationRecord {
     pub virtual_update: Option<UpdateStats>,
     /// Held-out figures (mean action), when evaluated this iteration.
     pub held_out: Option<EvalFigures>,
+    /// Pre-collision states held for `focus_failures` (MA-PPO).
+    #[serde(default)]
+    pub failure_states: usize,
 }
 
 /// A training run in progress.
@@ -157,6 +174,7 @@ pub struct Trainer {
     workers: Vec<EnvWorker>,
     segments: Vec<Segment>,
     buffer: StateBuffer,
+    failure_buffer: StateBuffer,
     update_ws: Vec<UpdateWorkspace>,
     model_ws: Vec<ModelWorkspace>,
     samples: Samples,
@@ -192,9 +210,13 @@ impl Trainer {
     }
 
     /// Continues from a checkpoint. The checkpoint's hyperparameters are kept, except the
-    /// iteration budget, which `opts.hp.iterations` may extend; algorithm, seed and world
-    /// must match.
-    pub fn resume(mut opts: TrainOptions, path: &Path) -> Result<Self, LearnError> {
+    /// iteration budget, which `opts.hp.iterations` may extend, and what `overrides` sets;
+    /// algorithm, seed and world must match.
+    pub fn resume(
+        mut opts: TrainOptions,
+        path: &Path,
+        overrides: &ResumeOverrides,
+    ) -> Result<Self, LearnError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| LearnError::Io {
             path: p.clone(),
@@ -242,6 +264,18 @@ impl Trainer {
         ckpt.adam_v.validate(ckpt.value.num_params())?;
         let iterations = opts.hp.iterations.max(ckpt.hp.iterations);
         ckpt.hp.iterations = iterations;
+        if let Some(c) = overrides.entropy_coef {
+            ckpt.hp.entropy_coef = c;
+        }
+        if let Some(f) = overrides.focus_failures {
+            ckpt.hp.focus_failures = f;
+        }
+        if let Some(lr) = overrides.lr_start {
+            ckpt.hp.lr_start = lr;
+        }
+        if overrides.restart_lr_schedule {
+            ckpt.hp.lr_schedule_start = ckpt.iterations_done;
+        }
         ckpt.hp.validate().map_err(LearnError::Config)?;
         ckpt.commands.push(opts.command.clone());
         ckpt.normalizer.unfreeze();
@@ -268,6 +302,7 @@ impl Trainer {
         };
         Self {
             buffer: StateBuffer::new(hp.buffer_capacity),
+            failure_buffer: StateBuffer::new((hp.buffer_capacity / 4).max(1)),
             opts,
             ckpt,
             workers,
@@ -312,10 +347,7 @@ impl Trainer {
         let hp = self.opts.hp.clone();
         let threads = self.opts.threads.max(1);
         let it = self.ckpt.iterations_done;
-        let frac = f64::from(it) / f64::from(hp.iterations.max(1));
-        let lr = (f64::from(hp.lr_start)
-            + (f64::from(hp.lr_end) - f64::from(hp.lr_start)) * frac.min(1.0))
-            as f32;
+        let lr = hp.learning_rate(it);
         let keep_states = hp.algo == Algo::MaPpo;
 
         // (1) real rollouts.
@@ -405,10 +437,22 @@ impl Trainer {
         if hp.algo == Algo::MaPpo {
             for seg in &self.segments {
                 self.buffer.extend(&seg.states);
+                if hp.focus_failures > 0.0 {
+                    for st in seg.failure_states(hp.failure_window as usize) {
+                        self.failure_buffer.extend(st);
+                    }
+                }
             }
             let mut srng = stream_rng(hp.seed, 4, u64::from(it), 0);
+            let focused = if self.failure_buffer.is_empty() {
+                0
+            } else {
+                (hp.focus_failures * hp.virtual_batch as f64).round() as usize
+            };
             self.buffer
-                .sample(hp.virtual_batch, &mut srng, &mut self.starts);
+                .sample(hp.virtual_batch - focused, &mut srng, &mut self.starts);
+            self.failure_buffer
+                .sample_append(focused, &mut srng, &mut self.starts);
             let t2 = Instant::now();
             {
                 let actor = Actor {
@@ -492,6 +536,7 @@ impl Trainer {
             real_update,
             virtual_update,
             held_out: None,
+            failure_states: self.failure_buffer.len(),
         };
         let every = self.opts.eval_every;
         let last = self.ckpt.iterations_done >= hp.iterations;

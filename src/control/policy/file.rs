@@ -111,6 +111,21 @@ pub struct Hyperparameters {
     pub value_output_gain: f32,
     /// Training episode seeds are drawn uniformly from `[0, train_seed_limit)`.
     pub train_seed_limit: u64,
+    /// Fraction of MA-PPO's virtual batch drawn from real states that preceded a collision
+    /// (within `failure_window` steps); 0 is the paper's uniform draw from the buffer.
+    #[serde(default)]
+    pub focus_failures: f64,
+    /// Steps before a collision whose states count as preceding it (`focus_failures`).
+    #[serde(default = "default_failure_window")]
+    pub failure_window: u32,
+    /// Iteration at which the linear learning-rate schedule starts at `lr_start` (it reaches
+    /// `lr_end` after `iterations`); a resumed run may restart the schedule here.
+    #[serde(default)]
+    pub lr_schedule_start: u32,
+}
+
+fn default_failure_window() -> u32 {
+    30
 }
 
 impl Hyperparameters {
@@ -139,12 +154,27 @@ impl Hyperparameters {
             policy_output_gain: 0.01,
             value_output_gain: 1.0,
             train_seed_limit: 1_000_000,
+            focus_failures: 0.0,
+            failure_window: default_failure_window(),
+            lr_schedule_start: 0,
         }
+    }
+
+    /// Learning rate of iteration `it` (0-based): linear from `lr_start` at
+    /// `lr_schedule_start` to `lr_end` at `iterations`.
+    pub fn learning_rate(&self, it: u32) -> f32 {
+        let span = self
+            .iterations
+            .saturating_sub(self.lr_schedule_start)
+            .max(1);
+        let frac = f64::from(it.saturating_sub(self.lr_schedule_start)) / f64::from(span);
+        (f64::from(self.lr_start)
+            + (f64::from(self.lr_end) - f64::from(self.lr_start)) * frac.min(1.0)) as f32
     }
 
     /// Checks ranges; returns what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str); 14] = [
+        let checks: [(bool, &str); 16] = [
             (self.iterations > 0, "iterations must be > 0"),
             (self.workers > 0, "workers must be > 0"),
             (self.steps_per_worker > 0, "steps_per_worker must be > 0"),
@@ -183,6 +213,14 @@ impl Hyperparameters {
             (
                 self.train_seed_limit > 0 && self.train_seed_limit <= 1_000_000,
                 "training seeds must stay below the held-out range (limit in 1..=1000000)",
+            ),
+            (
+                (0.0..=1.0).contains(&self.focus_failures) && self.failure_window > 0,
+                "focus_failures must be in [0, 1] and failure_window > 0",
+            ),
+            (
+                self.lr_schedule_start < self.iterations,
+                "the learning-rate schedule must start before the last iteration",
             ),
         ];
         match checks.iter().find(|(ok, _)| !ok) {
