@@ -75,6 +75,11 @@ pub struct TrainArgs {
     /// With --resume, replaces the checkpoint's.
     #[arg(long, value_name = "FRACTION")]
     focus_failures: Option<f64>,
+    /// Correlation of the exploration noise from one step to the next, in [0, 1), in real
+    /// and virtual rollouts (paper: 0, white noise; 0.9 explores deviations lasting about a
+    /// second). With --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "RHO")]
+    noise_correlation: Option<f32>,
     /// Initial learning rate (paper: 3e-4). With --resume, replaces the checkpoint's.
     #[arg(long)]
     lr_start: Option<f32>,
@@ -121,6 +126,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(lr) = args.lr_start {
         hp.lr_start = lr;
     }
+    if let Some(rho) = args.noise_correlation {
+        hp.noise_correlation = rho;
+    }
     if let Err(e) = hp.validate() {
         bail!("{e}");
     }
@@ -157,6 +165,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 entropy_coef: args.entropy_coef,
                 focus_failures: args.focus_failures,
                 lr_start: args.lr_start,
+                noise_correlation: args.noise_correlation,
                 restart_lr_schedule: args.restart_lr,
             };
             Trainer::resume(opts, ckpt, &overrides)?

@@ -7,12 +7,14 @@
 //! - [`buffer`] and [`model`]: MA-PPO's buffer of real states and its batched virtual
 //!   rollouts on the prior model;
 //! - [`trainer`]: the iteration loop, the per-iteration log, checkpoints and the policy file;
+//! - [`noise`]: exploration noise, white or correlated across steps;
 //! - [`evaluate`]: the held-out check written into the policy file.
 
 pub mod buffer;
 pub mod evaluate;
 pub mod gae;
 pub mod model;
+pub mod noise;
 pub mod ppo;
 pub mod rollout;
 pub mod seeds;

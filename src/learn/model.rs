@@ -9,6 +9,7 @@
 //! (`V = 0` after a terminal step, where the sum stops), and value target `A_i + V(s_i)`.
 //! The model has no step limit within the depth: a real timeout is not terminal either.
 
+use super::noise;
 use super::ppo::Samples;
 use super::rollout::Actor;
 use super::seeds::stream_rng;
@@ -18,7 +19,6 @@ use crate::scenario::params::SLOT_COUNT;
 use crate::scenario::{Simulator, VehicleState, WorldParams};
 use nalgebra::DMatrix;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 /// States extended together by one thread (one forward per depth step over this many rows).
 pub const MODEL_CHUNK: usize = 1024;
@@ -38,11 +38,13 @@ pub struct ModelWorkspace {
     cmd: [f64; ACTION_DIM],
     part: Samples,
     virtual_steps: u64,
+    noise_correlation: f32,
 }
 
 impl ModelWorkspace {
-    /// Workspace for rollouts on `prior` (the noise-free world) to depth `depth`.
-    pub fn new(prior: WorldParams, depth: u32) -> Self {
+    /// Workspace for rollouts on `prior` (the noise-free world) to depth `depth`, with
+    /// exploration noise correlated from step to step by `noise_correlation` (0: white).
+    pub fn new(prior: WorldParams, depth: u32, noise_correlation: f32) -> Self {
         let world = WorldParams {
             max_steps: depth.saturating_add(1),
             ..prior.prior_model()
@@ -60,6 +62,7 @@ impl ModelWorkspace {
             cmd: [0.0; ACTION_DIM],
             part: Samples::default(),
             virtual_steps: 0,
+            noise_correlation,
         }
     }
 
@@ -146,8 +149,10 @@ impl ModelWorkspace {
             actor
                 .policy
                 .forward_batch(&self.obs, &mut self.scratch, &mut self.out);
-            for z in self.noise.iter_mut() {
-                *z = StandardNormal.sample(rng);
+            if t == 0 {
+                noise::draw_fresh(self.noise.as_mut_slice(), rng);
+            } else {
+                noise::advance(self.noise.as_mut_slice(), self.noise_correlation, rng);
             }
             gaussian::sample_batch(
                 &self.out,

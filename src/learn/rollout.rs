@@ -4,6 +4,7 @@
 //! no allocation per step once the segment buffers have grown).
 
 use super::gae::StepEnd;
+use super::noise;
 use super::seeds::stream_rng;
 use crate::control::policy::{encode_vehicles, ACTION_DIM, OBS_DIM};
 use crate::nn::{gaussian, InferenceScratch, Mlp, Normalizer};
@@ -11,7 +12,6 @@ use crate::scenario::params::SLOT_COUNT;
 use crate::scenario::{Outcome, Simulator, VehicleState, WorldParams};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 
 /// One finished training episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -107,6 +107,9 @@ pub struct EnvWorker {
     ep_reward: f64,
     seed_limit: u64,
     started: bool,
+    noise: [f32; ACTION_DIM],
+    noise_correlation: f32,
+    fresh_noise: bool,
 }
 
 /// The networks and normaliser a rollout samples with (read-only).
@@ -127,7 +130,6 @@ struct Scratch {
     obs_n: [f32; OBS_DIM],
     out: [f32; 2 * ACTION_DIM],
     value: [f32; 1],
-    noise: [f32; ACTION_DIM],
     action: [f32; ACTION_DIM],
     cmd: [f64; ACTION_DIM],
 }
@@ -140,7 +142,6 @@ impl Scratch {
             obs_n: [0.0; OBS_DIM],
             out: [0.0; 2 * ACTION_DIM],
             value: [0.0],
-            noise: [0.0; ACTION_DIM],
             action: [0.0; ACTION_DIM],
             cmd: [0.0; ACTION_DIM],
         }
@@ -156,14 +157,18 @@ impl Scratch {
 }
 
 impl EnvWorker {
-    /// A worker on the noisy world; training episode seeds are drawn from `[0, seed_limit)`.
-    pub fn new(world: WorldParams, seed_limit: u64) -> Self {
+    /// A worker on the noisy world; training episode seeds are drawn from `[0, seed_limit)`;
+    /// exploration noise is correlated from step to step by `noise_correlation` (0: white).
+    pub fn new(world: WorldParams, seed_limit: u64, noise_correlation: f32) -> Self {
         Self {
             sim: Simulator::new(world),
             obs: [0.0; OBS_DIM],
             ep_reward: 0.0,
             seed_limit: seed_limit.max(1),
             started: false,
+            noise: [0.0; ACTION_DIM],
+            noise_correlation,
+            fresh_noise: true,
         }
     }
 
@@ -173,6 +178,7 @@ impl EnvWorker {
         encode_vehicles(self.sim.vehicles(), &mut self.obs);
         self.ep_reward = 0.0;
         self.started = true;
+        self.fresh_noise = true;
     }
 
     /// Runs `steps` steps with the stochastic policy into `seg` (cleared first).
@@ -199,10 +205,13 @@ impl EnvWorker {
             actor
                 .value
                 .forward_one(&scratch.obs_n, &mut scratch.v, &mut scratch.value);
-            for z in scratch.noise.iter_mut() {
-                *z = StandardNormal.sample(rng);
+            if self.fresh_noise {
+                noise::draw_fresh(&mut self.noise, rng);
+                self.fresh_noise = false;
+            } else {
+                noise::advance(&mut self.noise, self.noise_correlation, rng);
             }
-            let logp = gaussian::sample(&scratch.out, &scratch.noise, &mut scratch.action);
+            let logp = gaussian::sample(&scratch.out, &self.noise, &mut scratch.action);
             for (c, a) in scratch.cmd.iter_mut().zip(&scratch.action) {
                 *c = f64::from(*a);
             }

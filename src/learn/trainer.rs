@@ -88,6 +88,8 @@ pub struct ResumeOverrides {
     pub focus_failures: Option<f64>,
     /// New initial learning rate of the schedule.
     pub lr_start: Option<f32>,
+    /// New correlation of the exploration noise.
+    pub noise_correlation: Option<f32>,
     /// Restart the linear learning-rate schedule at the checkpoint's iteration.
     pub restart_lr_schedule: bool,
 }
@@ -270,6 +272,9 @@ impl Trainer {
         if let Some(f) = overrides.focus_failures {
             ckpt.hp.focus_failures = f;
         }
+        if let Some(rho) = overrides.noise_correlation {
+            ckpt.hp.noise_correlation = rho;
+        }
         if let Some(lr) = overrides.lr_start {
             ckpt.hp.lr_start = lr;
         }
@@ -287,7 +292,7 @@ impl Trainer {
         let hp = &opts.hp;
         let threads = opts.threads.max(1);
         let workers = (0..hp.workers)
-            .map(|_| EnvWorker::new(opts.world, hp.train_seed_limit))
+            .map(|_| EnvWorker::new(opts.world, hp.train_seed_limit, hp.noise_correlation))
             .collect();
         let segments = (0..hp.workers).map(|_| Segment::default()).collect();
         let update_ws = (0..threads)
@@ -295,7 +300,7 @@ impl Trainer {
             .collect();
         let model_ws = if hp.algo == Algo::MaPpo {
             (0..threads)
-                .map(|_| ModelWorkspace::new(opts.world, hp.depth))
+                .map(|_| ModelWorkspace::new(opts.world, hp.depth, hp.noise_correlation))
                 .collect()
         } else {
             Vec::new()

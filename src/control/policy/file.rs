@@ -122,6 +122,13 @@ pub struct Hyperparameters {
     /// `lr_end` after `iterations`); a resumed run may restart the schedule here.
     #[serde(default)]
     pub lr_schedule_start: u32,
+    /// Correlation `rho` of the exploration noise from one step to the next, in real and
+    /// virtual rollouts: `z_t = rho z_(t-1) + sqrt(1 - rho^2) e_t`, so every step's noise is
+    /// still standard normal and the log-probabilities are the policy's; 0 is the paper's
+    /// white noise. Correlated noise explores sustained deviations (braking for a second,
+    /// not for a step).
+    #[serde(default)]
+    pub noise_correlation: f32,
 }
 
 fn default_failure_window() -> u32 {
@@ -157,6 +164,7 @@ impl Hyperparameters {
             focus_failures: 0.0,
             failure_window: default_failure_window(),
             lr_schedule_start: 0,
+            noise_correlation: 0.0,
         }
     }
 
@@ -174,7 +182,7 @@ impl Hyperparameters {
 
     /// Checks ranges; returns what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str); 16] = [
+        let checks: [(bool, &str); 17] = [
             (self.iterations > 0, "iterations must be > 0"),
             (self.workers > 0, "workers must be > 0"),
             (self.steps_per_worker > 0, "steps_per_worker must be > 0"),
@@ -217,6 +225,10 @@ impl Hyperparameters {
             (
                 (0.0..=1.0).contains(&self.focus_failures) && self.failure_window > 0,
                 "focus_failures must be in [0, 1] and failure_window > 0",
+            ),
+            (
+                (0.0..1.0).contains(&self.noise_correlation),
+                "noise_correlation must be in [0, 1)",
             ),
             (
                 self.lr_schedule_start < self.iterations,
@@ -542,4 +554,39 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = std::path::PathBuf::from(tmp);
     std::fs::write(&tmp, bytes)?;
     std::fs::rename(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn learning_rate_falls_linearly_from_the_schedule_start() {
+        let mut hp = Hyperparameters::paper(Algo::MaPpo);
+        hp.iterations = 100;
+        assert_eq!(hp.learning_rate(0), hp.lr_start);
+        assert!((hp.learning_rate(50) - hp.lr_start / 2.0).abs() < 1e-9);
+        hp.lr_start = 1e-4;
+        hp.lr_schedule_start = 80;
+        hp.iterations = 120;
+        assert!(hp.validate().is_ok());
+        assert_eq!(hp.learning_rate(80), 1e-4);
+        assert!((hp.learning_rate(100) - 5e-5).abs() < 1e-9);
+        assert_eq!(hp.learning_rate(130), 0.0);
+        hp.lr_schedule_start = 120;
+        assert!(hp.validate().is_err());
+    }
+
+    #[test]
+    fn files_without_the_new_fields_load_with_the_papers_defaults() {
+        let mut v = serde_json::to_value(Hyperparameters::paper(Algo::Ppo)).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            m.remove("focus_failures");
+            m.remove("failure_window");
+            m.remove("lr_schedule_start");
+            m.remove("noise_correlation");
+        }
+        let hp: Hyperparameters = serde_json::from_value(v).expect("old layout loads");
+        assert_eq!(hp, Hyperparameters::paper(Algo::Ppo));
+    }
 }
