@@ -80,6 +80,11 @@ pub struct TrainArgs {
     /// second). With --resume, replaces the checkpoint's.
     #[arg(long, value_name = "RHO")]
     noise_correlation: Option<f32>,
+    /// Weight of the following guide: each iteration, regress the policy's means of rear
+    /// vehicles that could not stop behind the one ahead in their lane towards full braking
+    /// (see src/learn/guide.rs; paper: 0, off). With --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "WEIGHT")]
+    guide_following: Option<f32>,
     /// Initial learning rate (paper: 3e-4). With --resume, replaces the checkpoint's.
     #[arg(long)]
     lr_start: Option<f32>,
@@ -129,6 +134,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(rho) = args.noise_correlation {
         hp.noise_correlation = rho;
     }
+    if let Some(g) = args.guide_following {
+        hp.guide_coef = g;
+    }
     if let Err(e) = hp.validate() {
         bail!("{e}");
     }
@@ -166,6 +174,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 focus_failures: args.focus_failures,
                 lr_start: args.lr_start,
                 noise_correlation: args.noise_correlation,
+                guide_coef: args.guide_following,
                 restart_lr_schedule: args.restart_lr,
             };
             Trainer::resume(opts, ckpt, &overrides)?

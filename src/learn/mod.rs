@@ -13,6 +13,7 @@
 pub mod buffer;
 pub mod evaluate;
 pub mod gae;
+pub mod guide;
 pub mod model;
 pub mod noise;
 pub mod ppo;

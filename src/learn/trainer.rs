@@ -11,6 +11,7 @@
 use super::buffer::StateBuffer;
 use super::evaluate::{evaluate, HELD_OUT_EPISODES, HELD_OUT_FIRST_SEED};
 use super::gae::gae;
+use super::guide::{guide_update, GuideStats};
 use super::model::{model_rollouts, ModelWorkspace};
 use super::ppo::{update, Learner, Samples, UpdateConfig, UpdateStats, UpdateWorkspace};
 use super::rollout::{collect_all, Actor, EnvWorker, Segment};
@@ -88,6 +89,8 @@ pub struct ResumeOverrides {
     pub focus_failures: Option<f64>,
     /// New initial learning rate of the schedule.
     pub lr_start: Option<f32>,
+    /// New weight of the following guide.
+    pub guide_coef: Option<f32>,
     /// New correlation of the exploration noise.
     pub noise_correlation: Option<f32>,
     /// Restart the linear learning-rate schedule at the checkpoint's iteration.
@@ -167,6 +170,9 @@ pub struct IterationRecord {
     /// Pre-collision states held for `focus_failures` (MA-PPO).
     #[serde(default)]
     pub failure_states: usize,
+    /// The following guide's update, when it is on.
+    #[serde(default)]
+    pub guide: Option<GuideStats>,
 }
 
 /// A training run in progress.
@@ -271,6 +277,9 @@ impl Trainer {
         }
         if let Some(f) = overrides.focus_failures {
             ckpt.hp.focus_failures = f;
+        }
+        if let Some(g) = overrides.guide_coef {
+            ckpt.hp.guide_coef = g;
         }
         if let Some(rho) = overrides.noise_correlation {
             ckpt.hp.noise_correlation = rho;
@@ -499,6 +508,32 @@ impl Trainer {
             vupdate_s = t3.elapsed().as_secs_f64();
         }
 
+        // (4b) the following guide on this iteration's real states (off unless guide_coef > 0).
+        let mut guide = None;
+        if hp.guide_coef > 0.0 {
+            let mut grng = stream_rng(hp.seed, 6, u64::from(it), 0);
+            let mut stats = GuideStats::default();
+            for seg in &self.segments {
+                let s = guide_update(
+                    &mut self.ckpt.policy,
+                    &mut self.ckpt.adam_p,
+                    &seg.obs_raw,
+                    &seg.obs_norm,
+                    hp.guide_coef,
+                    hp.global_minibatch(),
+                    lr,
+                    hp.max_grad_norm,
+                    &mut grng,
+                );
+                let w = s.states as f32;
+                stats.loss = (stats.loss * stats.states as f32 + s.loss * w)
+                    / (stats.states as f32 + w).max(1.0);
+                stats.states += s.states;
+                stats.flagged += s.flagged;
+            }
+            guide = Some(stats);
+        }
+
         // (5) normaliser update with this iteration's real observations.
         for seg in &self.segments {
             if !seg.is_empty() {
@@ -542,6 +577,7 @@ impl Trainer {
             virtual_update,
             held_out: None,
             failure_states: self.failure_buffer.len(),
+            guide,
         };
         let every = self.opts.eval_every;
         let last = self.ckpt.iterations_done >= hp.iterations;

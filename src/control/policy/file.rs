@@ -129,6 +129,11 @@ pub struct Hyperparameters {
     /// not for a step).
     #[serde(default)]
     pub noise_correlation: f32,
+    /// Weight of the following guide (`learn::guide`): each iteration the policy's means of
+    /// rear vehicles that could not stop behind the vehicle ahead in their lane are
+    /// regressed towards full braking; 0 (the paper) turns it off.
+    #[serde(default)]
+    pub guide_coef: f32,
 }
 
 fn default_failure_window() -> u32 {
@@ -165,6 +170,7 @@ impl Hyperparameters {
             failure_window: default_failure_window(),
             lr_schedule_start: 0,
             noise_correlation: 0.0,
+            guide_coef: 0.0,
         }
     }
 
@@ -182,7 +188,7 @@ impl Hyperparameters {
 
     /// Checks ranges; returns what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str); 17] = [
+        let checks: [(bool, &str); 18] = [
             (self.iterations > 0, "iterations must be > 0"),
             (self.workers > 0, "workers must be > 0"),
             (self.steps_per_worker > 0, "steps_per_worker must be > 0"),
@@ -225,6 +231,10 @@ impl Hyperparameters {
             (
                 (0.0..=1.0).contains(&self.focus_failures) && self.failure_window > 0,
                 "focus_failures must be in [0, 1] and failure_window > 0",
+            ),
+            (
+                self.guide_coef.is_finite() && self.guide_coef >= 0.0,
+                "guide_coef must be >= 0",
             ),
             (
                 (0.0..1.0).contains(&self.noise_correlation),
@@ -585,6 +595,7 @@ mod tests {
             m.remove("failure_window");
             m.remove("lr_schedule_start");
             m.remove("noise_correlation");
+            m.remove("guide_coef");
         }
         let hp: Hyperparameters = serde_json::from_value(v).expect("old layout loads");
         assert_eq!(hp, Hyperparameters::paper(Algo::Ppo));
