@@ -1,6 +1,6 @@
 //! Tests of the trainer as a whole: a short smoke run, checkpoints, resume and the policy file.
 
-use super::trainer::{TrainOptions, Trainer};
+use super::trainer::{ResumeOverrides, TrainOptions, Trainer};
 use crate::control::policy::{
     Algo, Hyperparameters, PolicyController, PolicyFile, PolicyFileError,
 };
@@ -108,6 +108,57 @@ fn resume_continues_from_checkpoint() {
     let mut other = opts.clone();
     other.hp.algo = Algo::Ppo;
     assert!(Trainer::resume(other, &opts.checkpoint_path(), &Default::default()).is_err());
+}
+
+#[test]
+fn resume_overrides_are_recorded_and_the_extensions_run() {
+    let mut opts = tiny(Algo::MaPpo, "overrides");
+    opts.hp.iterations = 1;
+    let mut t = Trainer::new(opts.clone()).unwrap();
+    t.run(|_| {}).unwrap();
+    let mut more = opts.clone();
+    more.hp.iterations = 3;
+    let overrides = ResumeOverrides {
+        entropy_coef: Some(0.01),
+        focus_failures: Some(0.5),
+        lr_start: Some(1e-4),
+        noise_correlation: Some(0.9),
+        guide_coef: Some(1.0),
+        restart_lr_schedule: true,
+    };
+    let mut r = Trainer::resume(more, &opts.checkpoint_path(), &overrides).unwrap();
+    let hp = &r.options().hp;
+    assert_eq!(
+        (
+            hp.entropy_coef,
+            hp.focus_failures,
+            hp.lr_start,
+            hp.noise_correlation,
+            hp.guide_coef
+        ),
+        (0.01, 0.5, 1e-4, 0.9, 1.0)
+    );
+    assert_eq!(hp.lr_schedule_start, 1);
+    let mut records = Vec::new();
+    r.run(|rec| records.push(rec.clone())).unwrap();
+    assert_eq!(records.len(), 2);
+    // The schedule restarted at the checkpoint: 1e-4 at iteration 1, half of it at 2.
+    assert!((records[0].lr - 1e-4).abs() < 1e-9 && (records[1].lr - 5e-5).abs() < 1e-9);
+    // The guide ran (it reports its states even when the rule never fired).
+    assert!(records.iter().all(|rec| rec.guide.is_some()));
+    let file = PolicyFile::load(&opts.out, &WorldParams::default()).unwrap();
+    assert_eq!(file.hyperparameters.guide_coef, 1.0);
+    assert_eq!(file.provenance.earlier_commands.len(), 1);
+    // An override out of range is refused with the reason.
+    let bad = ResumeOverrides {
+        focus_failures: Some(1.5),
+        ..Default::default()
+    };
+    let e = Trainer::resume(opts.clone(), &opts.checkpoint_path(), &bad)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("focus_failures"), "{e}");
 }
 
 #[test]
