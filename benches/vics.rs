@@ -112,7 +112,7 @@ fn trace(config: VicsConfig, seed: u64, every: u32) {
     let use_fcfs = env_or("VICS_TRACE_FCFS", 0u32) == 1;
     let mut sim = Simulator::new(WorldParams::default());
     sim.reset(&EpisodeSpec::generate(seed));
-    let mut out = vec![0.0; 8];
+    let mut out = [0.0; 8];
     let mut cmd = vec![0.0; 8];
     loop {
         let mut scene = Vec::new();
@@ -130,7 +130,7 @@ fn trace(config: VicsConfig, seed: u64, every: u32) {
         for (j, v) in scene.iter().enumerate() {
             cmd[v.key] = out[j];
         }
-        if sim.steps() % every == 0 {
+        if sim.steps().is_multiple_of(every) {
             let o = c.last_solve();
             println!(
                 "step {} obj {:.1} viol {:.3} it {} ex {}",
@@ -239,7 +239,7 @@ fn gap(first: u64, episodes: u64, every: u32) {
     for k in 0..episodes {
         sim.reset(&EpisodeSpec::generate(first + k));
         c.reset();
-        let mut out = vec![0.0; 8];
+        let mut out = [0.0; 8];
         let mut cmd = vec![0.0; 8];
         loop {
             let mut scene = Vec::new();
@@ -248,7 +248,7 @@ fn gap(first: u64, episodes: u64, every: u32) {
                 vehicles: &scene,
                 cycle: sim.steps() as u64,
             };
-            if sim.steps() % every == 0 && scene.len() >= 2 {
+            if sim.steps().is_multiple_of(every) && scene.len() >= 2 {
                 let (fallback, warm) = c.problem_for(&sc);
                 let paper_problem = Problem::build(&paper, &fallback.start, &[], &warm, sc.cycle);
                 for (idx, p) in [fallback, paper_problem].iter().enumerate() {
@@ -299,7 +299,7 @@ fn stats(first: u64, episodes: u64, with_gap: bool) {
     for k in 0..episodes {
         sim.reset(&EpisodeSpec::generate(first + k));
         c.reset();
-        let mut out = vec![0.0; 8];
+        let mut out = [0.0; 8];
         let mut cmd = vec![0.0; 8];
         loop {
             let mut scene = Vec::new();
@@ -308,7 +308,7 @@ fn stats(first: u64, episodes: u64, with_gap: bool) {
                 vehicles: &scene,
                 cycle: sim.steps() as u64,
             };
-            let probe = if with_gap && sim.steps() % 5 == 0 && scene.len() >= 2 {
+            let probe = if with_gap && sim.steps().is_multiple_of(5) && scene.len() >= 2 {
                 Some(c.problem_for(&sc))
             } else {
                 None

@@ -2,6 +2,7 @@
 //! - a link over its time budget is discarded and `brake` decides, with the reason published;
 //! - a missing policy file makes the policy link unavailable (published), not a crash;
 //! - a scene the policy cannot serve (two vehicles on one slot route) falls back.
+//!
 //! The policy and VICS parts run when those controllers are built into the binary (they are
 //! listed by `crossway serve --help`); until then they print SKIPPED.
 

@@ -265,11 +265,7 @@ mod tests {
     fn the_shield_refuses_a_controller_heading_for_a_collision_and_stays_refusing() {
         let spec = EpisodeSpec::generate(1_000_000);
         let scene = crate::control::initial_scene(&spec);
-        let mut shield = Shield::new(
-            Cruise::default(),
-            &WorldParams::default(),
-            ShieldConfig::default(),
-        );
+        let mut shield = Shield::new(Cruise, &WorldParams::default(), ShieldConfig::default());
         let mut out = vec![0.0; scene.len()];
         let err = shield.decide(
             &Scene {
@@ -334,7 +330,7 @@ mod tests {
         let spec = EpisodeSpec::generate(1_000_001);
         let mut params = WorldParams::default();
         params.max_steps = 600;
-        let shield = Shield::new(Cruise::default(), &params, ShieldConfig::default());
+        let shield = Shield::new(Cruise, &params, ShieldConfig::default());
         let mut chain = Fallback::new(
             "cruise-shielded",
             shield,

@@ -72,7 +72,7 @@ pub fn comparison_table(reports: &[ControllerReport]) -> String {
     let label_w = rows.iter().map(|(l, _)| l.len()).max().unwrap_or(0);
     let cells: Vec<Vec<String>> = rows
         .iter()
-        .map(|(_, f)| reports.iter().map(|r| f(r)).collect())
+        .map(|(_, f)| reports.iter().map(f).collect())
         .collect();
     let col_w: Vec<usize> = (0..reports.len())
         .map(|c| {

@@ -581,7 +581,7 @@ impl Trainer {
         };
         let every = self.opts.eval_every;
         let last = self.ckpt.iterations_done >= hp.iterations;
-        if (every > 0 && self.ckpt.iterations_done % every == 0) || last {
+        if (every > 0 && self.ckpt.iterations_done.is_multiple_of(every)) || last {
             let e = evaluate(
                 &self.controller(),
                 self.opts.world,
@@ -652,7 +652,7 @@ impl Trainer {
             log.append(&record)?;
             progress(&record);
             let every = self.opts.checkpoint_every.max(1);
-            if self.ckpt.iterations_done % every == 0
+            if self.ckpt.iterations_done.is_multiple_of(every)
                 || self.ckpt.iterations_done >= self.opts.hp.iterations
             {
                 self.save()?;

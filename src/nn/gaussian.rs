@@ -23,7 +23,7 @@ const MAX_LOG_RATIO: f32 = 20.0;
 /// Number of action dimensions encoded by `outputs` (half its length).
 fn action_dim(outputs: &[f32]) -> usize {
     debug_assert!(
-        outputs.len() % 2 == 0,
+        outputs.len().is_multiple_of(2),
         "Gaussian head needs an even number of outputs"
     );
     outputs.len() / 2

@@ -123,7 +123,7 @@ mod tests {
                         exits += 1;
                         // Merging bodies need more than a body length before they are in line.
                         assert!(
-                            g >= VEHICLE_LENGTH_M && g < 3.0 * VEHICLE_LENGTH_M,
+                            (VEHICLE_LENGTH_M..3.0 * VEHICLE_LENGTH_M).contains(&g),
                             "{f}-{l}: {g}"
                         );
                         conflict(f, l).unwrap().stretch_m[0].0

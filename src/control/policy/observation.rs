@@ -40,8 +40,8 @@ pub fn clear_slots(out: &mut [f32]) {
 }
 
 /// Observation of simulator vehicles (each vehicle's `slot` field says where it goes; slots
-/// >= 8 are ignored, vehicles no longer in the scene get the marker). `out` has `OBS_DIM`
-/// entries. Does not allocate.
+/// of 8 and above are ignored, vehicles no longer in the scene get the marker). `out` has
+/// `OBS_DIM` entries. Does not allocate.
 pub fn encode_vehicles(vehicles: &[VehicleState], out: &mut [f32]) {
     debug_assert_eq!(out.len(), OBS_DIM);
     clear_slots(out);

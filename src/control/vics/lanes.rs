@@ -123,7 +123,7 @@ mod tests {
                 };
                 let gap = follow_gap_m(lead, follow);
                 assert!(
-                    gap >= VEHICLE_LENGTH_M && gap < 2.0 * VEHICLE_LENGTH_M,
+                    (VEHICLE_LENGTH_M..2.0 * VEHICLE_LENGTH_M).contains(&gap),
                     "{lead}-{follow}: {gap}"
                 );
                 let (ol, of) = (lane_offset_m(lead, lane), lane_offset_m(follow, lane));

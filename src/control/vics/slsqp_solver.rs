@@ -167,15 +167,8 @@ impl SlsqpSolver {
                 ftol_abs: tolerance,
                 ..slsqp::StopTols::default()
             };
-            let result = slsqp::minimize(
-                &objective,
-                x,
-                &bounds,
-                &cons,
-                (),
-                chunk as usize,
-                Some(stop),
-            );
+            let result =
+                slsqp::minimize(objective, x, &bounds, &cons, (), chunk as usize, Some(stop));
             let iterations = evals.get().saturating_sub(before).saturating_sub(1);
             if iterations > 0 {
                 let per = t0.elapsed().as_secs_f64() / iterations as f64 / units;

@@ -177,7 +177,7 @@ fn our_solver_reaches_the_slsqp_optimum() {
     let mut c = Vics::new(fallback_unhurried());
     let mut sim = Simulator::new(WorldParams::default());
     sim.reset(&EpisodeSpec::generate(1_000_001));
-    let mut out = vec![0.0; 8];
+    let mut out = [0.0; 8];
     let mut checked = 0;
     for step in 0..31u64 {
         let mut scene = Vec::new();
