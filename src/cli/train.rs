@@ -122,24 +122,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         .virtual_batch
         .unwrap_or(args.workers * args.steps_per_worker);
     hp.buffer_capacity = 8 * args.workers * args.steps_per_worker;
-    if let Some(c) = args.entropy_coef {
-        hp.entropy_coef = c;
-    }
-    if let Some(f) = args.focus_failures {
-        hp.focus_failures = f;
-    }
-    if let Some(lr) = args.lr_start {
-        hp.lr_start = lr;
-    }
-    if let Some(rho) = args.noise_correlation {
-        hp.noise_correlation = rho;
-    }
-    if let Some(g) = args.guide_following {
-        hp.guide_coef = g;
-    }
-    if let Err(e) = hp.validate() {
-        bail!("{e}");
-    }
+    let overrides = ResumeOverrides {
+        entropy_coef: args.entropy_coef,
+        focus_failures: args.focus_failures,
+        lr_start: args.lr_start,
+        noise_correlation: args.noise_correlation,
+        guide_coef: args.guide_following,
+        restart_lr_schedule: args.restart_lr,
+    };
+    // A fresh run takes them as its settings (validated by the trainer); a resumed one
+    // applies them to the checkpoint's.
+    overrides.apply(&mut hp, 0);
     let mut world = WorldParams::default();
     if let Some(c1) = args.noise {
         if !(c1.is_finite() && c1 >= 0.0) {
@@ -168,17 +161,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         eval_every: args.eval_every,
     };
     let mut trainer = match &args.resume {
-        Some(ckpt) => {
-            let overrides = ResumeOverrides {
-                entropy_coef: args.entropy_coef,
-                focus_failures: args.focus_failures,
-                lr_start: args.lr_start,
-                noise_correlation: args.noise_correlation,
-                guide_coef: args.guide_following,
-                restart_lr_schedule: args.restart_lr,
-            };
-            Trainer::resume(opts, ckpt, &overrides)?
-        }
+        Some(ckpt) => Trainer::resume(opts, ckpt, &overrides)?,
         None => Trainer::new(opts)?,
     };
     let total = trainer.options().hp.iterations;

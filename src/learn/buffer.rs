@@ -69,21 +69,10 @@ impl StateBuffer {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::SLOT_ROUTES;
     use rand::SeedableRng;
 
     fn state(tag: f64) -> Vec<VehicleState> {
-        SLOT_ROUTES
-            .iter()
-            .enumerate()
-            .map(|(slot, &route)| VehicleState {
-                slot,
-                route,
-                s_m: tag,
-                speed_mps: 1.0,
-                in_scene: true,
-            })
-            .collect()
+        crate::learn::tests::slot_states(tag, 1.0)
     }
 
     #[test]

@@ -113,6 +113,19 @@ pub struct GuideStats {
     pub loss: f32,
 }
 
+impl GuideStats {
+    /// Adds another update's figures (the loss stays a mean per state).
+    pub fn absorb(&mut self, other: GuideStats) {
+        let states = self.states + other.states;
+        if states > 0 {
+            self.loss =
+                (self.loss * self.states as f32 + other.loss * other.states as f32) / states as f32;
+        }
+        self.states = states;
+        self.flagged += other.flagged;
+    }
+}
+
 /// The guide update: one pass of shuffled minibatches over the states where the rule fires,
 /// each an Adam step on the policy of `coef * mean(0.5 * err^2)` after gradient-norm
 /// clipping. `obs_raw` and `obs_norm` hold the same states (`OBS_DIM` numbers each).
@@ -128,47 +141,45 @@ pub fn guide_update(
     max_grad_norm: f32,
     rng: &mut ChaCha8Rng,
 ) -> GuideStats {
-    let mut rows = Vec::new();
-    let mut flags = Vec::new();
+    // (row, flags) of every state where the rule fires.
+    let mut fired = Vec::new();
     let mut brake = [false; ACTION_DIM];
     for (k, o) in obs_raw.chunks_exact(OBS_DIM).enumerate() {
         if rear_vehicles_to_brake(o, &mut brake) {
-            rows.push(k);
-            flags.push(brake);
+            fired.push((k, brake));
         }
     }
     let mut stats = GuideStats {
-        states: rows.len(),
-        flagged: flags.iter().flatten().filter(|&&b| b).count(),
+        states: fired.len(),
+        flagged: fired.iter().flat_map(|(_, f)| f).filter(|&&b| b).count(),
         loss: 0.0,
     };
-    if rows.is_empty() || coef <= 0.0 {
+    if fired.is_empty() || coef <= 0.0 {
         return stats;
     }
-    let mut order: Vec<usize> = (0..rows.len()).collect();
-    order.shuffle(rng);
+    fired.shuffle(rng);
     let mut cache = ForwardCache::new();
     let mut grads = MlpGrads::new(policy);
     let mut loss_sum = 0.0f64;
-    for batch in order.chunks(minibatch.max(1)) {
+    let mut row_out = [0.0f32; 2 * ACTION_DIM];
+    let mut row_grad = [0.0f32; 2 * ACTION_DIM];
+    for batch in fired.chunks(minibatch.max(1)) {
         let n = batch.len();
         let mut x = DMatrix::zeros(n, OBS_DIM);
-        for (r, &i) in batch.iter().enumerate() {
-            let at = rows[i] * OBS_DIM;
+        for (r, (row, _)) in batch.iter().enumerate() {
+            let at = row * OBS_DIM;
             for j in 0..OBS_DIM {
                 x[(r, j)] = obs_norm[at + j];
             }
         }
-        let out = policy.forward(&x, &mut cache).clone();
-        let mut g_out = DMatrix::zeros(n, out.ncols());
-        let mut row_out = vec![0.0f32; out.ncols()];
-        let mut row_grad = vec![0.0f32; out.ncols()];
+        let mut g_out = DMatrix::zeros(n, 2 * ACTION_DIM);
         let scale = coef / n as f32;
-        for (r, &i) in batch.iter().enumerate() {
+        let out = policy.forward(&x, &mut cache);
+        for (r, (_, flags)) in batch.iter().enumerate() {
             for (c, v) in row_out.iter_mut().enumerate() {
                 *v = out[(r, c)];
             }
-            loss_sum += f64::from(guide_grad(&row_out, &flags[i], &mut row_grad));
+            loss_sum += f64::from(guide_grad(&row_out, flags, &mut row_grad));
             for (c, g) in row_grad.iter().enumerate() {
                 g_out[(r, c)] = g * scale;
             }
@@ -181,7 +192,7 @@ pub fn guide_update(
         clip_global_norm(&mut [grads.as_mut_slice()], max_grad_norm);
         adam.step_mlp(policy, &grads, lr);
     }
-    stats.loss = (loss_sum / rows.len() as f64) as f32;
+    stats.loss = (loss_sum / fired.len() as f64) as f32;
     stats
 }
 

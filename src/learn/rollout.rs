@@ -47,8 +47,6 @@ pub struct Segment {
     pub states: Vec<VehicleState>,
     /// Episodes finished during the segment.
     pub episodes: Vec<EpisodeStat>,
-    /// Indices of the steps that ended an episode (any outcome), in order.
-    pub episode_ends: Vec<usize>,
     /// Indices of the steps that ended an episode with a collision, in order.
     pub collisions: Vec<usize>,
 }
@@ -64,7 +62,6 @@ impl Segment {
         self.ends.clear();
         self.states.clear();
         self.episodes.clear();
-        self.episode_ends.clear();
         self.collisions.clear();
     }
 
@@ -77,12 +74,10 @@ impl Segment {
             .iter()
             .filter(move |_| kept)
             .flat_map(move |&t| {
-                let episode_start = self
-                    .episode_ends
+                let episode_start = self.ends[..t]
                     .iter()
-                    .rev()
-                    .find(|&&e| e < t)
-                    .map_or(0, |&e| e + 1);
+                    .rposition(|e| *e != StepEnd::Continue)
+                    .map_or(0, |e| e + 1);
                 let first = episode_start.max((t + 1).saturating_sub(window));
                 (first..=t).map(move |k| &self.states[k * SLOT_COUNT..(k + 1) * SLOT_COUNT])
             })
@@ -237,10 +232,8 @@ impl EnvWorker {
             };
             seg.ends.push(end);
             if let Some(outcome) = report.outcome {
-                let t = seg.len() - 1;
-                seg.episode_ends.push(t);
                 if outcome == Outcome::Collision {
-                    seg.collisions.push(t);
+                    seg.collisions.push(seg.len() - 1);
                 }
                 seg.episodes.push(EpisodeStat {
                     reward: self.ep_reward,
@@ -301,24 +294,14 @@ pub fn collect_all(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::SLOT_ROUTES;
 
     fn segment(steps: usize) -> Segment {
         let mut seg = Segment::default();
         for k in 0..steps {
             seg.rewards.push(-1.0);
-            seg.states.extend(
-                SLOT_ROUTES
-                    .iter()
-                    .enumerate()
-                    .map(|(slot, &route)| VehicleState {
-                        slot,
-                        route,
-                        s_m: k as f64,
-                        speed_mps: 5.0,
-                        in_scene: true,
-                    }),
-            );
+            seg.ends.push(StepEnd::Continue);
+            seg.states
+                .extend(crate::learn::tests::slot_states(k as f64, 5.0));
         }
         seg
     }
@@ -332,7 +315,8 @@ mod tests {
     #[test]
     fn failure_states_stay_inside_the_colliding_episode() {
         let mut seg = segment(10);
-        seg.episode_ends = vec![3, 8];
+        seg.ends[3] = StepEnd::Terminal;
+        seg.ends[8] = StepEnd::Terminal;
         seg.collisions = vec![8];
         assert_eq!(steps_of(&seg, 3), vec![6, 7, 8]);
         assert_eq!(steps_of(&seg, 30), vec![4, 5, 6, 7, 8]);

@@ -4,8 +4,23 @@ use super::trainer::{ResumeOverrides, TrainOptions, Trainer};
 use crate::control::policy::{
     Algo, Hyperparameters, PolicyController, PolicyFile, PolicyFileError,
 };
-use crate::scenario::WorldParams;
+use crate::scenario::{VehicleState, WorldParams, SLOT_ROUTES};
 use std::path::PathBuf;
+
+/// One simulator state for unit tests: a vehicle on every slot route at `s_m`, `speed_mps`.
+pub(super) fn slot_states(s_m: f64, speed_mps: f64) -> Vec<VehicleState> {
+    SLOT_ROUTES
+        .iter()
+        .enumerate()
+        .map(|(slot, &route)| VehicleState {
+            slot,
+            route,
+            s_m,
+            speed_mps,
+            in_scene: true,
+        })
+        .collect()
+}
 
 fn tiny(algo: Algo, dir: &str) -> TrainOptions {
     let mut hp = Hyperparameters::paper(algo);

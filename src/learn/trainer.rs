@@ -97,6 +97,31 @@ pub struct ResumeOverrides {
     pub restart_lr_schedule: bool,
 }
 
+impl ResumeOverrides {
+    /// Writes the set values into `hp`; a schedule restart starts it at `iterations_done`.
+    /// Fresh runs use the same (with 0 done) for their command-line settings.
+    pub fn apply(&self, hp: &mut Hyperparameters, iterations_done: u32) {
+        if let Some(c) = self.entropy_coef {
+            hp.entropy_coef = c;
+        }
+        if let Some(f) = self.focus_failures {
+            hp.focus_failures = f;
+        }
+        if let Some(g) = self.guide_coef {
+            hp.guide_coef = g;
+        }
+        if let Some(rho) = self.noise_correlation {
+            hp.noise_correlation = rho;
+        }
+        if let Some(lr) = self.lr_start {
+            hp.lr_start = lr;
+        }
+        if self.restart_lr_schedule {
+            hp.lr_schedule_start = iterations_done;
+        }
+    }
+}
+
 /// Everything needed to continue a run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint {
@@ -272,24 +297,7 @@ impl Trainer {
         ckpt.adam_v.validate(ckpt.value.num_params())?;
         let iterations = opts.hp.iterations.max(ckpt.hp.iterations);
         ckpt.hp.iterations = iterations;
-        if let Some(c) = overrides.entropy_coef {
-            ckpt.hp.entropy_coef = c;
-        }
-        if let Some(f) = overrides.focus_failures {
-            ckpt.hp.focus_failures = f;
-        }
-        if let Some(g) = overrides.guide_coef {
-            ckpt.hp.guide_coef = g;
-        }
-        if let Some(rho) = overrides.noise_correlation {
-            ckpt.hp.noise_correlation = rho;
-        }
-        if let Some(lr) = overrides.lr_start {
-            ckpt.hp.lr_start = lr;
-        }
-        if overrides.restart_lr_schedule {
-            ckpt.hp.lr_schedule_start = ckpt.iterations_done;
-        }
+        overrides.apply(&mut ckpt.hp, ckpt.iterations_done);
         ckpt.hp.validate().map_err(LearnError::Config)?;
         ckpt.commands.push(opts.command.clone());
         ckpt.normalizer.unfreeze();
@@ -514,7 +522,7 @@ impl Trainer {
             let mut grng = stream_rng(hp.seed, 6, u64::from(it), 0);
             let mut stats = GuideStats::default();
             for seg in &self.segments {
-                let s = guide_update(
+                stats.absorb(guide_update(
                     &mut self.ckpt.policy,
                     &mut self.ckpt.adam_p,
                     &seg.obs_raw,
@@ -524,12 +532,7 @@ impl Trainer {
                     lr,
                     hp.max_grad_norm,
                     &mut grng,
-                );
-                let w = s.states as f32;
-                stats.loss = (stats.loss * stats.states as f32 + s.loss * w)
-                    / (stats.states as f32 + w).max(1.0);
-                stats.states += s.states;
-                stats.flagged += s.flagged;
+                ));
             }
             guide = Some(stats);
         }
