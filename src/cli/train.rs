@@ -85,6 +85,17 @@ pub struct TrainArgs {
     /// (see src/learn/guide.rs; paper: 0, off). With --resume, replaces the checkpoint's.
     #[arg(long, value_name = "WEIGHT")]
     guide_following: Option<f32>,
+    /// Weight of the yield guide: each iteration, roll the policy's mean actions out on the
+    /// prior model from 8192 real states and, where the prediction collides, regress the
+    /// mean of the vehicle that should have yielded (the one farther behind the conflict
+    /// point) towards full braking (see src/learn/yield_guide.rs; paper: 0, off). With
+    /// --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "WEIGHT")]
+    guide_yield: Option<f32>,
+    /// Prediction horizon of the yield guide, in steps of 0.1 s (default 30). With
+    /// --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "STEPS")]
+    guide_yield_horizon: Option<u32>,
     /// Initial learning rate (paper: 3e-4). With --resume, replaces the checkpoint's.
     #[arg(long)]
     lr_start: Option<f32>,
@@ -128,6 +139,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         lr_start: args.lr_start,
         noise_correlation: args.noise_correlation,
         guide_coef: args.guide_following,
+        yield_guide_coef: args.guide_yield,
+        yield_guide_horizon_steps: args.guide_yield_horizon,
         restart_lr_schedule: args.restart_lr,
     };
     // A fresh run takes them as its settings (validated by the trainer); a resumed one

@@ -149,6 +149,35 @@ pub fn guide_update(
             fired.push((k, brake));
         }
     }
+    regress_to_braking(
+        policy,
+        adam,
+        obs_norm,
+        &mut fired,
+        coef,
+        minibatch,
+        lr,
+        max_grad_norm,
+        rng,
+    )
+}
+
+/// Regresses the flagged means of the given states towards full braking: one pass of
+/// shuffled minibatches over `fired` (row of `obs_norm`, flags per slot), each an Adam step
+/// on the policy of `coef * mean(0.5 * err^2)` after gradient-norm clipping. Shared by the
+/// following guide and the yield guide (`learn::yield_guide`).
+#[allow(clippy::too_many_arguments)]
+pub fn regress_to_braking(
+    policy: &mut Mlp,
+    adam: &mut Adam,
+    obs_norm: &[f32],
+    fired: &mut [(usize, [bool; ACTION_DIM])],
+    coef: f32,
+    minibatch: usize,
+    lr: f32,
+    max_grad_norm: f32,
+    rng: &mut ChaCha8Rng,
+) -> GuideStats {
     let mut stats = GuideStats {
         states: fired.len(),
         flagged: fired.iter().flat_map(|(_, f)| f).filter(|&&b| b).count(),

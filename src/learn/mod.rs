@@ -20,6 +20,7 @@ pub mod ppo;
 pub mod rollout;
 pub mod seeds;
 pub mod trainer;
+pub mod yield_guide;
 
 #[cfg(test)]
 mod tests;

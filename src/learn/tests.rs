@@ -139,6 +139,8 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
         lr_start: Some(1e-4),
         noise_correlation: Some(0.9),
         guide_coef: Some(1.0),
+        yield_guide_coef: Some(0.5),
+        yield_guide_horizon_steps: Some(20),
         restart_lr_schedule: true,
     };
     let mut r = Trainer::resume(more, &opts.checkpoint_path(), &overrides).unwrap();
@@ -154,6 +156,10 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
         (0.01, 0.5, 1e-4, 0.9, 1.0)
     );
     assert_eq!(hp.lr_schedule_start, 1);
+    assert_eq!(
+        (hp.yield_guide_coef, hp.yield_guide_horizon_steps),
+        (0.5, 20)
+    );
     let mut records = Vec::new();
     r.run(|rec| records.push(rec.clone())).unwrap();
     assert_eq!(records.len(), 2);
@@ -161,6 +167,14 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
     assert!((records[0].lr - 1e-4).abs() < 1e-9 && (records[1].lr - 5e-5).abs() < 1e-9);
     // The guide ran (it reports its states even when the rule never fired).
     assert!(records.iter().all(|rec| rec.guide.is_some()));
+    // So did the yield guide, on every real state of these tiny iterations (fewer than its
+    // 8192): the untrained policy's predictions collide in some of them.
+    assert!(records
+        .iter()
+        .all(|rec| rec.yield_guide.is_some_and(|y| y.flagged >= y.states)));
+    assert!(records
+        .iter()
+        .any(|rec| rec.yield_guide.is_some_and(|y| y.states > 0)));
     let file = PolicyFile::load(&opts.out, &WorldParams::default()).unwrap();
     assert_eq!(file.hyperparameters.guide_coef, 1.0);
     assert_eq!(file.provenance.earlier_commands.len(), 1);

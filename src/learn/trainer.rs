@@ -11,19 +11,21 @@
 use super::buffer::StateBuffer;
 use super::evaluate::{evaluate, HELD_OUT_EPISODES, HELD_OUT_FIRST_SEED};
 use super::gae::gae;
-use super::guide::{guide_update, GuideStats};
+use super::guide::{guide_update, regress_to_braking, GuideStats};
 use super::model::{model_rollouts, ModelWorkspace};
 use super::ppo::{update, Learner, Samples, UpdateConfig, UpdateStats, UpdateWorkspace};
 use super::rollout::{collect_all, Actor, EnvWorker, Segment};
 use super::seeds::stream_rng;
+use super::yield_guide::{predict_yielders, YieldWorkspace};
 use super::LearnError;
 use crate::control::policy::file::write_atomic;
 use crate::control::policy::{
     Algo, EvalFigures, Hyperparameters, NetworkInfo, ObservationLayout, PolicyController,
-    PolicyFile, Provenance, OBS_DIM, POLICY_FORMAT, POLICY_FORMAT_VERSION, POLICY_SIZES,
-    VALUE_SIZES,
+    PolicyFile, Provenance, ACTION_DIM, OBS_DIM, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+    POLICY_SIZES, VALUE_SIZES,
 };
 use crate::nn::{Adam, Mlp, Normalizer, PpoLossConfig};
+use crate::scenario::params::SLOT_COUNT;
 use crate::scenario::{Outcome, VehicleState, WorldParams};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -93,6 +95,10 @@ pub struct ResumeOverrides {
     pub guide_coef: Option<f32>,
     /// New correlation of the exploration noise.
     pub noise_correlation: Option<f32>,
+    /// New weight of the yield guide.
+    pub yield_guide_coef: Option<f32>,
+    /// New prediction horizon of the yield guide (steps).
+    pub yield_guide_horizon_steps: Option<u32>,
     /// Restart the linear learning-rate schedule at the checkpoint's iteration.
     pub restart_lr_schedule: bool,
 }
@@ -112,6 +118,12 @@ impl ResumeOverrides {
         }
         if let Some(rho) = self.noise_correlation {
             hp.noise_correlation = rho;
+        }
+        if let Some(w) = self.yield_guide_coef {
+            hp.yield_guide_coef = w;
+        }
+        if let Some(h) = self.yield_guide_horizon_steps {
+            hp.yield_guide_horizon_steps = h;
         }
         if let Some(lr) = self.lr_start {
             hp.lr_start = lr;
@@ -198,6 +210,9 @@ pub struct IterationRecord {
     /// The following guide's update, when it is on.
     #[serde(default)]
     pub guide: Option<GuideStats>,
+    /// The yield guide's update, when it is on.
+    #[serde(default)]
+    pub yield_guide: Option<GuideStats>,
 }
 
 /// A training run in progress.
@@ -210,6 +225,10 @@ pub struct Trainer {
     failure_buffer: StateBuffer,
     update_ws: Vec<UpdateWorkspace>,
     model_ws: Vec<ModelWorkspace>,
+    yield_ws: Vec<YieldWorkspace>,
+    yield_starts: Vec<VehicleState>,
+    yield_rows: Vec<(usize, usize)>,
+    yield_flags: Vec<[bool; ACTION_DIM]>,
     samples: Samples,
     virtual_samples: Samples,
     starts: Vec<VehicleState>,
@@ -322,6 +341,13 @@ impl Trainer {
         } else {
             Vec::new()
         };
+        let yield_ws = if hp.yield_guide_coef > 0.0 {
+            (0..threads)
+                .map(|_| YieldWorkspace::new(opts.world, hp.yield_guide_horizon_steps))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Self {
             buffer: StateBuffer::new(hp.buffer_capacity),
             failure_buffer: StateBuffer::new((hp.buffer_capacity / 4).max(1)),
@@ -331,6 +357,10 @@ impl Trainer {
             segments,
             update_ws,
             model_ws,
+            yield_ws,
+            yield_starts: Vec::new(),
+            yield_rows: Vec::new(),
+            yield_flags: Vec::new(),
             samples: Samples::default(),
             virtual_samples: Samples::default(),
             starts: Vec::new(),
@@ -370,7 +400,7 @@ impl Trainer {
         let threads = self.opts.threads.max(1);
         let it = self.ckpt.iterations_done;
         let lr = hp.learning_rate(it);
-        let keep_states = hp.algo == Algo::MaPpo;
+        let keep_states = hp.algo == Algo::MaPpo || hp.yield_guide_coef > 0.0;
 
         // (1) real rollouts.
         let t0 = Instant::now();
@@ -537,6 +567,13 @@ impl Trainer {
             guide = Some(stats);
         }
 
+        // (4c) the yield guide on a uniform draw of this iteration's real states (off unless
+        // yield_guide_coef > 0).
+        let mut yield_guide = None;
+        if hp.yield_guide_coef > 0.0 {
+            yield_guide = Some(self.yield_guide_update(lr, it));
+        }
+
         // (5) normaliser update with this iteration's real observations.
         for seg in &self.segments {
             if !seg.is_empty() {
@@ -581,6 +618,7 @@ impl Trainer {
             held_out: None,
             failure_states: self.failure_buffer.len(),
             guide,
+            yield_guide,
         };
         let every = self.opts.eval_every;
         let last = self.ckpt.iterations_done >= hp.iterations;
@@ -596,6 +634,68 @@ impl Trainer {
             record.held_out = Some(e);
         }
         record
+    }
+
+    /// The yield guide's step: predicts from a uniform draw of the iteration's real states
+    /// with the current policy, then regresses the flagged means towards braking.
+    fn yield_guide_update(&mut self, lr: f32, it: u32) -> GuideStats {
+        let hp = &self.opts.hp;
+        let total: usize = self.segments.iter().map(Segment::len).sum();
+        let want = hp.yield_guide_states.min(total);
+        let mut rng = stream_rng(hp.seed, 7, u64::from(it), 0);
+        let mut picks = rand::seq::index::sample(&mut rng, total, want).into_vec();
+        picks.sort_unstable();
+        self.yield_rows.clear();
+        self.yield_starts.clear();
+        let (mut seg, mut offset) = (0usize, 0usize);
+        for g in picks {
+            while g >= offset + self.segments[seg].len() {
+                offset += self.segments[seg].len();
+                seg += 1;
+            }
+            let step = g - offset;
+            let states = &self.segments[seg].states;
+            if states.len() < (step + 1) * SLOT_COUNT {
+                continue;
+            }
+            self.yield_rows.push((seg, step));
+            self.yield_starts
+                .extend_from_slice(&states[step * SLOT_COUNT..(step + 1) * SLOT_COUNT]);
+        }
+        {
+            let actor = Actor {
+                policy: &self.ckpt.policy,
+                value: &self.ckpt.value,
+                normalizer: &self.ckpt.normalizer,
+            };
+            predict_yielders(
+                &actor,
+                &self.yield_starts,
+                hp.yield_guide_horizon_steps,
+                &mut self.yield_ws,
+                &mut self.yield_flags,
+            );
+        }
+        let mut obs_norm = Vec::new();
+        let mut fired = Vec::new();
+        for (&(seg, step), flags) in self.yield_rows.iter().zip(&self.yield_flags) {
+            if flags.iter().any(|&f| f) {
+                fired.push((fired.len(), *flags));
+                let o = &self.segments[seg].obs_norm;
+                obs_norm.extend_from_slice(&o[step * OBS_DIM..(step + 1) * OBS_DIM]);
+            }
+        }
+        regress_to_braking(
+            &mut self.ckpt.policy,
+            &mut self.ckpt.adam_p,
+            &obs_norm,
+            &mut fired,
+            hp.yield_guide_coef,
+            hp.global_minibatch(),
+            lr,
+            hp.max_grad_norm,
+            &mut rng,
+        )
     }
 
     /// The policy file of the current state (with the latest held-out figures).

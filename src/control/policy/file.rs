@@ -134,6 +134,26 @@ pub struct Hyperparameters {
     /// regressed towards full braking; 0 (the paper) turns it off.
     #[serde(default)]
     pub guide_coef: f32,
+    /// Weight of the yield guide (`learn::yield_guide`): each iteration the policy's mean
+    /// actions are rolled out on the prior model from real states, and in states whose
+    /// prediction collides the mean of the vehicle that should have yielded is regressed
+    /// towards full braking; 0 (the paper) turns it off.
+    #[serde(default)]
+    pub yield_guide_coef: f32,
+    /// Prediction horizon of the yield guide (steps of 0.1 s).
+    #[serde(default = "default_yield_guide_horizon")]
+    pub yield_guide_horizon_steps: u32,
+    /// Real states per iteration the yield guide predicts from (drawn uniformly).
+    #[serde(default = "default_yield_guide_states")]
+    pub yield_guide_states: usize,
+}
+
+fn default_yield_guide_horizon() -> u32 {
+    30
+}
+
+fn default_yield_guide_states() -> usize {
+    8192
 }
 
 fn default_failure_window() -> u32 {
@@ -171,6 +191,9 @@ impl Hyperparameters {
             lr_schedule_start: 0,
             noise_correlation: 0.0,
             guide_coef: 0.0,
+            yield_guide_coef: 0.0,
+            yield_guide_horizon_steps: default_yield_guide_horizon(),
+            yield_guide_states: default_yield_guide_states(),
         }
     }
 
@@ -188,7 +211,7 @@ impl Hyperparameters {
 
     /// Checks ranges; returns what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str); 18] = [
+        let checks: [(bool, &str); 19] = [
             (self.iterations > 0, "iterations must be > 0"),
             (self.workers > 0, "workers must be > 0"),
             (self.steps_per_worker > 0, "steps_per_worker must be > 0"),
@@ -235,6 +258,13 @@ impl Hyperparameters {
             (
                 self.guide_coef.is_finite() && self.guide_coef >= 0.0,
                 "guide_coef must be >= 0",
+            ),
+            (
+                self.yield_guide_coef.is_finite()
+                    && self.yield_guide_coef >= 0.0
+                    && self.yield_guide_horizon_steps > 0
+                    && self.yield_guide_states > 0,
+                "yield_guide_coef must be >= 0, its horizon and state count > 0",
             ),
             (
                 (0.0..1.0).contains(&self.noise_correlation),
@@ -596,6 +626,9 @@ mod tests {
             m.remove("lr_schedule_start");
             m.remove("noise_correlation");
             m.remove("guide_coef");
+            m.remove("yield_guide_coef");
+            m.remove("yield_guide_horizon_steps");
+            m.remove("yield_guide_states");
         }
         let hp: Hyperparameters = serde_json::from_value(v).expect("old layout loads");
         assert_eq!(hp, Hyperparameters::paper(Algo::Ppo));
