@@ -88,14 +88,29 @@ pub struct TrainArgs {
     /// Weight of the yield guide: each iteration, roll the policy's mean actions out on the
     /// prior model from 8192 real states and, where the prediction collides, regress the
     /// mean of the vehicle that should have yielded (the one farther behind the conflict
-    /// point) towards full braking (see src/learn/yield_guide.rs; paper: 0, off). With
-    /// --resume, replaces the checkpoint's.
+    /// point) towards full braking, every other mean of those states anchored where it was
+    /// (see src/learn/yield_guide.rs; paper: 0, off). With --resume, replaces the
+    /// checkpoint's.
     #[arg(long, value_name = "WEIGHT")]
     guide_yield: Option<f32>,
     /// Prediction horizon of the yield guide, in steps of 0.1 s (default 30). With
     /// --resume, replaces the checkpoint's.
     #[arg(long, value_name = "STEPS")]
     guide_yield_horizon: Option<u32>,
+    /// Passes of the yield guide's regression per iteration over its predicted states
+    /// (default 10). With --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "N")]
+    guide_yield_epochs: Option<u32>,
+    /// Yield guide target: lower the flagged mean by this much (m/s^2) per iteration
+    /// instead of pulling it to full braking (default 0: full braking). With --resume,
+    /// replaces the checkpoint's.
+    #[arg(long, value_name = "MPS2")]
+    guide_yield_nudge: Option<f32>,
+    /// The yield guide predicts with bodies this much longer (m) and half this much wider
+    /// (default 0), so that it also flags following closer than the noise allows. With
+    /// --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "M")]
+    guide_yield_margin: Option<f32>,
     /// Initial learning rate (paper: 3e-4). With --resume, replaces the checkpoint's.
     #[arg(long)]
     lr_start: Option<f32>,
@@ -141,6 +156,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         guide_coef: args.guide_following,
         yield_guide_coef: args.guide_yield,
         yield_guide_horizon_steps: args.guide_yield_horizon,
+        yield_guide_epochs: args.guide_yield_epochs,
+        yield_guide_nudge_mps2: args.guide_yield_nudge,
+        yield_guide_margin_m: args.guide_yield_margin,
         restart_lr_schedule: args.restart_lr,
     };
     // A fresh run takes them as its settings (validated by the trainer); a resumed one

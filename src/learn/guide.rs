@@ -165,7 +165,7 @@ pub fn guide_update(
 /// Regresses the flagged means of the given states towards full braking: one pass of
 /// shuffled minibatches over `fired` (row of `obs_norm`, flags per slot), each an Adam step
 /// on the policy of `coef * mean(0.5 * err^2)` after gradient-norm clipping. Shared by the
-/// following guide and the yield guide (`learn::yield_guide`).
+/// following guide.
 #[allow(clippy::too_many_arguments)]
 pub fn regress_to_braking(
     policy: &mut Mlp,

@@ -141,6 +141,9 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
         guide_coef: Some(1.0),
         yield_guide_coef: Some(0.5),
         yield_guide_horizon_steps: Some(20),
+        yield_guide_epochs: Some(2),
+        yield_guide_nudge_mps2: Some(0.5),
+        yield_guide_margin_m: Some(0.3),
         restart_lr_schedule: true,
     };
     let mut r = Trainer::resume(more, &opts.checkpoint_path(), &overrides).unwrap();

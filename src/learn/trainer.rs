@@ -11,12 +11,12 @@
 use super::buffer::StateBuffer;
 use super::evaluate::{evaluate, HELD_OUT_EPISODES, HELD_OUT_FIRST_SEED};
 use super::gae::gae;
-use super::guide::{guide_update, regress_to_braking, GuideStats};
+use super::guide::{guide_update, GuideStats};
 use super::model::{model_rollouts, ModelWorkspace};
 use super::ppo::{update, Learner, Samples, UpdateConfig, UpdateStats, UpdateWorkspace};
 use super::rollout::{collect_all, Actor, EnvWorker, Segment};
 use super::seeds::stream_rng;
-use super::yield_guide::{predict_yielders, YieldWorkspace};
+use super::yield_guide::{anchored_braking_update, predict_yielders, YieldWorkspace};
 use super::LearnError;
 use crate::control::policy::file::write_atomic;
 use crate::control::policy::{
@@ -99,6 +99,12 @@ pub struct ResumeOverrides {
     pub yield_guide_coef: Option<f32>,
     /// New prediction horizon of the yield guide (steps).
     pub yield_guide_horizon_steps: Option<u32>,
+    /// New number of yield-guide passes per iteration.
+    pub yield_guide_epochs: Option<u32>,
+    /// New yield-guide nudge (m/s^2; 0: full braking).
+    pub yield_guide_nudge_mps2: Option<f32>,
+    /// New yield-guide body margin (m).
+    pub yield_guide_margin_m: Option<f32>,
     /// Restart the linear learning-rate schedule at the checkpoint's iteration.
     pub restart_lr_schedule: bool,
 }
@@ -124,6 +130,15 @@ impl ResumeOverrides {
         }
         if let Some(h) = self.yield_guide_horizon_steps {
             hp.yield_guide_horizon_steps = h;
+        }
+        if let Some(e) = self.yield_guide_epochs {
+            hp.yield_guide_epochs = e;
+        }
+        if let Some(d) = self.yield_guide_nudge_mps2 {
+            hp.yield_guide_nudge_mps2 = d;
+        }
+        if let Some(m) = self.yield_guide_margin_m {
+            hp.yield_guide_margin_m = m;
         }
         if let Some(lr) = self.lr_start {
             hp.lr_start = lr;
@@ -343,7 +358,13 @@ impl Trainer {
         };
         let yield_ws = if hp.yield_guide_coef > 0.0 {
             (0..threads)
-                .map(|_| YieldWorkspace::new(opts.world, hp.yield_guide_horizon_steps))
+                .map(|_| {
+                    YieldWorkspace::new(
+                        opts.world,
+                        hp.yield_guide_horizon_steps,
+                        f64::from(hp.yield_guide_margin_m),
+                    )
+                })
                 .collect()
         } else {
             Vec::new()
@@ -676,21 +697,19 @@ impl Trainer {
                 &mut self.yield_flags,
             );
         }
-        let mut obs_norm = Vec::new();
-        let mut fired = Vec::new();
-        for (&(seg, step), flags) in self.yield_rows.iter().zip(&self.yield_flags) {
-            if flags.iter().any(|&f| f) {
-                fired.push((fired.len(), *flags));
-                let o = &self.segments[seg].obs_norm;
-                obs_norm.extend_from_slice(&o[step * OBS_DIM..(step + 1) * OBS_DIM]);
-            }
+        let mut obs_norm = Vec::with_capacity(self.yield_rows.len() * OBS_DIM);
+        for &(seg, step) in &self.yield_rows {
+            let o = &self.segments[seg].obs_norm;
+            obs_norm.extend_from_slice(&o[step * OBS_DIM..(step + 1) * OBS_DIM]);
         }
-        regress_to_braking(
+        anchored_braking_update(
             &mut self.ckpt.policy,
             &mut self.ckpt.adam_p,
             &obs_norm,
-            &mut fired,
+            &self.yield_flags,
             hp.yield_guide_coef,
+            hp.yield_guide_nudge_mps2,
+            hp.yield_guide_epochs,
             hp.global_minibatch(),
             lr,
             hp.max_grad_norm,

@@ -8,17 +8,27 @@
 //! model (no noise) for `horizon` steps. If two bodies overlap, the vehicle of the pair
 //! that is farther behind its conflict point at that moment (the rear one of a shared lane
 //! or of a merge, the one running into the other's side at a crossing) is the one that
-//! should have yielded, and its target in the start state is full braking. The targets are
-//! regressed like the following guide's (same loss, same update); the reward and the PPO
-//! and MA-PPO updates are unchanged. Once the policy yields by itself, its predictions stop
-//! colliding and the loss is zero.
+//! should have yielded, and its target in the start state is full braking. Every other
+//! mean of the predicted states is anchored at its value before the update, so that
+//! braking where a collision is predicted does not spread to the states where none is (an
+//! unanchored pull makes every vehicle stop within a few iterations). The reward and the
+//! PPO and MA-PPO updates are unchanged. Once the policy yields by itself, its predictions
+//! stop colliding and the braking part of the loss is zero.
 
+use super::guide::GuideStats;
 use super::rollout::Actor;
 use crate::control::policy::{encode_vehicles, ACTION_DIM, OBS_DIM};
-use crate::nn::BatchScratch;
+use crate::nn::{clip_global_norm, Adam, BatchScratch, ForwardCache, Mlp, MlpGrads};
+use crate::scenario::body::inflated_bodies_overlap;
+use crate::scenario::params::ACCEL_MAX_MPS2;
 use crate::scenario::params::SLOT_COUNT;
-use crate::scenario::{conflict, Outcome, Simulator, VehicleState, WorldParams};
+use crate::scenario::{conflict, Simulator, VehicleState, WorldParams};
 use nalgebra::DMatrix;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+/// Below this speed (m/s) a vehicle counts as standing: braking it cannot avoid anything.
+const STANDING_MPS: f64 = 0.5;
 
 /// States predicted together by one thread (one forward per step over this many rows).
 const CHUNK: usize = 1024;
@@ -33,11 +43,14 @@ pub struct YieldWorkspace {
     raw: [f32; OBS_DIM],
     cmd: [f64; ACTION_DIM],
     flags: Vec<[bool; ACTION_DIM]>,
+    in_scene_before: [bool; ACTION_DIM],
+    margin_m: f64,
 }
 
 impl YieldWorkspace {
-    /// Workspace predicting on the prior model of `world` for up to `horizon` steps.
-    pub fn new(world: WorldParams, horizon: u32) -> Self {
+    /// Workspace predicting on the prior model of `world` for up to `horizon` steps, with
+    /// bodies `margin_m` longer and `margin_m / 2` wider than they are.
+    pub fn new(world: WorldParams, horizon: u32, margin_m: f64) -> Self {
         let prior = WorldParams {
             max_steps: horizon.saturating_add(1),
             ..world.prior_model()
@@ -50,6 +63,8 @@ impl YieldWorkspace {
             raw: [0.0; OBS_DIM],
             cmd: [0.0; ACTION_DIM],
             flags: Vec::new(),
+            in_scene_before: [false; ACTION_DIM],
+            margin_m,
         }
     }
 
@@ -94,20 +109,42 @@ impl YieldWorkspace {
                 for j in 0..ACTION_DIM {
                     self.cmd[j] = f64::from(self.out[(k, j)]);
                 }
-                let report = self.sims[k].step(&self.cmd);
-                match report.outcome {
-                    Some(Outcome::Collision) => {
-                        alive[k] = false;
-                        let sim = &self.sims[k];
-                        for &(a, b) in sim.collisions() {
-                            let y = yielder(&sim.vehicles()[a], &sim.vehicles()[b]);
-                            if y.slot < SLOT_COUNT {
-                                self.flags[base + k][y.slot] = true;
+                let sim = &mut self.sims[k];
+                for (i, v) in sim.vehicles().iter().enumerate().take(ACTION_DIM) {
+                    self.in_scene_before[i] = v.in_scene;
+                }
+                let report = sim.step(&self.cmd);
+                // Every pair of the step's vehicles whose enlarged bodies overlap (a real
+                // collision among them) ends the prediction.
+                let (poses, vehicles) = (sim.poses(), sim.vehicles());
+                let n = vehicles.len().min(ACTION_DIM);
+                let mut hit = false;
+                for a in 0..n {
+                    for b in a + 1..n {
+                        if self.in_scene_before[a]
+                            && self.in_scene_before[b]
+                            && inflated_bodies_overlap(
+                                &poses[a],
+                                &poses[b],
+                                self.margin_m,
+                                self.margin_m / 2.0,
+                            )
+                        {
+                            hit = true;
+                            let start = &chunk[k * SLOT_COUNT..(k + 1) * SLOT_COUNT];
+                            let pair = [a, b];
+                            let y =
+                                pair[yielder([&start[a], &start[b]], [&vehicles[a], &vehicles[b]])];
+                            if vehicles[y].slot < SLOT_COUNT {
+                                self.flags[base + k][vehicles[y].slot] = true;
                             }
                         }
                     }
-                    Some(_) => alive[k] = false,
-                    None => self.encode_row(k),
+                }
+                if hit || report.outcome.is_some() {
+                    alive[k] = false;
+                } else {
+                    self.encode_row(k);
                 }
             }
             actor.normalizer.normalize_batch(&mut self.obs);
@@ -115,21 +152,34 @@ impl YieldWorkspace {
     }
 }
 
-/// Of two colliding vehicles, the one that should have yielded: the one farther behind its
-/// conflict point with the other (for routes without a tabled conflict, the one farther
-/// from its trajectory centre).
-pub fn yielder<'v>(a: &'v VehicleState, b: &'v VehicleState) -> &'v VehicleState {
-    let (behind_a, behind_b) = match conflict(a.route, b.route) {
-        Some(c) => (c.s_point_m[0] - a.s_m, c.s_point_m[1] - b.s_m),
-        None => (
-            a.route.distance_to_centre_m(a.s_m),
-            b.route.distance_to_centre_m(b.s_m),
-        ),
+/// Of two vehicles predicted to collide, the one that should yield now (0 or 1): `now` are
+/// their states in the start state, `at_hit` where the prediction has them collide. If
+/// only one of them can still stop (braking fully from now on) before the stretch where
+/// their bodies can overlap, that one; otherwise the one farther behind its conflict point
+/// at the collision (the rear one of a shared lane or a merge, the one running into the
+/// other's side at a crossing), unless that one is standing still already (braking cannot
+/// help; the other must stop short of it).
+pub fn yielder(now: [&VehicleState; 2], at_hit: [&VehicleState; 2]) -> usize {
+    let Some(c) = conflict(now[0].route, now[1].route) else {
+        let d = |v: &VehicleState| v.route.distance_to_centre_m(v.s_m);
+        return usize::from(d(at_hit[1]) > d(at_hit[0]));
     };
-    if behind_a >= behind_b {
-        a
-    } else {
-        b
+    let can_stop = |v: &VehicleState, side: usize| {
+        let stop_m = v.speed_mps.max(0.0).powi(2) / (2.0 * ACCEL_MAX_MPS2);
+        v.s_m + stop_m < c.stretch_m[side].0
+    };
+    match (can_stop(now[0], 0), can_stop(now[1], 1)) {
+        (true, false) => 0,
+        (false, true) => 1,
+        _ => {
+            let behind = |side: usize| c.s_point_m[side] - at_hit[side].s_m;
+            let y = usize::from(behind(1) > behind(0));
+            if now[y].speed_mps < STANDING_MPS {
+                1 - y
+            } else {
+                y
+            }
+        }
     }
 }
 
@@ -170,6 +220,100 @@ pub fn predict_yielders(
     }
 }
 
+/// The anchored regression: `epochs` passes of shuffled minibatches over all predicted
+/// states (`obs_norm`, `OBS_DIM` numbers each, with their `flags`), each an Adam step on the
+/// policy of `coef * mean(0.5 * sum_j err_j^2)` after gradient-norm clipping. A flagged
+/// slot's target is full braking (`nudge_mps2 <= 0`) or its mean before the update lowered
+/// by `nudge_mps2` (a smaller correction each iteration, repeated while the prediction
+/// still collides), never below `-a_max`; `err` is `mean - target` while the mean is above
+/// it (the vehicle clips the command, so any mean at or below the limit is right). For
+/// every other slot `err` is the mean's change since before the update. Returns the states and flags seen and the
+/// braking part of the loss per flagged state before the update.
+#[allow(clippy::too_many_arguments)]
+pub fn anchored_braking_update(
+    policy: &mut Mlp,
+    adam: &mut Adam,
+    obs_norm: &[f32],
+    flags: &[[bool; ACTION_DIM]],
+    coef: f32,
+    nudge_mps2: f32,
+    epochs: u32,
+    minibatch: usize,
+    lr: f32,
+    max_grad_norm: f32,
+    rng: &mut ChaCha8Rng,
+) -> GuideStats {
+    let n = flags.len().min(obs_norm.len() / OBS_DIM);
+    let fired: Vec<usize> = (0..n).filter(|&k| flags[k].iter().any(|&f| f)).collect();
+    let mut stats = GuideStats {
+        states: fired.len(),
+        flagged: fired.iter().flat_map(|&k| flags[k]).filter(|&f| f).count(),
+        loss: 0.0,
+    };
+    if fired.is_empty() || coef <= 0.0 {
+        return stats;
+    }
+    let brake = -(ACCEL_MAX_MPS2 as f32);
+    // Anchors: the means before the update.
+    let x_all = DMatrix::from_row_slice(n, OBS_DIM, &obs_norm[..n * OBS_DIM]);
+    let mut scratch = BatchScratch::default();
+    let mut before = DMatrix::zeros(0, 0);
+    policy.forward_batch(&x_all, &mut scratch, &mut before);
+    let target = |k: usize, j: usize| {
+        if nudge_mps2 > 0.0 {
+            (before[(k, j)] - nudge_mps2).max(brake)
+        } else {
+            brake
+        }
+    };
+    let mut loss0 = 0.0f64;
+    for &k in &fired {
+        for j in 0..ACTION_DIM {
+            if flags[k][j] && before[(k, j)] > target(k, j) {
+                loss0 += 0.5 * f64::from((before[(k, j)] - target(k, j)).powi(2));
+            }
+        }
+    }
+    stats.loss = (loss0 / fired.len() as f64) as f32;
+    let mut order: Vec<usize> = (0..n).collect();
+    let mut cache = ForwardCache::new();
+    let mut grads = MlpGrads::new(policy);
+    for _ in 0..epochs {
+        order.shuffle(rng);
+        for batch in order.chunks(minibatch.max(1)) {
+            let m = batch.len();
+            let mut x = DMatrix::zeros(m, OBS_DIM);
+            for (r, &k) in batch.iter().enumerate() {
+                for j in 0..OBS_DIM {
+                    x[(r, j)] = x_all[(k, j)];
+                }
+            }
+            let scale = coef / m as f32;
+            let out = policy.forward(&x, &mut cache);
+            let mut g_out = DMatrix::zeros(m, 2 * ACTION_DIM);
+            for (r, &k) in batch.iter().enumerate() {
+                for j in 0..ACTION_DIM {
+                    let mean = out[(r, j)];
+                    let err = if flags[k][j] {
+                        (mean - target(k, j)).max(0.0)
+                    } else {
+                        mean - before[(k, j)]
+                    };
+                    g_out[(r, j)] = err * scale;
+                }
+            }
+            grads.zero();
+            policy.backward(&mut cache, &g_out, &mut grads);
+            if !grads.as_slice().iter().all(|g| g.is_finite()) {
+                continue;
+            }
+            clip_global_norm(&mut [grads.as_mut_slice()], max_grad_norm);
+            adam.step_mlp(policy, &grads, lr);
+        }
+    }
+    stats
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,14 +336,23 @@ mod tests {
     fn the_rear_vehicle_of_a_lane_and_the_later_one_at_a_crossing_yield() {
         // LD (slot 4) behind LU (slot 5) on the L approach.
         let (ld, lu) = (vehicle(4, 30.0, 10.0), vehicle(5, 34.0, 3.0));
-        assert_eq!(yielder(&ld, &lu).route, Route::LD);
-        assert_eq!(yielder(&lu, &ld).route, Route::LD);
-        // LU against UD at their crossing: the one with more road left to it yields.
+        assert_eq!(yielder([&ld, &lu], [&ld, &lu]), 0);
+        assert_eq!(yielder([&lu, &ld], [&lu, &ld]), 1);
+        // LU against UD at their crossing, both inside their stretches: the one with more
+        // road left to the crossing point yields.
         let c = conflict(Route::LU, Route::UD).expect("LU and UD cross");
         let lu = vehicle(5, c.s_point_m[0] - 1.0, 5.0);
-        let ud = vehicle(7, c.s_point_m[1] - 4.0, 5.0);
-        assert_eq!(yielder(&lu, &ud).route, Route::UD);
-        assert_eq!(yielder(&ud, &lu).route, Route::UD);
+        let ud = vehicle(7, c.s_point_m[1] - 2.0, 5.0);
+        assert!(lu.s_m > c.stretch_m[0].0 && ud.s_m > c.stretch_m[1].0);
+        assert_eq!(yielder([&lu, &ud], [&lu, &ud]), 1);
+        assert_eq!(yielder([&ud, &lu], [&ud, &lu]), 0);
+        // LU standing in UD's way while UD, farther from the point at the collision, could
+        // still have stopped: UD yields even though it is ahead by the point rule.
+        let lu_now = vehicle(5, c.stretch_m[0].0 + 1.0, 0.0);
+        let ud_now = vehicle(7, c.stretch_m[1].0 - 3.0, 3.0);
+        let lu_hit = vehicle(5, c.s_point_m[0] - 5.0, 0.0);
+        let ud_hit = vehicle(7, c.s_point_m[1] + 1.0, 3.0);
+        assert_eq!(yielder([&lu_now, &ud_now], [&lu_hit, &ud_hit]), 1);
     }
 
     /// A policy whose means are all `accel` whatever the observation (zero weights).
@@ -250,8 +403,8 @@ mod tests {
         starts.extend(scene(&[(4, 20.0, 8.0)]));
         starts.extend(scene(&[(4, 20.0, 8.0), (5, 34.0, 3.0)]));
         let mut ws = vec![
-            YieldWorkspace::new(world, 30),
-            YieldWorkspace::new(world, 30),
+            YieldWorkspace::new(world, 30, 0.0),
+            YieldWorkspace::new(world, 30, 0.0),
         ];
         let mut flags = Vec::new();
         predict_yielders(&actor, &starts, 30, &mut ws, &mut flags);
@@ -259,8 +412,63 @@ mod tests {
         ld[4] = true;
         assert_eq!(flags, vec![ld, [false; ACTION_DIM], ld]);
         // Within 1 s it does not.
-        let mut ws = vec![YieldWorkspace::new(world, 10)];
+        let mut ws = vec![YieldWorkspace::new(world, 10, 0.0)];
         predict_yielders(&actor, &starts, 10, &mut ws, &mut flags);
         assert_eq!(flags, vec![ld, [false; ACTION_DIM], [false; ACTION_DIM]]);
+    }
+
+    #[test]
+    fn the_anchored_update_brakes_the_flagged_mean_and_keeps_the_others() {
+        use crate::nn::AdamConfig;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut policy = Mlp::new_orthogonal(&[OBS_DIM, 32, 32, 2 * ACTION_DIM], 1.0, &mut rng)
+            .expect("valid sizes");
+        let mut adam = Adam::for_mlp(&policy, AdamConfig::default());
+        // Two states; slot 4 of the first must brake, nothing in the second.
+        let obs: Vec<f32> = (0..2 * OBS_DIM)
+            .map(|i| ((i * 7) % 5) as f32 - 2.0)
+            .collect();
+        let mut flags = vec![[false; ACTION_DIM]; 2];
+        flags[0][4] = true;
+        let means = |p: &Mlp| {
+            let x = DMatrix::from_row_slice(2, OBS_DIM, &obs);
+            let mut out = DMatrix::zeros(0, 0);
+            p.forward_batch(&x, &mut BatchScratch::default(), &mut out);
+            out
+        };
+        let before = means(&policy);
+        let stats = anchored_braking_update(
+            &mut policy,
+            &mut adam,
+            &obs,
+            &flags,
+            1.0,
+            0.0,
+            300,
+            2,
+            1e-3,
+            1.0,
+            &mut rng,
+        );
+        assert_eq!((stats.states, stats.flagged), (1, 1));
+        let after = means(&policy);
+        assert!(
+            after[(0, 4)] < -4.5,
+            "{} -> {}",
+            before[(0, 4)],
+            after[(0, 4)]
+        );
+        for j in 0..ACTION_DIM {
+            assert!(
+                (after[(1, j)] - before[(1, j)]).abs() < 0.5,
+                "slot {j} moved"
+            );
+            if j != 4 {
+                assert!(
+                    (after[(0, j)] - before[(0, j)]).abs() < 0.5,
+                    "slot {j} moved"
+                );
+            }
+        }
     }
 }

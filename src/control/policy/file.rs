@@ -146,6 +146,22 @@ pub struct Hyperparameters {
     /// Real states per iteration the yield guide predicts from (drawn uniformly).
     #[serde(default = "default_yield_guide_states")]
     pub yield_guide_states: usize,
+    /// Passes of the yield guide's regression per iteration over its predicted states, in
+    /// minibatches of `global_minibatch` states (as PPO's update).
+    #[serde(default = "default_yield_guide_epochs")]
+    pub yield_guide_epochs: u32,
+    /// Yield guide target: 0 is full braking; above 0 the flagged mean lowered by this much
+    /// (m/s^2) per iteration.
+    #[serde(default)]
+    pub yield_guide_nudge_mps2: f32,
+    /// The yield guide predicts with bodies this much longer (m) and half this much wider
+    /// than they are, so that it also flags following closer than the noise allows.
+    #[serde(default)]
+    pub yield_guide_margin_m: f32,
+}
+
+fn default_yield_guide_epochs() -> u32 {
+    10
 }
 
 fn default_yield_guide_horizon() -> u32 {
@@ -194,6 +210,9 @@ impl Hyperparameters {
             yield_guide_coef: 0.0,
             yield_guide_horizon_steps: default_yield_guide_horizon(),
             yield_guide_states: default_yield_guide_states(),
+            yield_guide_epochs: default_yield_guide_epochs(),
+            yield_guide_nudge_mps2: 0.0,
+            yield_guide_margin_m: 0.0,
         }
     }
 
@@ -263,8 +282,12 @@ impl Hyperparameters {
                 self.yield_guide_coef.is_finite()
                     && self.yield_guide_coef >= 0.0
                     && self.yield_guide_horizon_steps > 0
-                    && self.yield_guide_states > 0,
-                "yield_guide_coef must be >= 0, its horizon and state count > 0",
+                    && self.yield_guide_states > 0
+                    && self.yield_guide_epochs > 0
+                    && self.yield_guide_nudge_mps2.is_finite()
+                    && self.yield_guide_margin_m.is_finite()
+                    && self.yield_guide_margin_m >= 0.0,
+                "yield_guide_coef must be >= 0, its horizon, state count and epochs > 0",
             ),
             (
                 (0.0..1.0).contains(&self.noise_correlation),
@@ -629,6 +652,9 @@ mod tests {
             m.remove("yield_guide_coef");
             m.remove("yield_guide_horizon_steps");
             m.remove("yield_guide_states");
+            m.remove("yield_guide_epochs");
+            m.remove("yield_guide_nudge_mps2");
+            m.remove("yield_guide_margin_m");
         }
         let hp: Hyperparameters = serde_json::from_value(v).expect("old layout loads");
         assert_eq!(hp, Hyperparameters::paper(Algo::Ppo));
