@@ -168,8 +168,9 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
     assert_eq!(records.len(), 2);
     // The schedule restarted at the checkpoint: 1e-4 at iteration 1, half of it at 2.
     assert!((records[0].lr - 1e-4).abs() < 1e-9 && (records[1].lr - 5e-5).abs() < 1e-9);
-    // The guide ran (it reports its states even when the rule never fired).
-    assert!(records.iter().all(|rec| rec.guide.is_some()));
+    // With both guides on, the following rule joins the yield guide's update: no separate
+    // following update.
+    assert!(records.iter().all(|rec| rec.guide.is_none()));
     // So did the yield guide, on every real state of these tiny iterations (fewer than its
     // 8192): the untrained policy's predictions collide in some of them.
     assert!(records
@@ -181,6 +182,19 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
     let file = PolicyFile::load(&opts.out, &WorldParams::default()).unwrap();
     assert_eq!(file.hyperparameters.guide_coef, 1.0);
     assert_eq!(file.provenance.earlier_commands.len(), 1);
+    // The following guide alone runs its own update (it reports its states even when the
+    // rule never fired).
+    let mut once_more = opts.clone();
+    once_more.hp.iterations = 4;
+    let following_only = ResumeOverrides {
+        yield_guide_coef: Some(0.0),
+        ..Default::default()
+    };
+    let mut f = Trainer::resume(once_more, &opts.checkpoint_path(), &following_only).unwrap();
+    let mut records = Vec::new();
+    f.run(|rec| records.push(rec.clone())).unwrap();
+    assert_eq!(records.len(), 1);
+    assert!(records[0].guide.is_some() && records[0].yield_guide.is_none());
     // An override out of range is refused with the reason.
     let bad = ResumeOverrides {
         focus_failures: Some(1.5),

@@ -11,7 +11,7 @@
 use super::buffer::StateBuffer;
 use super::evaluate::{evaluate, HELD_OUT_EPISODES, HELD_OUT_FIRST_SEED};
 use super::gae::gae;
-use super::guide::{guide_update, GuideStats};
+use super::guide::{guide_update, rear_vehicles_to_brake, GuideStats};
 use super::model::{model_rollouts, ModelWorkspace};
 use super::ppo::{update, Learner, Samples, UpdateConfig, UpdateStats, UpdateWorkspace};
 use super::rollout::{collect_all, Actor, EnvWorker, Segment};
@@ -567,9 +567,10 @@ impl Trainer {
             vupdate_s = t3.elapsed().as_secs_f64();
         }
 
-        // (4b) the following guide on this iteration's real states (off unless guide_coef > 0).
+        // (4b) the following guide on this iteration's real states (off unless guide_coef > 0;
+        // with the yield guide on, its rule joins the yield guide's anchored update instead).
         let mut guide = None;
-        if hp.guide_coef > 0.0 {
+        if hp.guide_coef > 0.0 && hp.yield_guide_coef <= 0.0 {
             let mut grng = stream_rng(hp.seed, 6, u64::from(it), 0);
             let mut stats = GuideStats::default();
             for seg in &self.segments {
@@ -698,9 +699,18 @@ impl Trainer {
             );
         }
         let mut obs_norm = Vec::with_capacity(self.yield_rows.len() * OBS_DIM);
-        for &(seg, step) in &self.yield_rows {
-            let o = &self.segments[seg].obs_norm;
-            obs_norm.extend_from_slice(&o[step * OBS_DIM..(step + 1) * OBS_DIM]);
+        let mut rear = [false; ACTION_DIM];
+        for (&(seg, step), flags) in self.yield_rows.iter().zip(self.yield_flags.iter_mut()) {
+            let rows = step * OBS_DIM..(step + 1) * OBS_DIM;
+            obs_norm.extend_from_slice(&self.segments[seg].obs_norm[rows.clone()]);
+            // With the following guide on too, its rule flags these states as well.
+            if hp.guide_coef > 0.0
+                && rear_vehicles_to_brake(&self.segments[seg].obs_raw[rows], &mut rear)
+            {
+                for (f, r) in flags.iter_mut().zip(rear) {
+                    *f |= r;
+                }
+            }
         }
         anchored_braking_update(
             &mut self.ckpt.policy,

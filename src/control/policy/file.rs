@@ -131,7 +131,9 @@ pub struct Hyperparameters {
     pub noise_correlation: f32,
     /// Weight of the following guide (`learn::guide`): each iteration the policy's means of
     /// rear vehicles that could not stop behind the vehicle ahead in their lane are
-    /// regressed towards full braking; 0 (the paper) turns it off.
+    /// regressed towards full braking; 0 (the paper) turns it off. With the yield guide on
+    /// too, this rule's flags join the yield guide's anchored update on its states instead
+    /// (and only whether this weight is above 0 matters).
     #[serde(default)]
     pub guide_coef: f32,
     /// Weight of the yield guide (`learn::yield_guide`): each iteration the policy's mean
