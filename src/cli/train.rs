@@ -111,6 +111,11 @@ pub struct TrainArgs {
     /// --resume, replaces the checkpoint's.
     #[arg(long, value_name = "M")]
     guide_yield_margin: Option<f32>,
+    /// Probability that a new training episode replays the initial state of one of the
+    /// worker's 64 most recent failed episodes (paper: 0, every episode fresh). With
+    /// --resume, replaces the checkpoint's.
+    #[arg(long, value_name = "P")]
+    replay_failures: Option<f64>,
     /// Initial learning rate (paper: 3e-4). With --resume, replaces the checkpoint's.
     #[arg(long)]
     lr_start: Option<f32>,
@@ -159,6 +164,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         yield_guide_epochs: args.guide_yield_epochs,
         yield_guide_nudge_mps2: args.guide_yield_nudge,
         yield_guide_margin_m: args.guide_yield_margin,
+        replay_failures: args.replay_failures,
         restart_lr_schedule: args.restart_lr,
     };
     // A fresh run takes them as its settings (validated by the trainer); a resumed one

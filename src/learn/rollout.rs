@@ -105,7 +105,12 @@ pub struct EnvWorker {
     noise: [f32; ACTION_DIM],
     noise_correlation: f32,
     fresh_noise: bool,
+    replay_failures: f64,
+    failed_seeds: std::collections::VecDeque<u64>,
 }
+
+/// Most recent failed episode seeds a worker keeps for replay.
+pub const FAILED_SEEDS_KEPT: usize = 64;
 
 /// The networks and normaliser a rollout samples with (read-only).
 #[derive(Debug, Clone, Copy)]
@@ -154,7 +159,15 @@ impl Scratch {
 impl EnvWorker {
     /// A worker on the noisy world; training episode seeds are drawn from `[0, seed_limit)`;
     /// exploration noise is correlated from step to step by `noise_correlation` (0: white).
-    pub fn new(world: WorldParams, seed_limit: u64, noise_correlation: f32) -> Self {
+    /// With probability `replay_failures` a new episode replays the initial state of one of
+    /// the worker's recent failed episodes instead (each replayed once, kept again if it
+    /// fails again; the list starts empty, also on resume).
+    pub fn new(
+        world: WorldParams,
+        seed_limit: u64,
+        noise_correlation: f32,
+        replay_failures: f64,
+    ) -> Self {
         Self {
             sim: Simulator::new(world),
             obs: [0.0; OBS_DIM],
@@ -164,11 +177,25 @@ impl EnvWorker {
             noise: [0.0; ACTION_DIM],
             noise_correlation,
             fresh_noise: true,
+            replay_failures,
+            failed_seeds: std::collections::VecDeque::with_capacity(FAILED_SEEDS_KEPT),
         }
     }
 
     fn new_episode(&mut self, rng: &mut ChaCha8Rng) {
-        let seed = rng.random_range(0..self.seed_limit);
+        // The replay draw happens only when replay is on, so that runs without it keep
+        // their random streams.
+        let replay = self.replay_failures > 0.0
+            && !self.failed_seeds.is_empty()
+            && rng.random::<f64>() < self.replay_failures;
+        let seed = if replay {
+            let k = rng.random_range(0..self.failed_seeds.len());
+            self.failed_seeds
+                .swap_remove_back(k)
+                .unwrap_or_else(|| rng.random_range(0..self.seed_limit))
+        } else {
+            rng.random_range(0..self.seed_limit)
+        };
         self.sim.reset_seed(seed);
         encode_vehicles(self.sim.vehicles(), &mut self.obs);
         self.ep_reward = 0.0;
@@ -240,6 +267,12 @@ impl EnvWorker {
                     length: self.sim.steps(),
                     outcome,
                 });
+                if self.replay_failures > 0.0 && outcome != Outcome::Success {
+                    if self.failed_seeds.len() >= FAILED_SEEDS_KEPT {
+                        self.failed_seeds.pop_front();
+                    }
+                    self.failed_seeds.push_back(self.sim.seed());
+                }
                 self.new_episode(rng);
             }
         }
@@ -324,5 +357,28 @@ mod tests {
         assert_eq!(steps_of(&seg, 2), vec![2, 3, 7, 8]);
         seg.states.clear();
         assert_eq!(steps_of(&seg, 30), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn failed_seeds_are_replayed_once_and_only_when_asked() {
+        use rand::SeedableRng;
+        let world = WorldParams::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut w = EnvWorker::new(world, 1000, 0.0, 1.0);
+        w.failed_seeds.push_back(123_456);
+        w.new_episode(&mut rng);
+        assert_eq!(w.sim.seed(), 123_456);
+        assert!(w.failed_seeds.is_empty());
+        w.new_episode(&mut rng);
+        assert!(w.sim.seed() < 1000);
+        // Off: the list is never used (and a run without replay keeps its random stream).
+        let mut a = EnvWorker::new(world, 1000, 0.0, 0.0);
+        let mut b = EnvWorker::new(world, 1000, 0.0, 0.0);
+        a.failed_seeds.push_back(123_456);
+        let (mut ra, mut rb) = (ChaCha8Rng::seed_from_u64(2), ChaCha8Rng::seed_from_u64(2));
+        a.new_episode(&mut ra);
+        b.new_episode(&mut rb);
+        assert_eq!(a.sim.seed(), b.sim.seed());
+        assert_ne!(a.sim.seed(), 123_456);
     }
 }

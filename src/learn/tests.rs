@@ -144,6 +144,7 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
         yield_guide_epochs: Some(2),
         yield_guide_nudge_mps2: Some(0.5),
         yield_guide_margin_m: Some(0.3),
+        replay_failures: Some(0.5),
         restart_lr_schedule: true,
     };
     let mut r = Trainer::resume(more, &opts.checkpoint_path(), &overrides).unwrap();

@@ -105,6 +105,8 @@ pub struct ResumeOverrides {
     pub yield_guide_nudge_mps2: Option<f32>,
     /// New yield-guide body margin (m).
     pub yield_guide_margin_m: Option<f32>,
+    /// New probability of replaying a recent failed episode.
+    pub replay_failures: Option<f64>,
     /// Restart the linear learning-rate schedule at the checkpoint's iteration.
     pub restart_lr_schedule: bool,
 }
@@ -139,6 +141,9 @@ impl ResumeOverrides {
         }
         if let Some(m) = self.yield_guide_margin_m {
             hp.yield_guide_margin_m = m;
+        }
+        if let Some(p) = self.replay_failures {
+            hp.replay_failures = p;
         }
         if let Some(lr) = self.lr_start {
             hp.lr_start = lr;
@@ -343,7 +348,14 @@ impl Trainer {
         let hp = &opts.hp;
         let threads = opts.threads.max(1);
         let workers = (0..hp.workers)
-            .map(|_| EnvWorker::new(opts.world, hp.train_seed_limit, hp.noise_correlation))
+            .map(|_| {
+                EnvWorker::new(
+                    opts.world,
+                    hp.train_seed_limit,
+                    hp.noise_correlation,
+                    hp.replay_failures,
+                )
+            })
             .collect();
         let segments = (0..hp.workers).map(|_| Segment::default()).collect();
         let update_ws = (0..threads)

@@ -160,6 +160,11 @@ pub struct Hyperparameters {
     /// than they are, so that it also flags following closer than the noise allows.
     #[serde(default)]
     pub yield_guide_margin_m: f32,
+    /// Probability that a new training episode replays the initial state of one of its
+    /// worker's recent failed episodes (prioritised replay of hard initial states; 0, the
+    /// paper, draws every episode fresh). Training success figures then count replays.
+    #[serde(default)]
+    pub replay_failures: f64,
 }
 
 fn default_yield_guide_epochs() -> u32 {
@@ -215,6 +220,7 @@ impl Hyperparameters {
             yield_guide_epochs: default_yield_guide_epochs(),
             yield_guide_nudge_mps2: 0.0,
             yield_guide_margin_m: 0.0,
+            replay_failures: 0.0,
         }
     }
 
@@ -232,7 +238,7 @@ impl Hyperparameters {
 
     /// Checks ranges; returns what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str); 19] = [
+        let checks: [(bool, &str); 20] = [
             (self.iterations > 0, "iterations must be > 0"),
             (self.workers > 0, "workers must be > 0"),
             (self.steps_per_worker > 0, "steps_per_worker must be > 0"),
@@ -290,6 +296,10 @@ impl Hyperparameters {
                     && self.yield_guide_margin_m.is_finite()
                     && self.yield_guide_margin_m >= 0.0,
                 "yield_guide_coef must be >= 0, its horizon, state count and epochs > 0",
+            ),
+            (
+                (0.0..=1.0).contains(&self.replay_failures),
+                "replay_failures must be in [0, 1]",
             ),
             (
                 (0.0..1.0).contains(&self.noise_correlation),
@@ -657,6 +667,7 @@ mod tests {
             m.remove("yield_guide_epochs");
             m.remove("yield_guide_nudge_mps2");
             m.remove("yield_guide_margin_m");
+            m.remove("replay_failures");
         }
         let hp: Hyperparameters = serde_json::from_value(v).expect("old layout loads");
         assert_eq!(hp, Hyperparameters::paper(Algo::Ppo));
