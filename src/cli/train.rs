@@ -87,9 +87,9 @@ pub struct TrainArgs {
     guide_following: Option<f32>,
     /// Weight of the yield guide: each iteration, roll the policy's mean actions out on the
     /// prior model from 8192 real states and, where the prediction collides, regress the
-    /// mean of the vehicle that should have yielded (the one farther behind the conflict
-    /// point) towards full braking, every other mean of those states anchored where it was
-    /// (see src/learn/yield_guide.rs; paper: 0, off). With --resume, replaces the
+    /// mean of the vehicle that should yield (the one that can still stop short, else the
+    /// one farther behind the conflict point) towards braking, every other mean of those
+    /// states anchored where it was (see src/learn/yield_guide.rs; paper: 0, off). With --resume, replaces the
     /// checkpoint's.
     #[arg(long, value_name = "WEIGHT")]
     guide_yield: Option<f32>,

@@ -381,4 +381,31 @@ mod tests {
         assert_eq!(a.sim.seed(), b.sim.seed());
         assert_ne!(a.sim.seed(), 123_456);
     }
+
+    #[test]
+    fn failed_episodes_join_the_replay_list() {
+        use crate::control::policy::{POLICY_SIZES, VALUE_SIZES};
+        use rand::SeedableRng;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let policy = Mlp::new_orthogonal(&POLICY_SIZES, 0.01, &mut rng).expect("sizes");
+        let value = Mlp::new_orthogonal(&VALUE_SIZES, 1.0, &mut rng).expect("sizes");
+        let normalizer = Normalizer::new(OBS_DIM);
+        let actor = Actor {
+            policy: &policy,
+            value: &value,
+            normalizer: &normalizer,
+        };
+        // A replay probability so small that no replay happens: every failure is kept.
+        let mut w = EnvWorker::new(WorldParams::default(), 1000, 0.0, 1e-12);
+        let mut scratch = Scratch::new(&actor);
+        let mut seg = Segment::default();
+        w.collect(&actor, 3000, false, &mut rng, &mut scratch, &mut seg);
+        let failed = seg
+            .episodes
+            .iter()
+            .filter(|e| e.outcome != Outcome::Success)
+            .count();
+        assert!(failed > 0, "an untrained policy fails some episodes");
+        assert_eq!(w.failed_seeds.len(), failed.min(FAILED_SEEDS_KEPT));
+    }
 }

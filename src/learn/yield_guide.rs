@@ -5,23 +5,28 @@
 //! plateau, but collisions at crossings took their place (policies/README.md). This guide
 //! generalises its rule to every conflict and uses the model MA-PPO already has: from a
 //! real state of the iteration, the policy's *mean* actions are rolled out on the prior
-//! model (no noise) for `horizon` steps. If two bodies overlap, the vehicle of the pair
-//! that is farther behind its conflict point at that moment (the rear one of a shared lane
-//! or of a merge, the one running into the other's side at a crossing) is the one that
-//! should have yielded, and its target in the start state is full braking. Every other
-//! mean of the predicted states is anchored at its value before the update, so that
-//! braking where a collision is predicted does not spread to the states where none is (an
-//! unanchored pull makes every vehicle stop within a few iterations). The reward and the
-//! PPO and MA-PPO updates are unchanged. Once the policy yields by itself, its predictions
-//! stop colliding and the braking part of the loss is zero.
+//! model (no noise) for `horizon` steps, the bodies optionally enlarged by a margin. If two
+//! bodies overlap, one vehicle of the pair should yield now ([`yielder`]): the one that can
+//! still stop before the stretch where they can touch, if only one can; otherwise the one
+//! farther behind its conflict point at the collision (the rear one of a shared lane or of
+//! a merge, the one running into the other's side at a crossing), unless it is standing
+//! already. Its mean in the start state is pulled towards full braking, or lowered by a
+//! fixed nudge per iteration. Every other mean of the predicted states is anchored at its
+//! value before the update, so that braking where a collision is predicted does not spread
+//! to the states where none is (an unanchored pull makes every vehicle stop within a few
+//! iterations). The reward and the PPO and MA-PPO updates are unchanged. Once the policy
+//! yields by itself, its predictions stop colliding and the braking part of the loss is
+//! zero.
+//!
+//! With it (and then the entropy bonus off) the shipped policy went from 86% to 99.6%
+//! held-out success (policies/README.md, "Past the 86% ceiling").
 
 use super::guide::GuideStats;
 use super::rollout::Actor;
 use crate::control::policy::{encode_vehicles, ACTION_DIM, OBS_DIM};
 use crate::nn::{clip_global_norm, Adam, BatchScratch, ForwardCache, Mlp, MlpGrads};
 use crate::scenario::body::inflated_bodies_overlap;
-use crate::scenario::params::ACCEL_MAX_MPS2;
-use crate::scenario::params::SLOT_COUNT;
+use crate::scenario::params::{ACCEL_MAX_MPS2, SLOT_COUNT};
 use crate::scenario::{conflict, Simulator, VehicleState, WorldParams};
 use nalgebra::DMatrix;
 use rand::seq::SliceRandom;

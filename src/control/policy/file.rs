@@ -138,8 +138,8 @@ pub struct Hyperparameters {
     pub guide_coef: f32,
     /// Weight of the yield guide (`learn::yield_guide`): each iteration the policy's mean
     /// actions are rolled out on the prior model from real states, and in states whose
-    /// prediction collides the mean of the vehicle that should have yielded is regressed
-    /// towards full braking; 0 (the paper) turns it off.
+    /// prediction collides the mean of the vehicle that should yield is regressed towards
+    /// braking, the other means anchored; 0 (the paper) turns it off.
     #[serde(default)]
     pub yield_guide_coef: f32,
     /// Prediction horizon of the yield guide (steps of 0.1 s).
