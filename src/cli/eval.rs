@@ -40,6 +40,10 @@ pub struct EvalArgs {
     /// Worker threads (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Also print the failures grouped by the order of the vehicles in each approach lane
+    /// at the start (e.g. `L:LU>LD`: LU ahead of LD), most failures first.
+    #[arg(long)]
+    pub by_lane_order: bool,
     /// Options of the controllers.
     #[command(flatten)]
     pub options: ControllerOptions,
@@ -128,6 +132,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         params.noise_c1
     );
     print!("{}", comparison_table(&reports));
+    if args.by_lane_order {
+        println!();
+        print!(
+            "{}",
+            eval::lane_order_table(&eval::lane_order_rows(&specs, &reports), &reports)
+        );
+    }
     if let Some(path) = &args.json {
         let text = serde_json::to_string_pretty(&reports)?;
         std::fs::write(path, text + "\n")

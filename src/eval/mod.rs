@@ -5,12 +5,14 @@
 //! `crossway eval`, by the trainer's evaluation, by VICS and by the ROS 2 closed-loop test.
 
 pub mod episode;
+pub mod lane_order;
 pub mod report;
 pub mod stats;
 pub mod table;
 pub mod trace;
 
 pub use episode::{run_episode, EpisodeResult, EpisodeRunner};
+pub use lane_order::{lane_order_key, lane_order_rows, lane_order_table, LaneOrderRow};
 pub use report::{
     evaluate, evaluate_serial, evaluation_set, ControllerFactory, ControllerReport, EvalOptions,
 };
