@@ -202,3 +202,42 @@ fn bad_input_gives_clear_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot read scenarios file"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn failures_by_lane_order() {
+    // cruise crashes every episode, fcfs none: every configuration row shows all of its
+    // episodes failed for cruise and none for fcfs.
+    let out = crossway(&[
+        "eval",
+        "--controller",
+        "fcfs",
+        "--controller",
+        "cruise",
+        "--episodes",
+        "30",
+        "--by-lane-order",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let start = text
+        .lines()
+        .position(|l| l.starts_with("lane order (front>back)"))
+        .unwrap_or_else(|| panic!("no lane-order table: {text}"));
+    let rows: Vec<&str> = text.lines().skip(start + 1).collect();
+    assert!(!rows.is_empty(), "{text}");
+    let mut total = 0;
+    for row in rows {
+        let cols: Vec<&str> = row.split_whitespace().collect();
+        // Four lanes, then episodes, fcfs failures, cruise failures.
+        assert_eq!(cols.len(), 7, "{row}");
+        let episodes: usize = cols[4].parse().unwrap();
+        assert_eq!(cols[5], "0", "{row}");
+        assert_eq!(cols[6].parse::<usize>().unwrap(), episodes, "{row}");
+        total += episodes;
+    }
+    assert_eq!(total, 30);
+}
