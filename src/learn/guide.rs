@@ -149,35 +149,6 @@ pub fn guide_update(
             fired.push((k, brake));
         }
     }
-    regress_to_braking(
-        policy,
-        adam,
-        obs_norm,
-        &mut fired,
-        coef,
-        minibatch,
-        lr,
-        max_grad_norm,
-        rng,
-    )
-}
-
-/// Regresses the flagged means of the given states towards full braking: one pass of
-/// shuffled minibatches over `fired` (row of `obs_norm`, flags per slot), each an Adam step
-/// on the policy of `coef * mean(0.5 * err^2)` after gradient-norm clipping. Shared by the
-/// following guide.
-#[allow(clippy::too_many_arguments)]
-pub fn regress_to_braking(
-    policy: &mut Mlp,
-    adam: &mut Adam,
-    obs_norm: &[f32],
-    fired: &mut [(usize, [bool; ACTION_DIM])],
-    coef: f32,
-    minibatch: usize,
-    lr: f32,
-    max_grad_norm: f32,
-    rng: &mut ChaCha8Rng,
-) -> GuideStats {
     let mut stats = GuideStats {
         states: fired.len(),
         flagged: fired.iter().flat_map(|(_, f)| f).filter(|&&b| b).count(),
@@ -213,16 +184,40 @@ pub fn regress_to_braking(
                 g_out[(r, c)] = g * scale;
             }
         }
-        grads.zero();
-        policy.backward(&mut cache, &g_out, &mut grads);
-        if !grads.as_slice().iter().all(|g| g.is_finite()) {
-            continue;
-        }
-        clip_global_norm(&mut [grads.as_mut_slice()], max_grad_norm);
-        adam.step_mlp(policy, &grads, lr);
+        step_on_output_grad(
+            policy,
+            adam,
+            &mut cache,
+            &g_out,
+            &mut grads,
+            lr,
+            max_grad_norm,
+        );
     }
     stats.loss = (loss_sum / fired.len() as f64) as f32;
     stats
+}
+
+/// One Adam step of an auxiliary regression, shared by the following and yield guides:
+/// back-propagates `g_out` (the loss gradient with respect to the outputs of the forward
+/// pass held in `cache`), skips the step if a gradient is not finite, clips the gradient
+/// norm to `max_grad_norm` and applies it with learning rate `lr`.
+pub fn step_on_output_grad(
+    policy: &mut Mlp,
+    adam: &mut Adam,
+    cache: &mut ForwardCache,
+    g_out: &DMatrix<f32>,
+    grads: &mut MlpGrads,
+    lr: f32,
+    max_grad_norm: f32,
+) {
+    grads.zero();
+    policy.backward(cache, g_out, grads);
+    if !grads.as_slice().iter().all(|g| g.is_finite()) {
+        return;
+    }
+    clip_global_norm(&mut [grads.as_mut_slice()], max_grad_norm);
+    adam.step_mlp(policy, grads, lr);
 }
 
 #[cfg(test)]

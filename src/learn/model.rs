@@ -209,32 +209,12 @@ pub fn model_rollouts(
     out: &mut Samples,
 ) -> u64 {
     out.clear();
-    let n = starts.len() / SLOT_COUNT;
-    let threads = workspaces.len().max(1);
-    let per = n.div_ceil(threads).max(1) * SLOT_COUNT;
-    std::thread::scope(|scope| {
-        let mut parts = workspaces.iter_mut().zip(starts.chunks(per)).enumerate();
-        let first = parts.next();
-        let handles: Vec<_> = parts
-            .map(|(t, (ws, st))| {
-                scope.spawn(move || {
-                    let mut rng = stream_rng(seed, 3, u64::from(iteration), t as u64);
-                    ws.run(actor, st, depth, gamma, lambda, &mut rng)
-                })
-            })
-            .collect();
-        if let Some((_, (ws, st))) = first {
-            let mut rng = stream_rng(seed, 3, u64::from(iteration), 0);
-            ws.run(actor, st, depth, gamma, lambda, &mut rng);
-        }
-        for h in handles {
-            if let Err(e) = h.join() {
-                std::panic::resume_unwind(e);
-            }
-        }
+    let used = split_over_workspaces(workspaces, starts, |t, ws, st| {
+        let mut rng = stream_rng(seed, 3, u64::from(iteration), t as u64);
+        ws.run(actor, st, depth, gamma, lambda, &mut rng);
     });
     let mut steps = 0;
-    for ws in workspaces.iter().take(n.div_ceil(per / SLOT_COUNT)) {
+    for ws in workspaces.iter().take(used) {
         out.obs_norm.extend_from_slice(&ws.part.obs_norm);
         out.actions.extend_from_slice(&ws.part.actions);
         out.log_probs.extend_from_slice(&ws.part.log_probs);
@@ -243,4 +223,35 @@ pub fn model_rollouts(
         steps += ws.virtual_steps;
     }
     steps
+}
+
+/// Splits `starts` (SLOT_COUNT vehicles per state) into one contiguous share per workspace
+/// and runs `f(thread index, workspace, share)` for each, the first on the calling thread
+/// and the others on scoped threads (a panic in one is propagated). Returns how many
+/// workspaces got a share: their results, in order, cover the states in order. Shared by
+/// MA-PPO's model rollouts and the yield guide's predictions.
+pub fn split_over_workspaces<W: Send>(
+    workspaces: &mut [W],
+    starts: &[VehicleState],
+    f: impl Fn(usize, &mut W, &[VehicleState]) + Sync,
+) -> usize {
+    let n = starts.len() / SLOT_COUNT;
+    let per = n.div_ceil(workspaces.len().max(1)).max(1) * SLOT_COUNT;
+    let f = &f;
+    std::thread::scope(|scope| {
+        let mut parts = workspaces.iter_mut().zip(starts.chunks(per)).enumerate();
+        let first = parts.next();
+        let handles: Vec<_> = parts
+            .map(|(t, (ws, st))| scope.spawn(move || f(t, ws, st)))
+            .collect();
+        if let Some((t, (ws, st))) = first {
+            f(t, ws, st);
+        }
+        for h in handles {
+            if let Err(e) = h.join() {
+                std::panic::resume_unwind(e);
+            }
+        }
+    });
+    n.div_ceil(per / SLOT_COUNT)
 }

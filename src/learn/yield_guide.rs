@@ -21,10 +21,11 @@
 //! With it (and then the entropy bonus off) the shipped policy went from 86% to 99.6%
 //! held-out success (policies/README.md, "Past the 86% ceiling").
 
-use super::guide::GuideStats;
+use super::guide::{step_on_output_grad, GuideStats};
+use super::model::split_over_workspaces;
 use super::rollout::Actor;
 use crate::control::policy::{encode_vehicles, ACTION_DIM, OBS_DIM};
-use crate::nn::{clip_global_norm, Adam, BatchScratch, ForwardCache, Mlp, MlpGrads};
+use crate::nn::{Adam, BatchScratch, ForwardCache, Mlp, MlpGrads};
 use crate::scenario::body::inflated_bodies_overlap;
 use crate::scenario::params::{ACCEL_MAX_MPS2, SLOT_COUNT};
 use crate::scenario::{conflict, Simulator, VehicleState, WorldParams};
@@ -199,27 +200,7 @@ pub fn predict_yielders(
     out: &mut Vec<[bool; ACTION_DIM]>,
 ) {
     out.clear();
-    let n = starts.len() / SLOT_COUNT;
-    if n == 0 || workspaces.is_empty() {
-        return;
-    }
-    let per = n.div_ceil(workspaces.len()) * SLOT_COUNT;
-    let used = n.div_ceil(per / SLOT_COUNT);
-    std::thread::scope(|scope| {
-        let mut parts = workspaces.iter_mut().zip(starts.chunks(per));
-        let first = parts.next();
-        let handles: Vec<_> = parts
-            .map(|(ws, st)| scope.spawn(move || ws.run(actor, st, horizon)))
-            .collect();
-        if let Some((ws, st)) = first {
-            ws.run(actor, st, horizon);
-        }
-        for h in handles {
-            if let Err(e) = h.join() {
-                std::panic::resume_unwind(e);
-            }
-        }
-    });
+    let used = split_over_workspaces(workspaces, starts, |_, ws, st| ws.run(actor, st, horizon));
     for ws in workspaces.iter().take(used) {
         out.extend_from_slice(&ws.flags);
     }
@@ -307,13 +288,15 @@ pub fn anchored_braking_update(
                     g_out[(r, j)] = err * scale;
                 }
             }
-            grads.zero();
-            policy.backward(&mut cache, &g_out, &mut grads);
-            if !grads.as_slice().iter().all(|g| g.is_finite()) {
-                continue;
-            }
-            clip_global_norm(&mut [grads.as_mut_slice()], max_grad_norm);
-            adam.step_mlp(policy, &grads, lr);
+            step_on_output_grad(
+                policy,
+                adam,
+                &mut cache,
+                &g_out,
+                &mut grads,
+                lr,
+                max_grad_norm,
+            );
         }
     }
     stats
