@@ -37,8 +37,8 @@ fn main() {
         let (mut real, mut virt) = (0.0f64, 0.0f64);
         for _ in 0..iterations {
             let r = trainer.iteration();
-            for k in 0..4 {
-                sums[k] += r.phase_s[k];
+            for (sum, phase) in sums.iter_mut().zip(r.phase_s) {
+                *sum += phase;
             }
             real += r.real_steps_per_s;
             virt += r.virtual_steps_per_s;

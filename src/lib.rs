@@ -5,6 +5,15 @@
 //! Layers, each depending only on those before it: `scenario` (the world) <- `nn` (networks)
 //! <- `control` (controllers) <- `learn`, `eval` <- `ros`, `record`, `report` <- the CLI.
 
+// Numerical code indexes several arrays with one loop variable, and solver and training entry
+// points take many scalar settings: these three style lints are allowed crate-wide; every other
+// clippy warning is an error in CI (`cargo clippy --release --all-targets -- -D warnings`).
+#![allow(
+    clippy::needless_range_loop,
+    clippy::too_many_arguments,
+    clippy::type_complexity
+)]
+
 pub mod control;
 pub mod eval;
 pub mod learn;

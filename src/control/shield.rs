@@ -328,8 +328,10 @@ mod tests {
     #[test]
     fn fallback_uses_the_second_controller_when_the_first_refuses() {
         let spec = EpisodeSpec::generate(1_000_001);
-        let mut params = WorldParams::default();
-        params.max_steps = 600;
+        let params = WorldParams {
+            max_steps: 600,
+            ..WorldParams::default()
+        };
         let shield = Shield::new(Cruise, &params, ShieldConfig::default());
         let mut chain = Fallback::new(
             "cruise-shielded",

@@ -22,7 +22,10 @@ const FIRST_DELAY_STEP_S: f64 = 0.25;
 pub fn profile_speed_mps(v0_mps: f64, lambda_s: f64, t_s: f64) -> f64 {
     let brake = v0_mps - ACCEL_MAX_MPS2 * t_s;
     let go = ACCEL_MAX_MPS2 * (t_s - lambda_s);
-    brake.max(go).max(0.0).min(SPEED_MAX_MPS)
+    // max/min rather than clamp: a NaN input gives 0, not NaN.
+    #[allow(clippy::manual_clamp)]
+    let speed_mps = brake.max(go).max(0.0).min(SPEED_MAX_MPS);
+    speed_mps
 }
 
 /// Distance a vehicle at `speed_mps` needs to stop at full braking (m).
