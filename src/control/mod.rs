@@ -88,6 +88,35 @@ pub enum ControlError {
 }
 
 /// A coordinator: one acceleration per vehicle per 0.1 s cycle.
+///
+/// Everything that decides implements this trait; the evaluation harness, the trainer and
+/// the ROS 2 coordinator drive controllers only through it. A controller that stops every
+/// vehicle, run on one episode of the paper's scenario:
+///
+/// ```
+/// use crossway::control::{Controller, ControlError, DecisionInfo, Scene};
+/// use crossway::scenario::{EpisodeSpec, Outcome, WorldParams};
+///
+/// /// Brakes every vehicle as hard as allowed.
+/// struct StopAll;
+///
+/// impl Controller for StopAll {
+///     fn name(&self) -> &str {
+///         "stop-all"
+///     }
+///     fn decide(&mut self, scene: &Scene<'_>, accel_mps2: &mut [f64]) -> Result<DecisionInfo, ControlError> {
+///         assert_eq!(scene.vehicles.len(), accel_mps2.len());
+///         accel_mps2.fill(-5.0);
+///         Ok(DecisionInfo::default())
+///     }
+/// }
+///
+/// let spec = EpisodeSpec::generate(1_000_000);
+/// let result = crossway::eval::run_episode(&mut StopAll, &spec, &WorldParams::default(), None)?;
+/// // Nobody moves, so nobody collides and nobody passes: the episode times out.
+/// assert_eq!(result.outcome, Outcome::Timeout);
+/// # Ok::<(), crossway::eval::EvalError>(())
+/// ```
 pub trait Controller: Send {
     /// Short name (`policy`, `vics`, `fcfs`, `cruise`, `brake`, ...).
     fn name(&self) -> &str;
