@@ -3,14 +3,13 @@
 //! steps per second of the model-rollout phase, and seconds per iteration, for 1 and 2
 //! threads. Run with `cargo bench --bench training` (about a minute; CPU heavy).
 
-use crossway::control::policy::{Algo, Hyperparameters};
-use crossway::learn::{TrainOptions, Trainer};
+use crossway::learn::{Algo, TrainConfig, TrainOptions, Trainer};
 use crossway::scenario::WorldParams;
 
 fn main() {
     let iterations = 3u32;
     for threads in [1usize, 2] {
-        let mut hp = Hyperparameters::paper(Algo::MaPpo);
+        let mut hp = TrainConfig::paper(Algo::MaPpo);
         hp.iterations = iterations;
         let opts = TrainOptions {
             hp,
@@ -36,7 +35,13 @@ fn main() {
         let mut sums = [0.0f64; 4];
         let (mut real, mut virt) = (0.0f64, 0.0f64);
         for _ in 0..iterations {
-            let r = trainer.iteration();
+            let r = match trainer.iteration() {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("iteration failed: {e}");
+                    return;
+                }
+            };
             for (sum, phase) in sums.iter_mut().zip(r.phase_s) {
                 *sum += phase;
             }

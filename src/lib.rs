@@ -18,6 +18,7 @@ pub mod control;
 pub mod eval;
 pub mod learn;
 pub mod nn;
+pub mod parallel;
 pub mod plot;
 pub mod record;
 pub mod report;

@@ -10,8 +10,8 @@ pub mod file;
 pub mod observation;
 
 pub use file::{
-    Algo, EvalFigures, Hyperparameters, NetworkInfo, ObservationLayout, PolicyFile,
-    PolicyFileError, Provenance, POLICY_FORMAT, POLICY_FORMAT_VERSION, POLICY_SIZES, VALUE_SIZES,
+    EvalFigures, NetworkInfo, ObservationLayout, PolicyFile, PolicyFileError, Provenance,
+    POLICY_FORMAT, POLICY_FORMAT_VERSION, POLICY_SIZES, VALUE_SIZES,
 };
 pub use observation::{encode_vehicles, slot_of_route, ACTION_DIM, OBS_DIM};
 

@@ -3,10 +3,13 @@
 //! figures (success, collisions, timeouts, episode length against the free-flow bound,
 //! per-step compute time). Also writes and reads replayable traces. Used by
 //! `crossway eval`, by the trainer's evaluation, by VICS and by the ROS 2 closed-loop test.
+//! [`sets`] defines the validation set (what training looks at) and the test set (what is
+//! reported).
 
 pub mod episode;
 pub mod lane_order;
 pub mod report;
+pub mod sets;
 pub mod stats;
 pub mod table;
 pub mod trace;
@@ -14,7 +17,10 @@ pub mod trace;
 pub use episode::{run_episode, EpisodeResult, EpisodeRunner};
 pub use lane_order::{lane_order_key, lane_order_rows, lane_order_table, LaneOrderRow};
 pub use report::{
-    evaluate, evaluate_serial, evaluation_set, ControllerFactory, ControllerReport, EvalOptions,
+    evaluate, evaluate_episodes, evaluate_serial, ControllerFactory, ControllerReport, EvalOptions,
+};
+pub use sets::{
+    evaluation_set, test_set, validation_set, SET_EPISODES, TEST_FIRST_SEED, VALIDATION_FIRST_SEED,
 };
 pub use stats::ComputeStats;
 pub use table::comparison_table;

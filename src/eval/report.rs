@@ -9,9 +9,8 @@ use super::EvalError;
 use crate::control::{ControlError, Controller};
 use crate::scenario::{EpisodeSpec, Outcome, WorldParams};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc;
+
+pub use super::sets::evaluation_set;
 
 /// Makes a fresh controller for one worker thread.
 pub type ControllerFactory<'a> = dyn Fn() -> Result<Box<dyn Controller>, ControlError> + Sync + 'a;
@@ -135,13 +134,6 @@ impl ControllerReport {
     }
 }
 
-/// The paper's evaluation set: `count` generated episodes with seeds `first_seed..`.
-pub fn evaluation_set(first_seed: u64, count: usize) -> Vec<EpisodeSpec> {
-    (0..count as u64)
-        .map(|k| EpisodeSpec::generate(first_seed + k))
-        .collect()
-}
-
 /// Runs every episode of `specs` with one controller on the calling thread (controller
 /// reset before each episode) and aggregates the figures. `progress` is called after each
 /// episode.
@@ -169,98 +161,82 @@ pub fn evaluate_serial(
 }
 
 /// Runs every episode of `specs` on `options.threads` worker threads, each with its own
-/// controller from `factory`, and aggregates the figures in episode order: outcomes,
+/// controller from `factory`, and returns the episode results in episode order: outcomes,
 /// lengths, rewards and the trace are the same for any thread count (compute times are
 /// wall clock). `progress` is called after each episode (from the calling thread). The
 /// first error stops the evaluation.
-pub fn evaluate(
+pub fn evaluate_episodes(
     factory: &ControllerFactory<'_>,
     specs: &[EpisodeSpec],
     options: &EvalOptions,
     mut trace: Option<&mut TraceWriter>,
     progress: &(dyn Fn() + Sync),
-) -> Result<ControllerReport, EvalError> {
-    let threads = options.threads.clamp(1, specs.len().max(1));
-    let name = factory().map_err(EvalError::Build)?.name().to_string();
+) -> Result<Vec<EpisodeResult>, EvalError> {
     let with_trace = trace.is_some();
-    let next = AtomicUsize::new(0);
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    type Done = (usize, Result<(EpisodeResult, Vec<u8>), EvalError>);
-    let (tx, rx) = mpsc::channel::<Done>();
-    let mut results: Vec<Option<EpisodeResult>> = vec![None; specs.len()];
-    let mut first_error: Option<(usize, EvalError)> = None;
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            let tx = tx.clone();
-            let (next, stop) = (&next, &stop);
-            scope.spawn(move || {
-                let mut controller = match factory() {
-                    Ok(c) => c,
-                    Err(e) => {
-                        let _ = tx.send((0, Err(EvalError::Build(e))));
-                        return;
-                    }
-                };
-                let mut runner = EpisodeRunner::new(options.params);
-                let mut buffer = TraceWriter::in_memory();
-                loop {
-                    if stop.load(Ordering::Relaxed) {
-                        return;
-                    }
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(spec) = specs.get(k) else { return };
-                    let r = runner
-                        .run(controller.as_mut(), spec, with_trace.then_some(&mut buffer))
-                        .map(|res| (res, buffer.take_bytes()));
-                    if tx.send((k, r)).is_err() {
-                        return;
-                    }
-                }
-            });
-        }
-        drop(tx);
-        // Reorder buffer: trace bytes are written in episode order.
-        let mut pending: BTreeMap<usize, Vec<u8>> = BTreeMap::new();
-        let mut next_to_write = 0;
-        for (k, r) in rx {
-            match r {
-                Ok((res, bytes)) => {
-                    results[k] = Some(res);
-                    progress();
-                    if let Some(w) = trace.as_deref_mut() {
-                        pending.insert(k, bytes);
-                        while let Some(b) = pending.remove(&next_to_write) {
-                            if let Err(e) = w.write_raw(&b) {
-                                first_error.get_or_insert((k, e.into()));
-                                stop.store(true, Ordering::Relaxed);
-                            }
-                            next_to_write += 1;
-                        }
-                    }
-                }
-                Err(e) => {
-                    // Keep the error of the earliest episode.
-                    if first_error.as_ref().is_none_or(|(k0, _)| k < *k0) {
-                        first_error = Some((k, e));
-                    }
-                    stop.store(true, Ordering::Relaxed);
-                }
+    let mut results = Vec::with_capacity(specs.len());
+    crate::parallel::map_ordered(
+        specs,
+        options.threads,
+        || {
+            let controller = factory().map_err(EvalError::Build)?;
+            Ok((
+                controller,
+                EpisodeRunner::new(options.params),
+                TraceWriter::in_memory(),
+            ))
+        },
+        |(controller, runner, buffer), spec| {
+            runner
+                .run(
+                    controller.as_mut(),
+                    spec,
+                    with_trace.then_some(&mut *buffer),
+                )
+                .map(|res| (res, buffer.take_bytes()))
+        },
+        |_, (res, bytes)| {
+            if let Some(w) = trace.as_deref_mut() {
+                w.write_raw(&bytes)?;
             }
-        }
-    });
-    if let Some((_, e)) = first_error {
-        return Err(e);
-    }
+            results.push(res);
+            progress();
+            Ok(())
+        },
+    )?;
     if let Some(w) = trace {
         w.flush()?;
     }
-    let results: Vec<EpisodeResult> = results.into_iter().flatten().collect();
     if results.len() != specs.len() {
         return Err(EvalError::Incomplete {
             done: results.len(),
             total: specs.len(),
         });
     }
+    Ok(results)
+}
+
+/// Runs every episode of `specs` as [`evaluate_episodes`] does and aggregates the figures.
+///
+/// ```
+/// use crossway::control::{cruise::Cruise, Controller};
+/// use crossway::eval::{evaluate, evaluation_set, EvalOptions};
+///
+/// // The uncoordinated cruise controller on five episodes of the test set.
+/// let specs = evaluation_set(crossway::eval::TEST_FIRST_SEED, 5);
+/// let factory = || Ok(Box::new(Cruise) as Box<dyn Controller>);
+/// let report = evaluate(&factory, &specs, &EvalOptions::default(), None, &|| {}).unwrap();
+/// assert_eq!(report.episodes, 5);
+/// assert_eq!(report.successes + report.collisions + report.timeouts, 5);
+/// ```
+pub fn evaluate(
+    factory: &ControllerFactory<'_>,
+    specs: &[EpisodeSpec],
+    options: &EvalOptions,
+    trace: Option<&mut TraceWriter>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<ControllerReport, EvalError> {
+    let name = factory().map_err(EvalError::Build)?.name().to_string();
+    let results = evaluate_episodes(factory, specs, options, trace, progress)?;
     Ok(ControllerReport::from_results(
         &name,
         &options.params,

@@ -6,11 +6,14 @@
 //! - [`ppo`]: the clipped-surrogate / value update over minibatches, split over threads;
 //! - [`buffer`] and [`model`]: MA-PPO's buffer of real states and its batched virtual
 //!   rollouts on the prior model;
+//! - [`config`]: the training configuration, command line and record in one struct;
 //! - [`trainer`]: the iteration loop, the per-iteration log, checkpoints and the policy file;
 //! - [`noise`]: exploration noise, white or correlated across steps;
-//! - [`evaluate`]: the held-out check written into the policy file.
+//! - [`guide`] and [`yield_guide`]: the two guides beyond the paper;
+//! - [`evaluate`]: the validation-set figures (through `eval`) written into the policy file.
 
 pub mod buffer;
+pub mod config;
 pub mod evaluate;
 pub mod gae;
 pub mod guide;
@@ -25,7 +28,8 @@ pub mod yield_guide;
 #[cfg(test)]
 mod tests;
 
-pub use trainer::{IterationRecord, ResumeOverrides, TrainOptions, Trainer};
+pub use config::{Algo, ConfigError, Exploration, FollowingGuide, TrainConfig, YieldGuide};
+pub use trainer::{IterationRecord, TrainOptions, Trainer};
 
 /// Errors of training, checkpoints and logs.
 #[derive(Debug, thiserror::Error)]
@@ -54,9 +58,13 @@ pub enum LearnError {
         /// What does not fit.
         reason: String,
     },
-    /// Bad hyperparameters.
-    #[error("invalid training configuration: {0}")]
-    Config(String),
+    /// A training configuration was refused (out of range, or a change `--resume` cannot
+    /// make).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The validation-set evaluation failed.
+    #[error("validation-set evaluation: {0}")]
+    Eval(#[from] crate::eval::EvalError),
     /// Writing the policy file failed.
     #[error(transparent)]
     Policy(#[from] crate::control::policy::PolicyFileError),

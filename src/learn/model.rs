@@ -15,6 +15,7 @@ use super::rollout::Actor;
 use super::seeds::stream_rng;
 use crate::control::policy::{encode_vehicles, ACTION_DIM, OBS_DIM};
 use crate::nn::{gaussian, BatchScratch};
+use crate::parallel::{run_parts, share_len};
 use crate::scenario::params::SLOT_COUNT;
 use crate::scenario::{Simulator, VehicleState, WorldParams};
 use nalgebra::DMatrix;
@@ -226,32 +227,16 @@ pub fn model_rollouts(
 }
 
 /// Splits `starts` (SLOT_COUNT vehicles per state) into one contiguous share per workspace
-/// and runs `f(thread index, workspace, share)` for each, the first on the calling thread
-/// and the others on scoped threads (a panic in one is propagated). Returns how many
-/// workspaces got a share: their results, in order, cover the states in order. Shared by
-/// MA-PPO's model rollouts and the yield guide's predictions.
+/// and runs `f(thread index, workspace, share)` for each over
+/// [`run_parts`](crate::parallel::run_parts). Returns how many workspaces got a share: their
+/// results, in order, cover the states in order. Shared by MA-PPO's model rollouts and the
+/// yield guide's predictions.
 pub fn split_over_workspaces<W: Send>(
     workspaces: &mut [W],
     starts: &[VehicleState],
     f: impl Fn(usize, &mut W, &[VehicleState]) + Sync,
 ) -> usize {
-    let n = starts.len() / SLOT_COUNT;
-    let per = n.div_ceil(workspaces.len().max(1)).max(1) * SLOT_COUNT;
-    let f = &f;
-    std::thread::scope(|scope| {
-        let mut parts = workspaces.iter_mut().zip(starts.chunks(per)).enumerate();
-        let first = parts.next();
-        let handles: Vec<_> = parts
-            .map(|(t, (ws, st))| scope.spawn(move || f(t, ws, st)))
-            .collect();
-        if let Some((t, (ws, st))) = first {
-            f(t, ws, st);
-        }
-        for h in handles {
-            if let Err(e) = h.join() {
-                std::panic::resume_unwind(e);
-            }
-        }
-    });
-    n.div_ceil(per / SLOT_COUNT)
+    let per = share_len(starts.len() / SLOT_COUNT, workspaces.len()) * SLOT_COUNT;
+    let parts = workspaces.iter_mut().zip(starts.chunks(per));
+    run_parts(parts, |t, (ws, st)| f(t, ws, st)).len()
 }

@@ -7,6 +7,7 @@
 use crate::control::policy::{ACTION_DIM, OBS_DIM};
 use crate::nn::gaussian::{ppo_batch_loss_grad, value_loss_grad};
 use crate::nn::{clip_global_norm, Adam, ForwardCache, Mlp, MlpGrads, PpoLossConfig};
+use crate::parallel::{run_parts, share_len};
 use nalgebra::DMatrix;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -206,6 +207,9 @@ pub struct Learner<'a> {
 }
 
 /// Runs one PPO update on `samples`; `workspaces` has one entry per thread.
+///
+/// As CleanRL's update: for every epoch, shuffle the batch; for every minibatch, the loss
+/// gradients of both networks, global-norm clipping, one Adam step each.
 pub fn update(
     learner: &mut Learner<'_>,
     samples: &Samples,
@@ -214,107 +218,134 @@ pub fn update(
     workspaces: &mut [UpdateWorkspace],
 ) -> UpdateStats {
     let n = samples.len();
-    let mut stats = UpdateStats::default();
     if n == 0 || workspaces.is_empty() {
-        return stats;
+        return UpdateStats::default();
     }
+    let minibatch = cfg.minibatch.clamp(1, n);
     let mut order: Vec<usize> = (0..n).collect();
-    let mb = cfg.minibatch.clamp(1, n);
-    let threads = workspaces.len();
-    let mut steps = 0u32;
-    for _ in 0..cfg.epochs {
+    let mut sums = StatSums::default();
+    for _epoch in 0..cfg.epochs {
         order.shuffle(rng);
-        for batch in order.chunks(mb) {
-            let per = batch.len().div_ceil(threads);
-            {
-                let (policy, value): (&Mlp, &Mlp) = (learner.policy, learner.value);
-                let loss = &cfg.loss;
-                std::thread::scope(|scope| {
-                    let mut parts = workspaces.iter_mut().zip(batch.chunks(per));
-                    let first = parts.next();
-                    let handles: Vec<_> = parts
-                        .map(|(ws, idx)| {
-                            scope.spawn(move || ws.compute(policy, value, samples, idx, loss))
-                        })
-                        .collect();
-                    if let Some((ws, idx)) = first {
-                        ws.compute(policy, value, samples, idx, loss);
-                    }
-                    for h in handles {
-                        if let Err(e) = h.join() {
-                            std::panic::resume_unwind(e);
-                        }
-                    }
-                });
-            }
-            let used = batch.chunks(per).count();
-            let (head, rest) = workspaces.split_at_mut(1);
-            let total = batch.len() as f32;
-            let w0 = head[0].rows as f32 / total;
-            head[0].grads_p.scale(w0);
-            head[0].grads_v.scale(w0);
-            let mut s = head[0].stats;
-            let mut vl = head[0].value_loss * w0;
-            s.loss *= w0;
-            s.surrogate_loss *= w0;
-            s.entropy *= w0;
-            s.approx_kl *= w0;
-            s.clip_fraction *= w0;
-            for ws in rest.iter().take(used.saturating_sub(1)) {
-                let w = ws.rows as f32 / total;
-                for (a, b) in head[0]
-                    .grads_p
-                    .as_mut_slice()
-                    .iter_mut()
-                    .zip(ws.grads_p.as_slice())
-                {
-                    *a += w * b;
-                }
-                for (a, b) in head[0]
-                    .grads_v
-                    .as_mut_slice()
-                    .iter_mut()
-                    .zip(ws.grads_v.as_slice())
-                {
-                    *a += w * b;
-                }
-                s.surrogate_loss += w * ws.stats.surrogate_loss;
-                s.entropy += w * ws.stats.entropy;
-                s.approx_kl += w * ws.stats.approx_kl;
-                s.clip_fraction += w * ws.stats.clip_fraction;
-                vl += w * ws.value_loss;
-            }
-            let gp = clip_global_norm(&mut [head[0].grads_p.as_mut_slice()], cfg.max_grad_norm);
-            let gv = clip_global_norm(&mut [head[0].grads_v.as_mut_slice()], cfg.max_grad_norm);
+        for batch in order.chunks(minibatch) {
+            let losses = minibatch_gradients(learner, samples, batch, &cfg.loss, workspaces);
+            let grads = &mut workspaces[0];
+            let gp = clip_global_norm(&mut [grads.grads_p.as_mut_slice()], cfg.max_grad_norm);
+            let gv = clip_global_norm(&mut [grads.grads_v.as_mut_slice()], cfg.max_grad_norm);
             if !(gp.is_finite() && gv.is_finite()) {
-                stats.skipped_steps += 1;
+                sums.stats.skipped_steps += 1;
                 continue;
             }
             learner
                 .adam_p
-                .step_mlp(learner.policy, &head[0].grads_p, cfg.lr);
+                .step_mlp(learner.policy, &grads.grads_p, cfg.lr);
             learner
                 .adam_v
-                .step_mlp(learner.value, &head[0].grads_v, cfg.lr);
-            steps += 1;
-            stats.policy_loss += s.surrogate_loss;
-            stats.value_loss += vl;
-            stats.entropy += s.entropy;
-            stats.approx_kl += s.approx_kl;
-            stats.clip_fraction += s.clip_fraction;
-            stats.policy_grad_norm += gp;
-            stats.value_grad_norm += gv;
+                .step_mlp(learner.value, &grads.grads_v, cfg.lr);
+            sums.add(&losses, gp, gv);
         }
     }
-    if steps > 0 {
-        let k = steps as f32;
-        stats.policy_loss /= k;
-        stats.value_loss /= k;
-        stats.entropy /= k;
-        stats.approx_kl /= k;
-        stats.clip_fraction /= k;
-        stats.policy_grad_norm /= k;
-        stats.value_grad_norm /= k;
+    sums.mean()
+}
+
+/// Losses of one minibatch (means over its rows).
+#[derive(Debug, Clone, Copy, Default)]
+struct MinibatchLosses {
+    surrogate_loss: f32,
+    value_loss: f32,
+    entropy: f32,
+    approx_kl: f32,
+    clip_fraction: f32,
+}
+
+/// Computes both networks' mean-loss gradients on the minibatch `batch` (sample indices):
+/// the rows are split over the workspaces' threads, and the shares' gradients and losses
+/// are averaged, weighted by rows, in share order into the first workspace's gradients.
+fn minibatch_gradients(
+    learner: &Learner<'_>,
+    samples: &Samples,
+    batch: &[usize],
+    loss: &PpoLossConfig,
+    workspaces: &mut [UpdateWorkspace],
+) -> MinibatchLosses {
+    let per = share_len(batch.len(), workspaces.len());
+    let (policy, value): (&Mlp, &Mlp) = (learner.policy, learner.value);
+    let parts = workspaces.iter_mut().zip(batch.chunks(per));
+    let used = run_parts(parts, |_, (ws, idx)| {
+        ws.compute(policy, value, samples, idx, loss)
+    })
+    .len();
+    let (head, rest) = workspaces.split_at_mut(1);
+    let head = &mut head[0];
+    let total = batch.len() as f32;
+    let w0 = head.rows as f32 / total;
+    head.grads_p.scale(w0);
+    head.grads_v.scale(w0);
+    let mut l = MinibatchLosses {
+        surrogate_loss: head.stats.surrogate_loss * w0,
+        value_loss: head.value_loss * w0,
+        entropy: head.stats.entropy * w0,
+        approx_kl: head.stats.approx_kl * w0,
+        clip_fraction: head.stats.clip_fraction * w0,
+    };
+    for ws in rest.iter().take(used.saturating_sub(1)) {
+        let w = ws.rows as f32 / total;
+        for (a, b) in head
+            .grads_p
+            .as_mut_slice()
+            .iter_mut()
+            .zip(ws.grads_p.as_slice())
+        {
+            *a += w * b;
+        }
+        for (a, b) in head
+            .grads_v
+            .as_mut_slice()
+            .iter_mut()
+            .zip(ws.grads_v.as_slice())
+        {
+            *a += w * b;
+        }
+        l.surrogate_loss += w * ws.stats.surrogate_loss;
+        l.entropy += w * ws.stats.entropy;
+        l.approx_kl += w * ws.stats.approx_kl;
+        l.clip_fraction += w * ws.stats.clip_fraction;
+        l.value_loss += w * ws.value_loss;
     }
-    stats
+    l
+}
+
+/// Sums of the per-step statistics of an update, and their means.
+#[derive(Debug, Default)]
+struct StatSums {
+    stats: UpdateStats,
+    steps: u32,
+}
+
+impl StatSums {
+    fn add(&mut self, l: &MinibatchLosses, policy_grad_norm: f32, value_grad_norm: f32) {
+        let s = &mut self.stats;
+        s.policy_loss += l.surrogate_loss;
+        s.value_loss += l.value_loss;
+        s.entropy += l.entropy;
+        s.approx_kl += l.approx_kl;
+        s.clip_fraction += l.clip_fraction;
+        s.policy_grad_norm += policy_grad_norm;
+        s.value_grad_norm += value_grad_norm;
+        self.steps += 1;
+    }
+
+    fn mean(self) -> UpdateStats {
+        let mut s = self.stats;
+        if self.steps > 0 {
+            let k = self.steps as f32;
+            s.policy_loss /= k;
+            s.value_loss /= k;
+            s.entropy /= k;
+            s.approx_kl /= k;
+            s.clip_fraction /= k;
+            s.policy_grad_norm /= k;
+            s.value_grad_norm /= k;
+        }
+        s
+    }
 }

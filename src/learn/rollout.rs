@@ -8,6 +8,7 @@ use super::noise;
 use super::seeds::stream_rng;
 use crate::control::policy::{encode_vehicles, ACTION_DIM, OBS_DIM};
 use crate::nn::{gaussian, InferenceScratch, Mlp, Normalizer};
+use crate::parallel::{run_parts, share_len};
 use crate::scenario::params::SLOT_COUNT;
 use crate::scenario::{Outcome, Simulator, VehicleState, WorldParams};
 use rand::Rng;
@@ -47,8 +48,6 @@ pub struct Segment {
     pub states: Vec<VehicleState>,
     /// Episodes finished during the segment.
     pub episodes: Vec<EpisodeStat>,
-    /// Indices of the steps that ended an episode with a collision, in order.
-    pub collisions: Vec<usize>,
 }
 
 impl Segment {
@@ -62,25 +61,6 @@ impl Segment {
         self.ends.clear();
         self.states.clear();
         self.episodes.clear();
-        self.collisions.clear();
-    }
-
-    /// States (SLOT_COUNT vehicles each) of the steps that preceded a collision: for every
-    /// collision, at most `window` steps of its own episode up to and including the step
-    /// that collided. Empty when states were not kept.
-    pub fn failure_states(&self, window: usize) -> impl Iterator<Item = &[VehicleState]> + '_ {
-        let kept = self.states.len() / SLOT_COUNT == self.len();
-        self.collisions
-            .iter()
-            .filter(move |_| kept)
-            .flat_map(move |&t| {
-                let episode_start = self.ends[..t]
-                    .iter()
-                    .rposition(|e| *e != StepEnd::Continue)
-                    .map_or(0, |e| e + 1);
-                let first = episode_start.max((t + 1).saturating_sub(window));
-                (first..=t).map(move |k| &self.states[k * SLOT_COUNT..(k + 1) * SLOT_COUNT])
-            })
     }
 
     /// Steps in the segment.
@@ -105,12 +85,7 @@ pub struct EnvWorker {
     noise: [f32; ACTION_DIM],
     noise_correlation: f32,
     fresh_noise: bool,
-    replay_failures: f64,
-    failed_seeds: std::collections::VecDeque<u64>,
 }
-
-/// Most recent failed episode seeds a worker keeps for replay.
-pub const FAILED_SEEDS_KEPT: usize = 64;
 
 /// The networks and normaliser a rollout samples with (read-only).
 #[derive(Debug, Clone, Copy)]
@@ -159,15 +134,7 @@ impl Scratch {
 impl EnvWorker {
     /// A worker on the noisy world; training episode seeds are drawn from `[0, seed_limit)`;
     /// exploration noise is correlated from step to step by `noise_correlation` (0: white).
-    /// With probability `replay_failures` a new episode replays the initial state of one of
-    /// the worker's recent failed episodes instead (each replayed once, kept again if it
-    /// fails again; the list starts empty, also on resume).
-    pub fn new(
-        world: WorldParams,
-        seed_limit: u64,
-        noise_correlation: f32,
-        replay_failures: f64,
-    ) -> Self {
+    pub fn new(world: WorldParams, seed_limit: u64, noise_correlation: f32) -> Self {
         Self {
             sim: Simulator::new(world),
             obs: [0.0; OBS_DIM],
@@ -177,25 +144,11 @@ impl EnvWorker {
             noise: [0.0; ACTION_DIM],
             noise_correlation,
             fresh_noise: true,
-            replay_failures,
-            failed_seeds: std::collections::VecDeque::with_capacity(FAILED_SEEDS_KEPT),
         }
     }
 
     fn new_episode(&mut self, rng: &mut ChaCha8Rng) {
-        // The replay draw happens only when replay is on, so that runs without it keep
-        // their random streams.
-        let replay = self.replay_failures > 0.0
-            && !self.failed_seeds.is_empty()
-            && rng.random::<f64>() < self.replay_failures;
-        let seed = if replay {
-            let k = rng.random_range(0..self.failed_seeds.len());
-            self.failed_seeds
-                .swap_remove_back(k)
-                .unwrap_or_else(|| rng.random_range(0..self.seed_limit))
-        } else {
-            rng.random_range(0..self.seed_limit)
-        };
+        let seed = rng.random_range(0..self.seed_limit);
         self.sim.reset_seed(seed);
         encode_vehicles(self.sim.vehicles(), &mut self.obs);
         self.ep_reward = 0.0;
@@ -259,20 +212,11 @@ impl EnvWorker {
             };
             seg.ends.push(end);
             if let Some(outcome) = report.outcome {
-                if outcome == Outcome::Collision {
-                    seg.collisions.push(seg.len() - 1);
-                }
                 seg.episodes.push(EpisodeStat {
                     reward: self.ep_reward,
                     length: self.sim.steps(),
                     outcome,
                 });
-                if self.replay_failures > 0.0 && outcome != Outcome::Success {
-                    if self.failed_seeds.len() >= FAILED_SEEDS_KEPT {
-                        self.failed_seeds.pop_front();
-                    }
-                    self.failed_seeds.push_back(self.sim.seed());
-                }
                 self.new_episode(rng);
             }
         }
@@ -293,33 +237,13 @@ pub fn collect_all(
     threads: usize,
 ) {
     assert_eq!(workers.len(), segments.len());
-    let per = workers.len().div_ceil(threads.max(1)).max(1);
-    let run = |ws: &mut [EnvWorker], ss: &mut [Segment], first: usize| {
+    let per = share_len(workers.len(), threads);
+    let parts = workers.chunks_mut(per).zip(segments.chunks_mut(per));
+    run_parts(parts, |c, (ws, ss)| {
         let mut scratch = Scratch::new(actor);
         for (k, (w, s)) in ws.iter_mut().zip(ss.iter_mut()).enumerate() {
-            let mut rng = stream_rng(seed, 1, u64::from(iteration), (first + k) as u64);
+            let mut rng = stream_rng(seed, 1, u64::from(iteration), (c * per + k) as u64);
             w.collect(actor, steps, keep_states, &mut rng, &mut scratch, s);
-        }
-    };
-    std::thread::scope(|scope| {
-        let mut handles = Vec::new();
-        let mut chunks = workers
-            .chunks_mut(per)
-            .zip(segments.chunks_mut(per))
-            .enumerate();
-        let first = chunks.next();
-        for (c, (ws, ss)) in chunks {
-            let run = &run;
-            handles.push(scope.spawn(move || run(ws, ss, c * per)));
-        }
-        if let Some((_, (ws, ss))) = first {
-            run(ws, ss, 0);
-        }
-        for h in handles {
-            // A panic in a worker thread is a bug; propagate it.
-            if let Err(e) = h.join() {
-                std::panic::resume_unwind(e);
-            }
         }
     });
 }
@@ -327,65 +251,11 @@ pub fn collect_all(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn segment(steps: usize) -> Segment {
-        let mut seg = Segment::default();
-        for k in 0..steps {
-            seg.rewards.push(-1.0);
-            seg.ends.push(StepEnd::Continue);
-            seg.states
-                .extend(crate::learn::tests::slot_states(k as f64, 5.0));
-        }
-        seg
-    }
-
-    fn steps_of(seg: &Segment, window: usize) -> Vec<usize> {
-        seg.failure_states(window)
-            .map(|st| st[0].s_m as usize)
-            .collect()
-    }
+    use crate::control::policy::{POLICY_SIZES, VALUE_SIZES};
+    use rand::SeedableRng;
 
     #[test]
-    fn failure_states_stay_inside_the_colliding_episode() {
-        let mut seg = segment(10);
-        seg.ends[3] = StepEnd::Terminal;
-        seg.ends[8] = StepEnd::Terminal;
-        seg.collisions = vec![8];
-        assert_eq!(steps_of(&seg, 3), vec![6, 7, 8]);
-        assert_eq!(steps_of(&seg, 30), vec![4, 5, 6, 7, 8]);
-        seg.collisions = vec![3, 8];
-        assert_eq!(steps_of(&seg, 2), vec![2, 3, 7, 8]);
-        seg.states.clear();
-        assert_eq!(steps_of(&seg, 30), Vec::<usize>::new());
-    }
-
-    #[test]
-    fn failed_seeds_are_replayed_once_and_only_when_asked() {
-        use rand::SeedableRng;
-        let world = WorldParams::default();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let mut w = EnvWorker::new(world, 1000, 0.0, 1.0);
-        w.failed_seeds.push_back(123_456);
-        w.new_episode(&mut rng);
-        assert_eq!(w.sim.seed(), 123_456);
-        assert!(w.failed_seeds.is_empty());
-        w.new_episode(&mut rng);
-        assert!(w.sim.seed() < 1000);
-        // Off: the list is never used (and a run without replay keeps its random stream).
-        let mut a = EnvWorker::new(world, 1000, 0.0, 0.0);
-        let mut b = EnvWorker::new(world, 1000, 0.0, 0.0);
-        a.failed_seeds.push_back(123_456);
-        let (mut ra, mut rb) = (ChaCha8Rng::seed_from_u64(2), ChaCha8Rng::seed_from_u64(2));
-        a.new_episode(&mut ra);
-        b.new_episode(&mut rb);
-        assert_eq!(a.sim.seed(), b.sim.seed());
-        assert_ne!(a.sim.seed(), 123_456);
-    }
-
-    #[test]
-    fn failed_episodes_join_the_replay_list() {
-        use crate::control::policy::{POLICY_SIZES, VALUE_SIZES};
-        use rand::SeedableRng;
+    fn workers_draw_the_same_samples_whatever_the_thread_count() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let policy = Mlp::new_orthogonal(&POLICY_SIZES, 0.01, &mut rng).expect("sizes");
         let value = Mlp::new_orthogonal(&VALUE_SIZES, 1.0, &mut rng).expect("sizes");
@@ -395,17 +265,22 @@ mod tests {
             value: &value,
             normalizer: &normalizer,
         };
-        // A replay probability so small that no replay happens: every failure is kept.
-        let mut w = EnvWorker::new(WorldParams::default(), 1000, 0.0, 1e-12);
-        let mut scratch = Scratch::new(&actor);
-        let mut seg = Segment::default();
-        w.collect(&actor, 3000, false, &mut rng, &mut scratch, &mut seg);
-        let failed = seg
-            .episodes
+        let run = |threads| {
+            let mut workers: Vec<_> = (0..5)
+                .map(|_| EnvWorker::new(WorldParams::default(), 1000, 0.5))
+                .collect();
+            let mut segments = vec![Segment::default(); 5];
+            collect_all(&mut workers, &mut segments, &actor, 40, true, 7, 0, threads);
+            segments
+                .iter()
+                .map(|s| (s.actions.clone(), s.rewards.clone(), s.states.len()))
+                .collect::<Vec<_>>()
+        };
+        let one = run(1);
+        assert!(one
             .iter()
-            .filter(|e| e.outcome != Outcome::Success)
-            .count();
-        assert!(failed > 0, "an untrained policy fails some episodes");
-        assert_eq!(w.failed_seeds.len(), failed.min(FAILED_SEEDS_KEPT));
+            .all(|(a, _, n)| a.len() == 40 * ACTION_DIM && *n == 40 * SLOT_COUNT));
+        assert_eq!(run(2), one);
+        assert_eq!(run(3), one);
     }
 }

@@ -1,9 +1,8 @@
 //! Tests of the trainer as a whole: a short smoke run, checkpoints, resume and the policy file.
 
-use super::trainer::{ResumeOverrides, TrainOptions, Trainer};
-use crate::control::policy::{
-    Algo, Hyperparameters, PolicyController, PolicyFile, PolicyFileError,
-};
+use super::config::{Algo, TrainConfig};
+use super::trainer::{TrainOptions, Trainer};
+use crate::control::policy::{PolicyController, PolicyFile, PolicyFileError};
 use crate::scenario::{VehicleState, WorldParams, SLOT_ROUTES};
 use std::path::PathBuf;
 
@@ -23,15 +22,15 @@ pub(super) fn slot_states(s_m: f64, speed_mps: f64) -> Vec<VehicleState> {
 }
 
 fn tiny(algo: Algo, dir: &str) -> TrainOptions {
-    let mut hp = Hyperparameters::paper(algo);
+    let mut hp = TrainConfig::paper(algo);
     hp.iterations = 3;
     hp.workers = 4;
     hp.steps_per_worker = 64;
     hp.minibatch_per_worker = 16;
     hp.epochs = 2;
     hp.depth = 5;
-    hp.virtual_batch = 100;
-    hp.buffer_capacity = 1000;
+    hp.virtual_batch = Some(100);
+    hp.buffer_capacity = Some(1000);
     let dir = std::env::temp_dir().join(format!("crossway-learn-{}-{dir}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     TrainOptions {
@@ -86,7 +85,7 @@ fn smoke_run_writes_log_checkpoint_and_loadable_policy() {
             }
         }
         let file = PolicyFile::load(&opts.out, &WorldParams::default()).unwrap();
-        assert_eq!(file.hyperparameters.algo, algo);
+        assert_eq!(file.training_config["algo"], algo.name());
         assert_eq!(file.provenance.real_samples, 3 * 4 * 64);
         assert_eq!(file.evaluation.as_ref().map(|e| e.episodes), Some(1000));
         // Training changed the network.
@@ -111,18 +110,37 @@ fn resume_continues_from_checkpoint() {
     t.run(|_| {}).unwrap();
     let mut more = opts.clone();
     more.hp.iterations = 3;
-    let mut r =
-        Trainer::resume(more.clone(), &opts.checkpoint_path(), &Default::default()).unwrap();
+    let mut r = Trainer::resume(
+        more.clone(),
+        &opts.checkpoint_path(),
+        &["iterations"],
+        false,
+    )
+    .unwrap();
     assert_eq!(r.iterations_done(), 2);
     r.run(|_| {}).unwrap();
     assert_eq!(r.iterations_done(), 3);
     assert_eq!(log_lines(&opts.log_path()).len(), 3);
     let file = PolicyFile::load(&opts.out, &WorldParams::default()).unwrap();
     assert_eq!(file.provenance.earlier_commands.len(), 1);
-    // A checkpoint of another algorithm is refused.
+    // A checkpoint of another algorithm, or another worker count, is refused; a setting
+    // not given keeps the checkpoint's.
     let mut other = opts.clone();
     other.hp.algo = Algo::Ppo;
-    assert!(Trainer::resume(other, &opts.checkpoint_path(), &Default::default()).is_err());
+    other.hp.workers = 8;
+    let refused = |given: &[&str]| {
+        Trainer::resume(other.clone(), &opts.checkpoint_path(), given, false)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    };
+    assert!(refused(&["algo"]).contains("--algo cannot change on --resume"));
+    assert!(refused(&["workers"]).contains("--workers cannot change on --resume"));
+    let kept = Trainer::resume(other.clone(), &opts.checkpoint_path(), &["out"], false).unwrap();
+    assert_eq!(
+        (kept.options().hp.algo, kept.options().hp.workers),
+        (Algo::MaPpo, 4)
+    );
 }
 
 #[test]
@@ -133,37 +151,46 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
     t.run(|_| {}).unwrap();
     let mut more = opts.clone();
     more.hp.iterations = 3;
-    let overrides = ResumeOverrides {
-        entropy_coef: Some(0.01),
-        focus_failures: Some(0.5),
-        lr_start: Some(1e-4),
-        noise_correlation: Some(0.9),
-        guide_coef: Some(1.0),
-        yield_guide_coef: Some(0.5),
-        yield_guide_horizon_steps: Some(20),
-        yield_guide_epochs: Some(2),
-        yield_guide_nudge_mps2: Some(0.5),
-        yield_guide_margin_m: Some(0.3),
-        replay_failures: Some(0.5),
-        restart_lr_schedule: true,
-    };
-    let mut r = Trainer::resume(more, &opts.checkpoint_path(), &overrides).unwrap();
+    more.hp.entropy_coef = 0.01;
+    more.hp.lr_start = 1e-4;
+    more.hp.exploration.noise_correlation = 0.9;
+    more.hp.following_guide.coef = 1.0;
+    more.hp.yield_guide.coef = 0.5;
+    more.hp.yield_guide.horizon_steps = 20;
+    more.hp.yield_guide.epochs = 2;
+    more.hp.yield_guide.nudge_mps2 = 0.5;
+    more.hp.yield_guide.margin_m = 0.3;
+    more.hp.max_grad_norm = 0.25;
+    let given = [
+        "iterations",
+        "entropy_coef",
+        "lr_start",
+        "noise_correlation",
+        "guide_coef",
+        "yield_guide_coef",
+        "yield_guide_horizon_steps",
+        "yield_guide_epochs",
+        "yield_guide_nudge_mps2",
+        "yield_guide_margin_m",
+    ];
+    let mut r = Trainer::resume(more, &opts.checkpoint_path(), &given, true).unwrap();
     let hp = &r.options().hp;
     assert_eq!(
         (
             hp.entropy_coef,
-            hp.focus_failures,
             hp.lr_start,
-            hp.noise_correlation,
-            hp.guide_coef
+            hp.exploration.noise_correlation,
+            hp.following_guide.coef
         ),
-        (0.01, 0.5, 1e-4, 0.9, 1.0)
+        (0.01, 1e-4, 0.9, 1.0)
     );
     assert_eq!(hp.lr_schedule_start, 1);
     assert_eq!(
-        (hp.yield_guide_coef, hp.yield_guide_horizon_steps),
+        (hp.yield_guide.coef, hp.yield_guide.horizon_steps),
         (0.5, 20)
     );
+    // Not given: the checkpoint's.
+    assert_eq!(hp.max_grad_norm, 0.5);
     let mut records = Vec::new();
     r.run(|rec| records.push(rec.clone())).unwrap();
     assert_eq!(records.len(), 2);
@@ -181,31 +208,28 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
         .iter()
         .any(|rec| rec.yield_guide.is_some_and(|y| y.states > 0)));
     let file = PolicyFile::load(&opts.out, &WorldParams::default()).unwrap();
-    assert_eq!(file.hyperparameters.guide_coef, 1.0);
+    assert_eq!(file.training_config["guide_coef"], 1.0);
+    assert_eq!(file.training_config["yield_guide_margin_m"], 0.3);
     assert_eq!(file.provenance.earlier_commands.len(), 1);
     // The following guide alone runs its own update (it reports its states even when the
     // rule never fired).
     let mut once_more = opts.clone();
     once_more.hp.iterations = 4;
-    let following_only = ResumeOverrides {
-        yield_guide_coef: Some(0.0),
-        ..Default::default()
-    };
-    let mut f = Trainer::resume(once_more, &opts.checkpoint_path(), &following_only).unwrap();
+    once_more.hp.yield_guide.coef = 0.0;
+    let given = ["iterations", "yield_guide_coef"];
+    let mut f = Trainer::resume(once_more, &opts.checkpoint_path(), &given, false).unwrap();
     let mut records = Vec::new();
     f.run(|rec| records.push(rec.clone())).unwrap();
     assert_eq!(records.len(), 1);
     assert!(records[0].guide.is_some() && records[0].yield_guide.is_none());
     // An override out of range is refused with the reason.
-    let bad = ResumeOverrides {
-        focus_failures: Some(1.5),
-        ..Default::default()
-    };
-    let e = Trainer::resume(opts.clone(), &opts.checkpoint_path(), &bad)
+    let mut bad = opts.clone();
+    bad.hp.exploration.noise_correlation = 1.5;
+    let e = Trainer::resume(bad, &opts.checkpoint_path(), &["noise_correlation"], false)
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();
-    assert!(e.contains("focus_failures"), "{e}");
+    assert!(e.contains("noise_correlation"), "{e}");
 }
 
 #[test]
@@ -218,7 +242,7 @@ fn corrupt_or_mismatching_policy_files_are_refused() {
     // Round trip.
     let back = PolicyFile::from_json(&text, "mem", &world).unwrap();
     assert_eq!(back.policy, file.policy);
-    assert_eq!(back.hyperparameters, file.hyperparameters);
+    assert_eq!(back.training_config, file.training_config);
     // Truncated.
     let e = PolicyFile::from_json(&text[..text.len() / 2], "mem", &world).unwrap_err();
     assert!(matches!(e, PolicyFileError::Parse { .. }), "{e}");
@@ -252,12 +276,98 @@ fn corrupt_or_mismatching_policy_files_are_refused() {
     v["observation"]["slots"][0] = "DU".into();
     let e = PolicyFile::from_json(&v.to_string(), "mem", &world).unwrap_err();
     assert!(e.to_string().contains("observation layout mismatch"), "{e}");
-    // Training seeds reaching into the held-out range.
+    // The training configuration is provenance: loading never validates it (a setting out
+    // of today's trainer's range, or one it no longer knows, still loads).
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["hyperparameters"]["train_seed_limit"] = 2_000_000.into();
-    let e = PolicyFile::from_json(&v.to_string(), "mem", &world).unwrap_err();
-    assert!(e.to_string().contains("held-out"), "{e}");
+    v["hyperparameters"]["focus_failures"] = 0.5.into();
+    v["hyperparameters"]["epochs"] = (-1).into();
+    assert!(PolicyFile::from_json(&v.to_string(), "mem", &world).is_ok());
     // Missing file.
     let e = PolicyFile::load(&opts.out.with_file_name("missing.json"), &world).unwrap_err();
     assert!(matches!(e, PolicyFileError::Io { .. }));
+}
+
+/// Every shipped policy file loads, and its validation-set figures, evaluated again through
+/// the trainer's evaluation (the `eval` harness), are the ones the file records.
+#[test]
+fn shipped_policies_load_and_give_their_recorded_figures() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if !name.ends_with(".json") || name.ends_with(".ckpt.json") {
+            continue;
+        }
+        let world = WorldParams::default();
+        let file = PolicyFile::load(&path, &world).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let recorded = file.evaluation.clone().expect("evaluated");
+        let ctrl = PolicyController::from_file(file);
+        let now = super::evaluate::evaluate_on_validation_set(&ctrl, world, 2).unwrap();
+        assert_eq!(
+            (
+                now.first_seed,
+                now.episodes,
+                now.success_rate,
+                now.collision_rate
+            ),
+            (
+                recorded.first_seed,
+                recorded.episodes,
+                recorded.success_rate,
+                recorded.collision_rate
+            ),
+            "{name}"
+        );
+        assert_eq!(now.timeout_rate, recorded.timeout_rate, "{name}");
+        assert_eq!(
+            now.mean_episode_length, recorded.mean_episode_length,
+            "{name}"
+        );
+        // Summed in episode order now (per thread share before): the same to rounding.
+        let ratio_gap =
+            (now.mean_length_ratio_free_flow - recorded.mean_length_ratio_free_flow).abs();
+        assert!(ratio_gap < 1e-12, "{name}: {now:?} vs {recorded:?}");
+        checked += 1;
+    }
+    assert!(checked >= 7, "only {checked} policy files");
+}
+
+/// Every shipped checkpoint resumes (its configuration is read as recorded).
+#[test]
+fn shipped_checkpoints_resume() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies");
+    for name in ["ma-ppo.ckpt.json", "ppo.ckpt.json"] {
+        let path = dir.join(name);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let algo = if v["hp"]["algo"] == "ppo" {
+            Algo::Ppo
+        } else {
+            Algo::MaPpo
+        };
+        let out = std::env::temp_dir().join(format!(
+            "crossway-learn-{}-shipped-{name}",
+            std::process::id()
+        ));
+        let mut opts = tiny(algo, "shipped");
+        opts.out = out;
+        let t = Trainer::resume(opts, &path, &["algo"], false)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let hp = &t.options().hp;
+        assert_eq!(
+            u64::from(t.iterations_done()),
+            v["iterations_done"].as_u64().unwrap()
+        );
+        assert_eq!((hp.workers, hp.steps_per_worker), (16, 2048), "{name}");
+        assert_eq!(
+            u64::from(hp.iterations),
+            v["hp"]["iterations"].as_u64().unwrap()
+        );
+        assert_eq!(
+            f64::from(hp.yield_guide.coef),
+            v["hp"]["yield_guide_coef"].as_f64().unwrap_or(0.0)
+        );
+    }
 }

@@ -9,7 +9,8 @@
 //! within an iteration, so stored log-probabilities stay consistent).
 
 use super::buffer::StateBuffer;
-use super::evaluate::{evaluate, HELD_OUT_EPISODES, HELD_OUT_FIRST_SEED};
+use super::config::{Algo, TrainConfig};
+use super::evaluate::evaluate_on_validation_set;
 use super::gae::gae;
 use super::guide::{guide_update, rear_vehicles_to_brake, GuideStats};
 use super::model::{model_rollouts, ModelWorkspace};
@@ -20,9 +21,8 @@ use super::yield_guide::{anchored_braking_update, predict_yielders, YieldWorkspa
 use super::LearnError;
 use crate::control::policy::file::write_atomic;
 use crate::control::policy::{
-    Algo, EvalFigures, Hyperparameters, NetworkInfo, ObservationLayout, PolicyController,
-    PolicyFile, Provenance, ACTION_DIM, OBS_DIM, POLICY_FORMAT, POLICY_FORMAT_VERSION,
-    POLICY_SIZES, VALUE_SIZES,
+    EvalFigures, NetworkInfo, ObservationLayout, PolicyController, PolicyFile, Provenance,
+    ACTION_DIM, OBS_DIM, POLICY_FORMAT, POLICY_FORMAT_VERSION, POLICY_SIZES, VALUE_SIZES,
 };
 use crate::nn::{Adam, Mlp, Normalizer, PpoLossConfig};
 use crate::scenario::params::SLOT_COUNT;
@@ -38,11 +38,11 @@ pub const CHECKPOINT_FORMAT: &str = "crossway-train-checkpoint";
 /// Checkpoint layout version.
 pub const CHECKPOINT_VERSION: u32 = 1;
 
-/// What a run needs besides the hyperparameters.
+/// What a run needs besides the training configuration.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
-    /// All hyperparameters (recorded in the policy file).
-    pub hp: Hyperparameters,
+    /// The training configuration (recorded in the checkpoint and the policy file).
+    pub hp: TrainConfig,
     /// The noisy world trained on.
     pub world: WorldParams,
     /// Threads for rollouts, model rollouts and gradients.
@@ -57,7 +57,7 @@ pub struct TrainOptions {
     pub git_dirty: bool,
     /// Checkpoint (and interim policy file) every this many iterations.
     pub checkpoint_every: u32,
-    /// Held-out evaluation logged every this many iterations (0: only at the end).
+    /// Validation-set evaluation logged every this many iterations (0: only at the end).
     pub eval_every: u32,
 }
 
@@ -81,79 +81,6 @@ fn sibling(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}.{suffix}"))
 }
 
-/// Hyperparameters a resumed run may change; every change is kept in the checkpoint and
-/// policy file (`hp`, and the command line in `commands`).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ResumeOverrides {
-    /// New entropy bonus coefficient.
-    pub entropy_coef: Option<f32>,
-    /// New fraction of the virtual batch drawn from states before collisions.
-    pub focus_failures: Option<f64>,
-    /// New initial learning rate of the schedule.
-    pub lr_start: Option<f32>,
-    /// New weight of the following guide.
-    pub guide_coef: Option<f32>,
-    /// New correlation of the exploration noise.
-    pub noise_correlation: Option<f32>,
-    /// New weight of the yield guide.
-    pub yield_guide_coef: Option<f32>,
-    /// New prediction horizon of the yield guide (steps).
-    pub yield_guide_horizon_steps: Option<u32>,
-    /// New number of yield-guide passes per iteration.
-    pub yield_guide_epochs: Option<u32>,
-    /// New yield-guide nudge (m/s^2; 0: full braking).
-    pub yield_guide_nudge_mps2: Option<f32>,
-    /// New yield-guide body margin (m).
-    pub yield_guide_margin_m: Option<f32>,
-    /// New probability of replaying a recent failed episode.
-    pub replay_failures: Option<f64>,
-    /// Restart the linear learning-rate schedule at the checkpoint's iteration.
-    pub restart_lr_schedule: bool,
-}
-
-impl ResumeOverrides {
-    /// Writes the set values into `hp`; a schedule restart starts it at `iterations_done`.
-    /// Fresh runs use the same (with 0 done) for their command-line settings.
-    pub fn apply(&self, hp: &mut Hyperparameters, iterations_done: u32) {
-        if let Some(c) = self.entropy_coef {
-            hp.entropy_coef = c;
-        }
-        if let Some(f) = self.focus_failures {
-            hp.focus_failures = f;
-        }
-        if let Some(g) = self.guide_coef {
-            hp.guide_coef = g;
-        }
-        if let Some(rho) = self.noise_correlation {
-            hp.noise_correlation = rho;
-        }
-        if let Some(w) = self.yield_guide_coef {
-            hp.yield_guide_coef = w;
-        }
-        if let Some(h) = self.yield_guide_horizon_steps {
-            hp.yield_guide_horizon_steps = h;
-        }
-        if let Some(e) = self.yield_guide_epochs {
-            hp.yield_guide_epochs = e;
-        }
-        if let Some(d) = self.yield_guide_nudge_mps2 {
-            hp.yield_guide_nudge_mps2 = d;
-        }
-        if let Some(m) = self.yield_guide_margin_m {
-            hp.yield_guide_margin_m = m;
-        }
-        if let Some(p) = self.replay_failures {
-            hp.replay_failures = p;
-        }
-        if let Some(lr) = self.lr_start {
-            hp.lr_start = lr;
-        }
-        if self.restart_lr_schedule {
-            hp.lr_schedule_start = iterations_done;
-        }
-    }
-}
-
 /// Everything needed to continue a run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Checkpoint {
@@ -161,8 +88,8 @@ pub struct Checkpoint {
     pub format: String,
     /// [`CHECKPOINT_VERSION`].
     pub version: u32,
-    /// Hyperparameters of the run.
-    pub hp: Hyperparameters,
+    /// Training configuration of the run.
+    pub hp: TrainConfig,
     /// World trained on.
     pub world: WorldParams,
     /// Iterations completed.
@@ -222,11 +149,10 @@ pub struct IterationRecord {
     pub real_update: UpdateStats,
     /// Statistics of the update on virtual samples (MA-PPO).
     pub virtual_update: Option<UpdateStats>,
-    /// Held-out figures (mean action), when evaluated this iteration.
-    pub held_out: Option<EvalFigures>,
-    /// Pre-collision states held for `focus_failures` (MA-PPO).
-    #[serde(default)]
-    pub failure_states: usize,
+    /// Validation-set figures (mean action), when evaluated this iteration (the log's key
+    /// is `held_out`, as in earlier logs).
+    #[serde(rename = "held_out")]
+    pub validation: Option<EvalFigures>,
     /// The following guide's update, when it is on.
     #[serde(default)]
     pub guide: Option<GuideStats>,
@@ -242,7 +168,6 @@ pub struct Trainer {
     workers: Vec<EnvWorker>,
     segments: Vec<Segment>,
     buffer: StateBuffer,
-    failure_buffer: StateBuffer,
     update_ws: Vec<UpdateWorkspace>,
     model_ws: Vec<ModelWorkspace>,
     yield_ws: Vec<YieldWorkspace>,
@@ -257,8 +182,9 @@ pub struct Trainer {
 
 impl Trainer {
     /// A fresh run (networks initialised from the seed).
-    pub fn new(opts: TrainOptions) -> Result<Self, LearnError> {
-        opts.hp.validate().map_err(LearnError::Config)?;
+    pub fn new(mut opts: TrainOptions) -> Result<Self, LearnError> {
+        opts.hp = opts.hp.resolved();
+        opts.hp.validate()?;
         let mut rng = stream_rng(opts.hp.seed, 0, 0, 0);
         let policy = Mlp::new_orthogonal(&POLICY_SIZES, opts.hp.policy_output_gain, &mut rng)?;
         let value = Mlp::new_orthogonal(&VALUE_SIZES, opts.hp.value_output_gain, &mut rng)?;
@@ -281,13 +207,17 @@ impl Trainer {
         Ok(Self::with_checkpoint(opts, ckpt))
     }
 
-    /// Continues from a checkpoint. The checkpoint's hyperparameters are kept, except the
-    /// iteration budget, which `opts.hp.iterations` may extend, and what `overrides` sets;
-    /// algorithm, seed and world must match.
-    pub fn resume(
+    /// Continues from a checkpoint with the checkpoint's training configuration, except the
+    /// settings named in `given` (recorded names, as [`TrainConfig::apply_given`]), which take
+    /// their values from `opts.hp`; those that shape the checkpoint's state
+    /// ([`FIXED_ON_RESUME`](super::config::FIXED_ON_RESUME)) cannot change. With
+    /// `restart_lr_schedule` the linear learning-rate schedule starts again at the
+    /// checkpoint's iteration. The world must match.
+    pub fn resume<S: AsRef<str>>(
         mut opts: TrainOptions,
         path: &Path,
-        overrides: &ResumeOverrides,
+        given: &[S],
+        restart_lr_schedule: bool,
     ) -> Result<Self, LearnError> {
         let p = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| LearnError::Io {
@@ -309,15 +239,13 @@ impl Trainer {
                 ckpt.format, ckpt.version
             )));
         }
-        if ckpt.hp.algo != opts.hp.algo || ckpt.hp.seed != opts.hp.seed {
-            return Err(bad(format!(
-                "checkpoint is {} seed {}, the command asks for {} seed {}",
-                ckpt.hp.algo.name(),
-                ckpt.hp.seed,
-                opts.hp.algo.name(),
-                opts.hp.seed
-            )));
-        }
+        // The configuration as recorded, refused if it used an option this code dropped.
+        let raw: serde_json::Value =
+            serde_json::from_str(&text).map_err(|source| LearnError::Checkpoint {
+                path: p.clone(),
+                source,
+            })?;
+        TrainConfig::from_recorded(&raw["hp"])?;
         if ckpt.world != opts.world {
             return Err(bad(format!(
                 "world {:?} differs from {:?}",
@@ -334,10 +262,12 @@ impl Trainer {
         }
         ckpt.adam_p.validate(ckpt.policy.num_params())?;
         ckpt.adam_v.validate(ckpt.value.num_params())?;
-        let iterations = opts.hp.iterations.max(ckpt.hp.iterations);
-        ckpt.hp.iterations = iterations;
-        overrides.apply(&mut ckpt.hp, ckpt.iterations_done);
-        ckpt.hp.validate().map_err(LearnError::Config)?;
+        ckpt.hp.apply_given(&opts.hp, given)?;
+        if restart_lr_schedule {
+            ckpt.hp.lr_schedule_start = ckpt.iterations_done;
+        }
+        ckpt.hp = ckpt.hp.resolved();
+        ckpt.hp.validate()?;
         ckpt.commands.push(opts.command.clone());
         ckpt.normalizer.unfreeze();
         opts.hp = ckpt.hp.clone();
@@ -352,8 +282,7 @@ impl Trainer {
                 EnvWorker::new(
                     opts.world,
                     hp.train_seed_limit,
-                    hp.noise_correlation,
-                    hp.replay_failures,
+                    hp.exploration.noise_correlation,
                 )
             })
             .collect();
@@ -363,18 +292,20 @@ impl Trainer {
             .collect();
         let model_ws = if hp.algo == Algo::MaPpo {
             (0..threads)
-                .map(|_| ModelWorkspace::new(opts.world, hp.depth, hp.noise_correlation))
+                .map(|_| {
+                    ModelWorkspace::new(opts.world, hp.depth, hp.exploration.noise_correlation)
+                })
                 .collect()
         } else {
             Vec::new()
         };
-        let yield_ws = if hp.yield_guide_coef > 0.0 {
+        let yield_ws = if hp.yield_guide.coef > 0.0 {
             (0..threads)
                 .map(|_| {
                     YieldWorkspace::new(
                         opts.world,
-                        hp.yield_guide_horizon_steps,
-                        f64::from(hp.yield_guide_margin_m),
+                        hp.yield_guide.horizon_steps,
+                        f64::from(hp.yield_guide.margin_m),
                     )
                 })
                 .collect()
@@ -382,8 +313,7 @@ impl Trainer {
             Vec::new()
         };
         Self {
-            buffer: StateBuffer::new(hp.buffer_capacity),
-            failure_buffer: StateBuffer::new((hp.buffer_capacity / 4).max(1)),
+            buffer: StateBuffer::new(hp.buffer_capacity()),
             opts,
             ckpt,
             workers,
@@ -427,13 +357,13 @@ impl Trainer {
     }
 
     /// Runs one iteration and returns its log record.
-    pub fn iteration(&mut self) -> IterationRecord {
+    pub fn iteration(&mut self) -> Result<IterationRecord, LearnError> {
         let started = Instant::now();
         let hp = self.opts.hp.clone();
         let threads = self.opts.threads.max(1);
         let it = self.ckpt.iterations_done;
         let lr = hp.learning_rate(it);
-        let keep_states = hp.algo == Algo::MaPpo || hp.yield_guide_coef > 0.0;
+        let keep_states = hp.algo == Algo::MaPpo || hp.yield_guide.coef > 0.0;
 
         // (1) real rollouts.
         let t0 = Instant::now();
@@ -522,22 +452,10 @@ impl Trainer {
         if hp.algo == Algo::MaPpo {
             for seg in &self.segments {
                 self.buffer.extend(&seg.states);
-                if hp.focus_failures > 0.0 {
-                    for st in seg.failure_states(hp.failure_window as usize) {
-                        self.failure_buffer.extend(st);
-                    }
-                }
             }
             let mut srng = stream_rng(hp.seed, 4, u64::from(it), 0);
-            let focused = if self.failure_buffer.is_empty() {
-                0
-            } else {
-                (hp.focus_failures * hp.virtual_batch as f64).round() as usize
-            };
             self.buffer
-                .sample(hp.virtual_batch - focused, &mut srng, &mut self.starts);
-            self.failure_buffer
-                .sample_append(focused, &mut srng, &mut self.starts);
+                .sample(hp.virtual_batch(), &mut srng, &mut self.starts);
             let t2 = Instant::now();
             {
                 let actor = Actor {
@@ -582,7 +500,7 @@ impl Trainer {
         // (4b) the following guide on this iteration's real states (off unless guide_coef > 0;
         // with the yield guide on, its rule joins the yield guide's anchored update instead).
         let mut guide = None;
-        if hp.guide_coef > 0.0 && hp.yield_guide_coef <= 0.0 {
+        if hp.following_guide.coef > 0.0 && hp.yield_guide.coef <= 0.0 {
             let mut grng = stream_rng(hp.seed, 6, u64::from(it), 0);
             let mut stats = GuideStats::default();
             for seg in &self.segments {
@@ -591,7 +509,7 @@ impl Trainer {
                     &mut self.ckpt.adam_p,
                     &seg.obs_raw,
                     &seg.obs_norm,
-                    hp.guide_coef,
+                    hp.following_guide.coef,
                     hp.global_minibatch(),
                     lr,
                     hp.max_grad_norm,
@@ -604,7 +522,7 @@ impl Trainer {
         // (4c) the yield guide on a uniform draw of this iteration's real states (off unless
         // yield_guide_coef > 0).
         let mut yield_guide = None;
-        if hp.yield_guide_coef > 0.0 {
+        if hp.yield_guide.coef > 0.0 {
             yield_guide = Some(self.yield_guide_update(lr, it));
         }
 
@@ -649,25 +567,18 @@ impl Trainer {
             phase_s: [rollout_s, update_s, model_s, vupdate_s],
             real_update,
             virtual_update,
-            held_out: None,
-            failure_states: self.failure_buffer.len(),
+            validation: None,
             guide,
             yield_guide,
         };
         let every = self.opts.eval_every;
         let last = self.ckpt.iterations_done >= hp.iterations;
         if (every > 0 && self.ckpt.iterations_done.is_multiple_of(every)) || last {
-            let e = evaluate(
-                &self.controller(),
-                self.opts.world,
-                HELD_OUT_FIRST_SEED,
-                HELD_OUT_EPISODES,
-                threads,
-            );
+            let e = evaluate_on_validation_set(&self.controller(), self.opts.world, threads)?;
             self.last_eval = Some(e.clone());
-            record.held_out = Some(e);
+            record.validation = Some(e);
         }
-        record
+        Ok(record)
     }
 
     /// The yield guide's step: predicts from a uniform draw of the iteration's real states
@@ -675,7 +586,7 @@ impl Trainer {
     fn yield_guide_update(&mut self, lr: f32, it: u32) -> GuideStats {
         let hp = &self.opts.hp;
         let total: usize = self.segments.iter().map(Segment::len).sum();
-        let want = hp.yield_guide_states.min(total);
+        let want = hp.yield_guide.states.min(total);
         let mut rng = stream_rng(hp.seed, 7, u64::from(it), 0);
         let mut picks = rand::seq::index::sample(&mut rng, total, want).into_vec();
         picks.sort_unstable();
@@ -705,7 +616,7 @@ impl Trainer {
             predict_yielders(
                 &actor,
                 &self.yield_starts,
-                hp.yield_guide_horizon_steps,
+                hp.yield_guide.horizon_steps,
                 &mut self.yield_ws,
                 &mut self.yield_flags,
             );
@@ -716,7 +627,7 @@ impl Trainer {
             let rows = step * OBS_DIM..(step + 1) * OBS_DIM;
             obs_norm.extend_from_slice(&self.segments[seg].obs_norm[rows.clone()]);
             // With the following guide on too, its rule flags these states as well.
-            if hp.guide_coef > 0.0
+            if hp.following_guide.coef > 0.0
                 && rear_vehicles_to_brake(&self.segments[seg].obs_raw[rows], &mut rear)
             {
                 for (f, r) in flags.iter_mut().zip(rear) {
@@ -729,9 +640,9 @@ impl Trainer {
             &mut self.ckpt.adam_p,
             &obs_norm,
             &self.yield_flags,
-            hp.yield_guide_coef,
-            hp.yield_guide_nudge_mps2,
-            hp.yield_guide_epochs,
+            hp.yield_guide.coef,
+            hp.yield_guide.nudge_mps2,
+            hp.yield_guide.epochs,
             hp.global_minibatch(),
             lr,
             hp.max_grad_norm,
@@ -739,7 +650,7 @@ impl Trainer {
         )
     }
 
-    /// The policy file of the current state (with the latest held-out figures).
+    /// The policy file of the current state (with the latest validation-set figures).
     pub fn policy_file(&self) -> PolicyFile {
         let mut normalizer = self.ckpt.normalizer.clone();
         normalizer.freeze();
@@ -753,7 +664,7 @@ impl Trainer {
             network: NetworkInfo::current(),
             policy: self.ckpt.policy.clone(),
             obs_normalizer: normalizer,
-            hyperparameters: self.opts.hp.clone(),
+            training_config: recorded(&self.opts.hp),
             provenance: Provenance {
                 command,
                 earlier_commands: earlier,
@@ -792,7 +703,7 @@ impl Trainer {
     pub fn run(&mut self, mut progress: impl FnMut(&IterationRecord)) -> Result<(), LearnError> {
         let mut log = TrainingLog::open(&self.opts.log_path(), self.ckpt.iterations_done)?;
         while self.ckpt.iterations_done < self.opts.hp.iterations {
-            let record = self.iteration();
+            let record = self.iteration()?;
             log.append(&record)?;
             progress(&record);
             let every = self.opts.checkpoint_every.max(1);
@@ -804,16 +715,23 @@ impl Trainer {
         }
         if self.last_eval.is_none() {
             let threads = self.opts.threads.max(1);
-            self.last_eval = Some(evaluate(
+            self.last_eval = Some(evaluate_on_validation_set(
                 &self.controller(),
                 self.opts.world,
-                HELD_OUT_FIRST_SEED,
-                HELD_OUT_EPISODES,
                 threads,
-            ));
+            )?);
         }
         self.save()
     }
+}
+
+/// The configuration as the policy file records it. Through the JSON text, so that `f32`
+/// settings keep their shortest form (0.9, not 0.8999999761581421).
+fn recorded(hp: &TrainConfig) -> serde_json::Value {
+    serde_json::to_string(hp)
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok())
+        .unwrap_or(serde_json::Value::Null)
 }
 
 /// The JSON Lines training log (one [`IterationRecord`] per line).

@@ -1,11 +1,34 @@
-//! The policy file (JSON via `serde_json`): the network, its observation normalisation, what it
-//! was trained on and how, where it came from, and how it did on the held-out set.
+//! The policy file (JSON via `serde_json`): the network, its observation normalisation and
+//! layout, the world it was trained on, and as provenance how it was trained, where it came
+//! from and how it did on the validation set.
 //!
-//! [`PolicyFile::load`] checks every part against what this code and the running scenario
-//! expect and refuses a corrupt or mismatching file with a clear message; it never panics.
+//! [`PolicyFile::load`] checks every part the runtime uses against what this code and the
+//! running scenario expect and refuses a corrupt or mismatching file with a clear message; it
+//! never panics. The training configuration is carried as recorded and never validated.
+//!
+//! ```
+//! use crossway::control::policy::{PolicyController, PolicyFile};
+//! use crossway::control::Controller;
+//! use crossway::scenario::WorldParams;
+//! use std::path::Path;
+//!
+//! let world = WorldParams::default();
+//! let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/ma-ppo.json");
+//! let file = PolicyFile::load(&path, &world).expect("the shipped policy loads");
+//! let figures = file.evaluation.clone().expect("evaluated on the validation set");
+//! assert_eq!((figures.first_seed, figures.episodes), (1_000_000, 1000));
+//! assert_eq!(file.training_config["algo"], "ma-ppo");
+//! // The controller that serves it (checks the same, from the path).
+//! let controller = PolicyController::load(&path, &world).expect("loads");
+//! assert_eq!(controller.name(), "policy");
+//! // A file for another world is refused with the reason.
+//! let noisy = WorldParams { noise_c1: 0.5, ..world };
+//! let err = PolicyFile::load(&path, &noisy).unwrap_err();
+//! assert!(err.to_string().contains("scenario parameters mismatch"));
+//! ```
 
 use super::observation::{ACTION_DIM, LEFT_D_M, LEFT_SPEED_MPS, OBS_DIM};
-use crate::nn::{AdamConfig, Mlp, NnError, Normalizer};
+use crate::nn::{Mlp, NnError, Normalizer};
 use crate::scenario::{WorldParams, SLOT_ROUTES};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -18,26 +41,6 @@ pub const POLICY_FORMAT_VERSION: u32 = 1;
 pub const POLICY_SIZES: [usize; 4] = [OBS_DIM, 128, 128, 2 * ACTION_DIM];
 /// Layer widths of the value network.
 pub const VALUE_SIZES: [usize; 4] = [OBS_DIM, 128, 128, 1];
-
-/// Training algorithm.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Algo {
-    /// Proximal policy optimisation on real samples only.
-    Ppo,
-    /// PPO plus a second update per iteration on virtual samples from the prior model.
-    MaPpo,
-}
-
-impl Algo {
-    /// Name as written on the command line and in files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Algo::Ppo => "ppo",
-            Algo::MaPpo => "ma-ppo",
-        }
-    }
-}
 
 /// How the observation vector is laid out (checked against this code on load).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -61,269 +64,6 @@ impl ObservationLayout {
             left_d_m: LEFT_D_M,
             left_speed_mps: LEFT_SPEED_MPS,
         }
-    }
-}
-
-/// Every hyperparameter of a training run (also the trainer's configuration).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Hyperparameters {
-    /// PPO or MA-PPO.
-    pub algo: Algo,
-    /// Seed of network initialisation, action noise and training episode draws.
-    pub seed: u64,
-    /// Iterations of the run (the learning rate reaches 0 at the end of the last one).
-    pub iterations: u32,
-    /// Environments stepped in parallel ("workers" in the paper).
-    pub workers: usize,
-    /// Real steps per worker per iteration (`B`).
-    pub steps_per_worker: usize,
-    /// Minibatch size per worker (`MB`); the global minibatch is `workers * minibatch_per_worker`.
-    pub minibatch_per_worker: usize,
-    /// Passes over each batch (`U`).
-    pub epochs: u32,
-    /// Discount factor.
-    pub gamma: f64,
-    /// GAE lambda.
-    pub gae_lambda: f64,
-    /// PPO clip range.
-    pub clip_eps: f32,
-    /// Learning rate at the first iteration (falls linearly to `lr_end`).
-    pub lr_start: f32,
-    /// Learning rate reached after the last iteration.
-    pub lr_end: f32,
-    /// Adam constants (policy and value have separate optimisers).
-    pub adam: AdamConfig,
-    /// Global gradient-norm clip, per network, per minibatch step.
-    pub max_grad_norm: f32,
-    /// Advantages standardised (mean 0, std 1) over each whole batch before the update.
-    pub normalize_advantages: bool,
-    /// Entropy bonus coefficient.
-    pub entropy_coef: f32,
-    /// Model rollout depth `D` (MA-PPO).
-    pub depth: u32,
-    /// Buffer states extended per iteration (MA-PPO; the paper uses `B` per worker).
-    pub virtual_batch: usize,
-    /// Most recent real states kept in the MA-PPO buffer.
-    pub buffer_capacity: usize,
-    /// Orthogonal-init gain of the policy's output layer.
-    pub policy_output_gain: f32,
-    /// Orthogonal-init gain of the value's output layer.
-    pub value_output_gain: f32,
-    /// Training episode seeds are drawn uniformly from `[0, train_seed_limit)`.
-    pub train_seed_limit: u64,
-    /// Fraction of MA-PPO's virtual batch drawn from real states that preceded a collision
-    /// (within `failure_window` steps); 0 is the paper's uniform draw from the buffer.
-    #[serde(default)]
-    pub focus_failures: f64,
-    /// Steps before a collision whose states count as preceding it (`focus_failures`).
-    #[serde(default = "default_failure_window")]
-    pub failure_window: u32,
-    /// Iteration at which the linear learning-rate schedule starts at `lr_start` (it reaches
-    /// `lr_end` after `iterations`); a resumed run may restart the schedule here.
-    #[serde(default)]
-    pub lr_schedule_start: u32,
-    /// Correlation `rho` of the exploration noise from one step to the next, in real and
-    /// virtual rollouts: `z_t = rho z_(t-1) + sqrt(1 - rho^2) e_t`, so every step's noise is
-    /// still standard normal and the log-probabilities are the policy's; 0 is the paper's
-    /// white noise. Correlated noise explores sustained deviations (braking for a second,
-    /// not for a step).
-    #[serde(default)]
-    pub noise_correlation: f32,
-    /// Weight of the following guide (`learn::guide`): each iteration the policy's means of
-    /// rear vehicles that could not stop behind the vehicle ahead in their lane are
-    /// regressed towards full braking; 0 (the paper) turns it off. With the yield guide on
-    /// too, this rule's flags join the yield guide's anchored update on its states instead
-    /// (and only whether this weight is above 0 matters).
-    #[serde(default)]
-    pub guide_coef: f32,
-    /// Weight of the yield guide (`learn::yield_guide`): each iteration the policy's mean
-    /// actions are rolled out on the prior model from real states, and in states whose
-    /// prediction collides the mean of the vehicle that should yield is regressed towards
-    /// braking, the other means anchored; 0 (the paper) turns it off.
-    #[serde(default)]
-    pub yield_guide_coef: f32,
-    /// Prediction horizon of the yield guide (steps of 0.1 s).
-    #[serde(default = "default_yield_guide_horizon")]
-    pub yield_guide_horizon_steps: u32,
-    /// Real states per iteration the yield guide predicts from (drawn uniformly).
-    #[serde(default = "default_yield_guide_states")]
-    pub yield_guide_states: usize,
-    /// Passes of the yield guide's regression per iteration over its predicted states, in
-    /// minibatches of `global_minibatch` states (as PPO's update).
-    #[serde(default = "default_yield_guide_epochs")]
-    pub yield_guide_epochs: u32,
-    /// Yield guide target: 0 is full braking; above 0 the flagged mean lowered by this much
-    /// (m/s^2) per iteration.
-    #[serde(default)]
-    pub yield_guide_nudge_mps2: f32,
-    /// The yield guide predicts with bodies this much longer (m) and half this much wider
-    /// than they are, so that it also flags following closer than the noise allows.
-    #[serde(default)]
-    pub yield_guide_margin_m: f32,
-    /// Probability that a new training episode replays the initial state of one of its
-    /// worker's recent failed episodes (prioritised replay of hard initial states; 0, the
-    /// paper, draws every episode fresh). Training success figures then count replays.
-    #[serde(default)]
-    pub replay_failures: f64,
-}
-
-fn default_yield_guide_epochs() -> u32 {
-    10
-}
-
-fn default_yield_guide_horizon() -> u32 {
-    30
-}
-
-fn default_yield_guide_states() -> usize {
-    8192
-}
-
-fn default_failure_window() -> u32 {
-    30
-}
-
-impl Hyperparameters {
-    /// The paper's Table III settings for `algo` with this project's stated choices.
-    pub fn paper(algo: Algo) -> Self {
-        Self {
-            algo,
-            seed: 1,
-            iterations: 500,
-            workers: 16,
-            steps_per_worker: 2048,
-            minibatch_per_worker: 64,
-            epochs: 10,
-            gamma: 0.99,
-            gae_lambda: 0.95,
-            clip_eps: 0.2,
-            lr_start: 3e-4,
-            lr_end: 0.0,
-            adam: AdamConfig::default(),
-            max_grad_norm: 0.5,
-            normalize_advantages: true,
-            entropy_coef: 0.0,
-            depth: 50,
-            virtual_batch: 16 * 2048,
-            buffer_capacity: 8 * 16 * 2048,
-            policy_output_gain: 0.01,
-            value_output_gain: 1.0,
-            train_seed_limit: 1_000_000,
-            focus_failures: 0.0,
-            failure_window: default_failure_window(),
-            lr_schedule_start: 0,
-            noise_correlation: 0.0,
-            guide_coef: 0.0,
-            yield_guide_coef: 0.0,
-            yield_guide_horizon_steps: default_yield_guide_horizon(),
-            yield_guide_states: default_yield_guide_states(),
-            yield_guide_epochs: default_yield_guide_epochs(),
-            yield_guide_nudge_mps2: 0.0,
-            yield_guide_margin_m: 0.0,
-            replay_failures: 0.0,
-        }
-    }
-
-    /// Learning rate of iteration `it` (0-based): linear from `lr_start` at
-    /// `lr_schedule_start` to `lr_end` at `iterations`.
-    pub fn learning_rate(&self, it: u32) -> f32 {
-        let span = self
-            .iterations
-            .saturating_sub(self.lr_schedule_start)
-            .max(1);
-        let frac = f64::from(it.saturating_sub(self.lr_schedule_start)) / f64::from(span);
-        (f64::from(self.lr_start)
-            + (f64::from(self.lr_end) - f64::from(self.lr_start)) * frac.min(1.0)) as f32
-    }
-
-    /// Checks ranges; returns what is wrong.
-    pub fn validate(&self) -> Result<(), String> {
-        let checks: [(bool, &str); 20] = [
-            (self.iterations > 0, "iterations must be > 0"),
-            (self.workers > 0, "workers must be > 0"),
-            (self.steps_per_worker > 0, "steps_per_worker must be > 0"),
-            (
-                self.minibatch_per_worker > 0 && self.minibatch_per_worker <= self.steps_per_worker,
-                "minibatch_per_worker must be in 1..=steps_per_worker",
-            ),
-            (self.epochs > 0, "epochs must be > 0"),
-            ((0.0..=1.0).contains(&self.gamma), "gamma must be in [0, 1]"),
-            (
-                (0.0..=1.0).contains(&self.gae_lambda),
-                "gae_lambda must be in [0, 1]",
-            ),
-            (
-                self.clip_eps > 0.0 && self.clip_eps < 1.0,
-                "clip_eps must be in (0, 1)",
-            ),
-            (
-                self.lr_start.is_finite() && self.lr_start > 0.0 && self.lr_end >= 0.0,
-                "learning rates must be finite, lr_start > 0, lr_end >= 0",
-            ),
-            (
-                self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0,
-                "max_grad_norm must be > 0",
-            ),
-            (self.entropy_coef.is_finite(), "entropy_coef must be finite"),
-            (
-                self.algo == Algo::Ppo
-                    || (self.depth > 0 && self.virtual_batch > 0 && self.buffer_capacity > 0),
-                "MA-PPO needs depth, virtual_batch and buffer_capacity > 0",
-            ),
-            (
-                self.policy_output_gain.is_finite() && self.value_output_gain.is_finite(),
-                "output gains must be finite",
-            ),
-            (
-                self.train_seed_limit > 0 && self.train_seed_limit <= 1_000_000,
-                "training seeds must stay below the held-out range (limit in 1..=1000000)",
-            ),
-            (
-                (0.0..=1.0).contains(&self.focus_failures) && self.failure_window > 0,
-                "focus_failures must be in [0, 1] and failure_window > 0",
-            ),
-            (
-                self.guide_coef.is_finite() && self.guide_coef >= 0.0,
-                "guide_coef must be >= 0",
-            ),
-            (
-                self.yield_guide_coef.is_finite()
-                    && self.yield_guide_coef >= 0.0
-                    && self.yield_guide_horizon_steps > 0
-                    && self.yield_guide_states > 0
-                    && self.yield_guide_epochs > 0
-                    && self.yield_guide_nudge_mps2.is_finite()
-                    && self.yield_guide_margin_m.is_finite()
-                    && self.yield_guide_margin_m >= 0.0,
-                "yield_guide_coef must be >= 0, its horizon, state count and epochs > 0",
-            ),
-            (
-                (0.0..=1.0).contains(&self.replay_failures),
-                "replay_failures must be in [0, 1]",
-            ),
-            (
-                (0.0..1.0).contains(&self.noise_correlation),
-                "noise_correlation must be in [0, 1)",
-            ),
-            (
-                self.lr_schedule_start < self.iterations,
-                "the learning-rate schedule must start before the last iteration",
-            ),
-        ];
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, msg)) => Err((*msg).to_string()),
-            None => Ok(()),
-        }
-    }
-
-    /// Global minibatch size (`workers * minibatch_per_worker`).
-    pub fn global_minibatch(&self) -> usize {
-        self.workers * self.minibatch_per_worker
-    }
-
-    /// Real samples per iteration (`workers * steps_per_worker`).
-    pub fn batch(&self) -> usize {
-        self.workers * self.steps_per_worker
     }
 }
 
@@ -417,11 +157,14 @@ pub struct PolicyFile {
     pub policy: Mlp,
     /// Observation normaliser (frozen).
     pub obs_normalizer: Normalizer,
-    /// All hyperparameters.
-    pub hyperparameters: Hyperparameters,
+    /// The training configuration (`learn::TrainConfig` as recorded by the trainer): provenance
+    /// only, read by people and tools; loading never interprets or validates it, so a file
+    /// stays loadable whatever later trainers accept.
+    #[serde(rename = "hyperparameters")]
+    pub training_config: serde_json::Value,
     /// Command, revision, wall time and sample counts.
     pub provenance: Provenance,
-    /// Figures on the default held-out set (None before evaluation).
+    /// Figures on the validation set (None before evaluation).
     pub evaluation: Option<EvalFigures>,
 }
 
@@ -581,9 +324,6 @@ impl PolicyFile {
                 OBS_DIM.to_string(),
             ));
         }
-        self.hyperparameters
-            .validate()
-            .map_err(|reason| invalid("hyperparameters", reason))?;
         let pv = &self.provenance;
         if pv.command.is_empty() {
             return Err(invalid("provenance", "empty command".into()));
@@ -622,13 +362,34 @@ impl PolicyFile {
     }
 }
 
-/// Writes `bytes` to `path` through `path.tmp` and a rename.
+/// Writes `bytes` to `path` through `path.tmp` and a rename, durably: the temporary file is
+/// flushed to disk before the rename and the directory after it, so that after a crash or
+/// power loss `path` holds either the old or the new contents, never a truncated file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
     let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
+    {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    sync_dir(path)
+}
+
+/// Flushes the directory holding `path` (its entry for the renamed file). Directories cannot
+/// be opened for syncing on every platform; there it is skipped.
+fn sync_dir(path: &Path) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if cfg!(unix) {
+        std::fs::File::open(dir)?.sync_all()?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -636,40 +397,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn learning_rate_falls_linearly_from_the_schedule_start() {
-        let mut hp = Hyperparameters::paper(Algo::MaPpo);
-        hp.iterations = 100;
-        assert_eq!(hp.learning_rate(0), hp.lr_start);
-        assert!((hp.learning_rate(50) - hp.lr_start / 2.0).abs() < 1e-9);
-        hp.lr_start = 1e-4;
-        hp.lr_schedule_start = 80;
-        hp.iterations = 120;
-        assert!(hp.validate().is_ok());
-        assert_eq!(hp.learning_rate(80), 1e-4);
-        assert!((hp.learning_rate(100) - 5e-5).abs() < 1e-9);
-        assert_eq!(hp.learning_rate(130), 0.0);
-        hp.lr_schedule_start = 120;
-        assert!(hp.validate().is_err());
-    }
-
-    #[test]
-    fn files_without_the_new_fields_load_with_the_papers_defaults() {
-        let mut v = serde_json::to_value(Hyperparameters::paper(Algo::Ppo)).unwrap_or_default();
-        if let Some(m) = v.as_object_mut() {
-            m.remove("focus_failures");
-            m.remove("failure_window");
-            m.remove("lr_schedule_start");
-            m.remove("noise_correlation");
-            m.remove("guide_coef");
-            m.remove("yield_guide_coef");
-            m.remove("yield_guide_horizon_steps");
-            m.remove("yield_guide_states");
-            m.remove("yield_guide_epochs");
-            m.remove("yield_guide_nudge_mps2");
-            m.remove("yield_guide_margin_m");
-            m.remove("replay_failures");
-        }
-        let hp: Hyperparameters = serde_json::from_value(v).expect("old layout loads");
-        assert_eq!(hp, Hyperparameters::paper(Algo::Ppo));
+    fn write_atomic_replaces_the_file_and_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("crossway-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("f.json");
+        write_atomic(&path, b"old").expect("first write");
+        write_atomic(&path, b"new").expect("second write");
+        assert_eq!(std::fs::read(&path).expect("reads"), b"new");
+        assert!(!dir.join("f.json.tmp").exists());
+        // A missing directory is an error, not a panic.
+        assert!(write_atomic(&dir.join("missing").join("f.json"), b"x").is_err());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
