@@ -35,8 +35,10 @@ fn side_by_side_table_and_json_figures() {
         String::from_utf8_lossy(&out.stderr)
     );
     let table = String::from_utf8(out.stdout).unwrap();
+    // The default set is the test set (seeds from 2000000), not the validation set that
+    // training looks at (from 1000000).
     assert!(
-        table.contains("seeds 1000000..1000040 (40 episodes)"),
+        table.contains("seeds 2000000..2000040 (40 episodes)"),
         "{table}"
     );
     let header = table.lines().nth(1).unwrap();

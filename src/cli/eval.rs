@@ -17,8 +17,9 @@ pub struct EvalArgs {
     /// Controller to evaluate; repeat to compare several on the same set.
     #[arg(long = "controller", value_name = "NAME", required = true)]
     pub controllers: Vec<String>,
-    /// Seed of the first episode of the evaluation set.
-    #[arg(long, default_value_t = 1_000_000)]
+    /// Seed of the first episode of the evaluation set [default: the test set, 2000000; the
+    /// validation set that training and model selection look at starts at 1000000].
+    #[arg(long, default_value_t = eval::TEST_FIRST_SEED, hide_default_value = true)]
     pub first_seed: u64,
     /// Episodes in the evaluation set [default: 1000] (with --scenarios: all of the
     /// file's, or at most this many).
@@ -49,8 +50,8 @@ pub struct EvalArgs {
     pub options: ControllerOptions,
 }
 
-/// Default evaluation set size.
-const DEFAULT_EPISODES: usize = 1000;
+/// Default evaluation set size (the test set's).
+const DEFAULT_EPISODES: usize = eval::SET_EPISODES;
 
 /// Runs `crossway eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {

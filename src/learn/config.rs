@@ -58,14 +58,9 @@ pub struct FollowingGuide {
     /// Weight of the following guide (paper: 0, off). With the yield guide on too, its rule
     /// flags join the yield guide's anchored update instead (only whether it is above 0
     /// matters then). See src/learn/guide.rs.
-    #[arg(
-        id = "guide_coef",
-        long = "guide-following",
-        value_name = "WEIGHT",
-        default_value_t = 0.0
-    )]
-    #[serde(rename = "guide_coef", default)]
-    pub coef: f32,
+    #[arg(long = "guide-following", value_name = "WEIGHT", default_value_t = 0.0)]
+    #[serde(default)]
+    pub guide_coef: f32,
 }
 
 /// The yield guide (`learn::yield_guide`): each iteration the policy's mean actions are
@@ -78,65 +73,36 @@ pub struct YieldGuide {
     /// Weight of the yield guide (paper: 0, off). The vehicle that should yield is the one
     /// that can still stop short, else the one farther behind the conflict point. See
     /// src/learn/yield_guide.rs.
-    #[arg(
-        id = "yield_guide_coef",
-        long = "guide-yield",
-        value_name = "WEIGHT",
-        default_value_t = 0.0
-    )]
-    #[serde(rename = "yield_guide_coef", default)]
-    pub coef: f32,
+    #[arg(long = "guide-yield", value_name = "WEIGHT", default_value_t = 0.0)]
+    #[serde(default)]
+    pub yield_guide_coef: f32,
     /// Prediction horizon of the yield guide, in steps of 0.1 s.
     #[arg(
-        id = "yield_guide_horizon_steps",
         long = "guide-yield-horizon",
         value_name = "STEPS",
         default_value_t = 30
     )]
-    #[serde(
-        rename = "yield_guide_horizon_steps",
-        default = "default_horizon_steps"
-    )]
-    pub horizon_steps: u32,
+    #[serde(default = "default_horizon_steps")]
+    pub yield_guide_horizon_steps: u32,
     /// Real states per iteration the yield guide predicts from (drawn uniformly).
-    #[arg(
-        id = "yield_guide_states",
-        long = "guide-yield-states",
-        value_name = "N",
-        default_value_t = 8192
-    )]
-    #[serde(rename = "yield_guide_states", default = "default_states")]
-    pub states: usize,
+    #[arg(long = "guide-yield-states", value_name = "N", default_value_t = 8192)]
+    #[serde(default = "default_states")]
+    pub yield_guide_states: usize,
     /// Passes of the yield guide's regression per iteration over its predicted states, in
     /// minibatches of the global minibatch size.
-    #[arg(
-        id = "yield_guide_epochs",
-        long = "guide-yield-epochs",
-        value_name = "N",
-        default_value_t = 10
-    )]
-    #[serde(rename = "yield_guide_epochs", default = "default_epochs")]
-    pub epochs: u32,
+    #[arg(long = "guide-yield-epochs", value_name = "N", default_value_t = 10)]
+    #[serde(default = "default_epochs")]
+    pub yield_guide_epochs: u32,
     /// Yield guide target: lower the flagged mean by this much (m/s^2) per iteration instead
     /// of pulling it to full braking (0: full braking).
-    #[arg(
-        id = "yield_guide_nudge_mps2",
-        long = "guide-yield-nudge",
-        value_name = "MPS2",
-        default_value_t = 0.0
-    )]
-    #[serde(rename = "yield_guide_nudge_mps2", default)]
-    pub nudge_mps2: f32,
+    #[arg(long = "guide-yield-nudge", value_name = "MPS2", default_value_t = 0.0)]
+    #[serde(default)]
+    pub yield_guide_nudge_mps2: f32,
     /// The yield guide predicts with bodies this much longer (m) and half this much wider
     /// than they are, so that it also flags following closer than the noise allows.
-    #[arg(
-        id = "yield_guide_margin_m",
-        long = "guide-yield-margin",
-        value_name = "M",
-        default_value_t = 0.0
-    )]
-    #[serde(rename = "yield_guide_margin_m", default)]
-    pub margin_m: f32,
+    #[arg(long = "guide-yield-margin", value_name = "M", default_value_t = 0.0)]
+    #[serde(default)]
+    pub yield_guide_margin_m: f32,
 }
 
 fn default_horizon_steps() -> u32 {
@@ -171,7 +137,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 2048)]
     pub steps_per_worker: usize,
     /// Minibatch per worker (MB; global minibatch = workers x this).
-    #[arg(id = "minibatch_per_worker", long = "minibatch", default_value_t = 64)]
+    #[arg(long = "minibatch", value_name = "MB", default_value_t = 64)]
     pub minibatch_per_worker: usize,
     /// Passes over each batch (U).
     #[arg(long, default_value_t = 10)]
@@ -322,14 +288,14 @@ impl TrainConfig {
             exploration: Exploration {
                 noise_correlation: 0.0,
             },
-            following_guide: FollowingGuide { coef: 0.0 },
+            following_guide: FollowingGuide { guide_coef: 0.0 },
             yield_guide: YieldGuide {
-                coef: 0.0,
-                horizon_steps: default_horizon_steps(),
-                states: default_states(),
-                epochs: default_epochs(),
-                nudge_mps2: 0.0,
-                margin_m: 0.0,
+                yield_guide_coef: 0.0,
+                yield_guide_horizon_steps: default_horizon_steps(),
+                yield_guide_states: default_states(),
+                yield_guide_epochs: default_epochs(),
+                yield_guide_nudge_mps2: 0.0,
+                yield_guide_margin_m: 0.0,
             },
         }
     }
@@ -417,18 +383,19 @@ impl TrainConfig {
                 "training seeds must stay below the validation set (train_seed_limit in 1..=1000000)",
             ),
             (
-                self.following_guide.coef.is_finite() && self.following_guide.coef >= 0.0,
+                self.following_guide.guide_coef.is_finite()
+                    && self.following_guide.guide_coef >= 0.0,
                 "guide_coef must be >= 0",
             ),
             (
-                y.coef.is_finite()
-                    && y.coef >= 0.0
-                    && y.horizon_steps > 0
-                    && y.states > 0
-                    && y.epochs > 0
-                    && y.nudge_mps2.is_finite()
-                    && y.margin_m.is_finite()
-                    && y.margin_m >= 0.0,
+                y.yield_guide_coef.is_finite()
+                    && y.yield_guide_coef >= 0.0
+                    && y.yield_guide_horizon_steps > 0
+                    && y.yield_guide_states > 0
+                    && y.yield_guide_epochs > 0
+                    && y.yield_guide_nudge_mps2.is_finite()
+                    && y.yield_guide_margin_m.is_finite()
+                    && y.yield_guide_margin_m >= 0.0,
                 "yield_guide_coef must be >= 0, its horizon, state count and epochs > 0",
             ),
             (
@@ -523,7 +490,10 @@ mod tests {
         );
         assert_eq!(parse(&["--algo", "ppo"]), TrainConfig::paper(Algo::Ppo));
         let c = parse(&["--algo", "ppo", "--guide-yield", "0.5", "--minibatch", "8"]);
-        assert_eq!((c.yield_guide.coef, c.minibatch_per_worker), (0.5, 8));
+        assert_eq!(
+            (c.yield_guide.yield_guide_coef, c.minibatch_per_worker),
+            (0.5, 8)
+        );
     }
 
     #[test]
@@ -581,7 +551,7 @@ mod tests {
     fn only_the_given_settings_replace_a_checkpoints() {
         let mut ckpt = TrainConfig::paper(Algo::MaPpo).resolved();
         ckpt.entropy_coef = 0.01;
-        ckpt.yield_guide.coef = 1.0;
+        ckpt.yield_guide.yield_guide_coef = 1.0;
         let cli = parse(&[
             "--algo",
             "ma-ppo",
@@ -593,8 +563,11 @@ mod tests {
         let mut c = ckpt.clone();
         c.apply_given(&cli, &["algo", "yield_guide_margin_m", "workers", "out"])
             .expect("applies");
-        assert_eq!((c.entropy_coef, c.yield_guide.coef), (0.01, 1.0));
-        assert_eq!(c.yield_guide.margin_m, 0.3);
+        assert_eq!(
+            (c.entropy_coef, c.yield_guide.yield_guide_coef),
+            (0.01, 1.0)
+        );
+        assert_eq!(c.yield_guide.yield_guide_margin_m, 0.3);
         // A fixed setting given with another value is refused.
         let cli = parse(&["--algo", "ma-ppo", "--epochs", "3"]);
         let e = ckpt.clone().apply_given(&cli, &["epochs"]).unwrap_err();

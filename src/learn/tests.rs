@@ -154,12 +154,12 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
     more.hp.entropy_coef = 0.01;
     more.hp.lr_start = 1e-4;
     more.hp.exploration.noise_correlation = 0.9;
-    more.hp.following_guide.coef = 1.0;
-    more.hp.yield_guide.coef = 0.5;
-    more.hp.yield_guide.horizon_steps = 20;
-    more.hp.yield_guide.epochs = 2;
-    more.hp.yield_guide.nudge_mps2 = 0.5;
-    more.hp.yield_guide.margin_m = 0.3;
+    more.hp.following_guide.guide_coef = 1.0;
+    more.hp.yield_guide.yield_guide_coef = 0.5;
+    more.hp.yield_guide.yield_guide_horizon_steps = 20;
+    more.hp.yield_guide.yield_guide_epochs = 2;
+    more.hp.yield_guide.yield_guide_nudge_mps2 = 0.5;
+    more.hp.yield_guide.yield_guide_margin_m = 0.3;
     more.hp.max_grad_norm = 0.25;
     let given = [
         "iterations",
@@ -180,13 +180,16 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
             hp.entropy_coef,
             hp.lr_start,
             hp.exploration.noise_correlation,
-            hp.following_guide.coef
+            hp.following_guide.guide_coef
         ),
         (0.01, 1e-4, 0.9, 1.0)
     );
     assert_eq!(hp.lr_schedule_start, 1);
     assert_eq!(
-        (hp.yield_guide.coef, hp.yield_guide.horizon_steps),
+        (
+            hp.yield_guide.yield_guide_coef,
+            hp.yield_guide.yield_guide_horizon_steps
+        ),
         (0.5, 20)
     );
     // Not given: the checkpoint's.
@@ -215,7 +218,7 @@ fn resume_overrides_are_recorded_and_the_extensions_run() {
     // rule never fired).
     let mut once_more = opts.clone();
     once_more.hp.iterations = 4;
-    once_more.hp.yield_guide.coef = 0.0;
+    once_more.hp.yield_guide.yield_guide_coef = 0.0;
     let given = ["iterations", "yield_guide_coef"];
     let mut f = Trainer::resume(once_more, &opts.checkpoint_path(), &given, false).unwrap();
     let mut records = Vec::new();
@@ -366,7 +369,7 @@ fn shipped_checkpoints_resume() {
             v["hp"]["iterations"].as_u64().unwrap()
         );
         assert_eq!(
-            f64::from(hp.yield_guide.coef),
+            f64::from(hp.yield_guide.yield_guide_coef),
             v["hp"]["yield_guide_coef"].as_f64().unwrap_or(0.0)
         );
     }

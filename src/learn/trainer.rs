@@ -299,13 +299,13 @@ impl Trainer {
         } else {
             Vec::new()
         };
-        let yield_ws = if hp.yield_guide.coef > 0.0 {
+        let yield_ws = if hp.yield_guide.yield_guide_coef > 0.0 {
             (0..threads)
                 .map(|_| {
                     YieldWorkspace::new(
                         opts.world,
-                        hp.yield_guide.horizon_steps,
-                        f64::from(hp.yield_guide.margin_m),
+                        hp.yield_guide.yield_guide_horizon_steps,
+                        f64::from(hp.yield_guide.yield_guide_margin_m),
                     )
                 })
                 .collect()
@@ -363,7 +363,7 @@ impl Trainer {
         let threads = self.opts.threads.max(1);
         let it = self.ckpt.iterations_done;
         let lr = hp.learning_rate(it);
-        let keep_states = hp.algo == Algo::MaPpo || hp.yield_guide.coef > 0.0;
+        let keep_states = hp.algo == Algo::MaPpo || hp.yield_guide.yield_guide_coef > 0.0;
 
         // (1) real rollouts.
         let t0 = Instant::now();
@@ -500,7 +500,7 @@ impl Trainer {
         // (4b) the following guide on this iteration's real states (off unless guide_coef > 0;
         // with the yield guide on, its rule joins the yield guide's anchored update instead).
         let mut guide = None;
-        if hp.following_guide.coef > 0.0 && hp.yield_guide.coef <= 0.0 {
+        if hp.following_guide.guide_coef > 0.0 && hp.yield_guide.yield_guide_coef <= 0.0 {
             let mut grng = stream_rng(hp.seed, 6, u64::from(it), 0);
             let mut stats = GuideStats::default();
             for seg in &self.segments {
@@ -509,7 +509,7 @@ impl Trainer {
                     &mut self.ckpt.adam_p,
                     &seg.obs_raw,
                     &seg.obs_norm,
-                    hp.following_guide.coef,
+                    hp.following_guide.guide_coef,
                     hp.global_minibatch(),
                     lr,
                     hp.max_grad_norm,
@@ -522,7 +522,7 @@ impl Trainer {
         // (4c) the yield guide on a uniform draw of this iteration's real states (off unless
         // yield_guide_coef > 0).
         let mut yield_guide = None;
-        if hp.yield_guide.coef > 0.0 {
+        if hp.yield_guide.yield_guide_coef > 0.0 {
             yield_guide = Some(self.yield_guide_update(lr, it));
         }
 
@@ -586,7 +586,7 @@ impl Trainer {
     fn yield_guide_update(&mut self, lr: f32, it: u32) -> GuideStats {
         let hp = &self.opts.hp;
         let total: usize = self.segments.iter().map(Segment::len).sum();
-        let want = hp.yield_guide.states.min(total);
+        let want = hp.yield_guide.yield_guide_states.min(total);
         let mut rng = stream_rng(hp.seed, 7, u64::from(it), 0);
         let mut picks = rand::seq::index::sample(&mut rng, total, want).into_vec();
         picks.sort_unstable();
@@ -616,7 +616,7 @@ impl Trainer {
             predict_yielders(
                 &actor,
                 &self.yield_starts,
-                hp.yield_guide.horizon_steps,
+                hp.yield_guide.yield_guide_horizon_steps,
                 &mut self.yield_ws,
                 &mut self.yield_flags,
             );
@@ -627,7 +627,7 @@ impl Trainer {
             let rows = step * OBS_DIM..(step + 1) * OBS_DIM;
             obs_norm.extend_from_slice(&self.segments[seg].obs_norm[rows.clone()]);
             // With the following guide on too, its rule flags these states as well.
-            if hp.following_guide.coef > 0.0
+            if hp.following_guide.guide_coef > 0.0
                 && rear_vehicles_to_brake(&self.segments[seg].obs_raw[rows], &mut rear)
             {
                 for (f, r) in flags.iter_mut().zip(rear) {
@@ -640,9 +640,9 @@ impl Trainer {
             &mut self.ckpt.adam_p,
             &obs_norm,
             &self.yield_flags,
-            hp.yield_guide.coef,
-            hp.yield_guide.nudge_mps2,
-            hp.yield_guide.epochs,
+            hp.yield_guide.yield_guide_coef,
+            hp.yield_guide.yield_guide_nudge_mps2,
+            hp.yield_guide.yield_guide_epochs,
             hp.global_minibatch(),
             lr,
             hp.max_grad_norm,
