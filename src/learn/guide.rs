@@ -6,7 +6,7 @@
 //! yields, it rear-ends it. Under that policy such states are doomed whatever one step's
 //! action is: the critic values them as a collision, the advantage is flat, and Gaussian
 //! exploration (white or correlated) never shows that braking for a second would save the
-//! episode. The plateau at 72-86% held-out success is made of these collisions
+//! episode. The plateau at 72-86% validation-set success is made of these collisions
 //! (policies/README.md).
 //!
 //! The guide is a rule on the observation alone (the 16 numbers the policy sees), so the

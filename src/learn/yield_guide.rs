@@ -19,7 +19,7 @@
 //! zero.
 //!
 //! With it (and then the entropy bonus off) the shipped policy went from 86% to 99.6%
-//! held-out success (policies/README.md, "Past the 86% ceiling").
+//! validation-set success (policies/README.md, "Past the 86% ceiling").
 
 use super::guide::{step_on_output_grad, GuideStats};
 use super::model::split_over_workspaces;
