@@ -9,6 +9,7 @@ pub mod free_flow;
 pub mod params;
 pub mod route;
 pub mod sim;
+pub mod traffic;
 
 pub use conflicts::{conflict, share_approach, share_exit, Conflict, ConflictKind};
 pub use episode::{EpisodeSpec, InitialVehicle, SLOT_ROUTES};

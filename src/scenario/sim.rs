@@ -204,41 +204,32 @@ impl Simulator {
                 outcome: Some(outcome),
             };
         }
-        let (c1, c2) = (self.params.noise_c1, self.params.noise_c2_m);
-        let noisy = c1 != 0.0 || c2 != 0.0;
         for (i, v) in self.vehicles.iter_mut().enumerate() {
             self.noise_m[i] = 0.0;
             if !v.in_scene {
                 continue;
             }
-            let v0 = v.speed_mps;
-            let a = applied_accel_mps2(accel_cmd_mps2.get(i).copied().unwrap_or(0.0), v0);
-            let psi = if noisy {
-                let z: f64 = StandardNormal.sample(&mut self.rng);
-                z * noise_sigma_m(c1, c2, v0)
-            } else {
-                0.0
-            };
-            v.s_m += v0 * DT_S + 0.5 * a * DT_S * DT_S + psi;
-            v.speed_mps = (v0 + a * DT_S).clamp(0.0, SPEED_MAX_MPS);
+            let command = accel_cmd_mps2.get(i).copied().unwrap_or(0.0);
+            let (psi, _) = advance_vehicle(
+                &mut v.s_m,
+                &mut v.speed_mps,
+                command,
+                &self.params,
+                &mut self.rng,
+            );
             self.noise_m[i] = psi;
             self.poses[i] = v.route.pose(v.s_m);
         }
-        self.collisions.clear();
-        let n = self.vehicles.len();
-        for i in 0..n {
-            if !self.vehicles[i].in_scene {
-                continue;
-            }
-            for j in i + 1..n {
-                if self.vehicles[j].in_scene && bodies_overlap(&self.poses[i], &self.poses[j]) {
-                    self.collisions.push((i, j));
-                }
-            }
-        }
+        let vehicles = &self.vehicles;
+        overlapping_pairs(
+            &self.poses,
+            |i| vehicles[i].in_scene,
+            |_, _| true,
+            &mut self.collisions,
+        );
         let mut passed_mask = 0u64;
         for (i, v) in self.vehicles.iter().enumerate() {
-            if v.in_scene && v.s_m >= v.route.passed_s_m() {
+            if v.in_scene && has_passed(v.route, v.s_m) {
                 passed_mask |= 1 << i;
             }
         }
@@ -269,6 +260,65 @@ impl Simulator {
             outcome: self.outcome,
         }
     }
+}
+
+/// One step of one vehicle's noisy dynamics (paper eq. 5), shared by the episode simulator and
+/// the open-traffic simulator: the command is clipped, the position noise `psi` (drawn from
+/// `rng` only when the world is noisy, one standard normal per step) is added to `s`, and the
+/// speed is kept in [0, 10] m/s. Returns `(psi, z)`: the noise (m) and the standard normal it
+/// was made from (0 in a noise-free world).
+#[inline]
+pub(crate) fn advance_vehicle(
+    s_m: &mut f64,
+    speed_mps: &mut f64,
+    command_mps2: f64,
+    params: &WorldParams,
+    rng: &mut EpisodeRng,
+) -> (f64, f64) {
+    let (c1, c2) = (params.noise_c1, params.noise_c2_m);
+    let v0 = *speed_mps;
+    let a = applied_accel_mps2(command_mps2, v0);
+    let (psi, z) = if c1 != 0.0 || c2 != 0.0 {
+        let z: f64 = StandardNormal.sample(rng);
+        (z * noise_sigma_m(c1, c2, v0), z)
+    } else {
+        (0.0, 0.0)
+    };
+    *s_m += v0 * DT_S + 0.5 * a * DT_S * DT_S + psi;
+    *speed_mps = (v0 + a * DT_S).clamp(0.0, SPEED_MAX_MPS);
+    (psi, z)
+}
+
+/// Collects into `out` (cleared first) every pair `(i, j)`, `i < j`, of poses whose bodies
+/// overlap, among the indices `include` accepts and the pairs `tested` accepts (the
+/// open-traffic overpass skips pairs of different entrances). Shared collision test of both
+/// simulators; pairs come in increasing `(i, j)` order.
+#[inline]
+pub(crate) fn overlapping_pairs(
+    poses: &[Pose],
+    include: impl Fn(usize) -> bool,
+    tested: impl Fn(usize, usize) -> bool,
+    out: &mut Vec<(usize, usize)>,
+) {
+    out.clear();
+    let n = poses.len();
+    for i in 0..n {
+        if !include(i) {
+            continue;
+        }
+        for j in i + 1..n {
+            if include(j) && tested(i, j) && bodies_overlap(&poses[i], &poses[j]) {
+                out.push((i, j));
+            }
+        }
+    }
+}
+
+/// Whether a vehicle at `s_m` on `route` has passed (rear bumper past the box exit): it leaves
+/// the scene. Shared by both simulators.
+#[inline]
+pub(crate) fn has_passed(route: Route, s_m: f64) -> bool {
+    s_m >= route.passed_s_m()
 }
 
 #[cfg(test)]
