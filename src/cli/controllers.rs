@@ -21,14 +21,45 @@ pub struct ControllerOptions {
     pub vics_budget_ms: f64,
 }
 
+/// What a builder is given: the command-line options and, under open traffic, the run's demand.
+#[derive(Debug, Clone, Copy)]
+pub struct BuildInputs<'a> {
+    /// Options shared by every subcommand.
+    pub options: &'a ControllerOptions,
+    /// Open traffic only: the run's flow per entrance (veh/h), in D, U, L, R order
+    /// (`crossway::scenario::traffic::ENTRANCES`); `None` for the paper's episodes and the
+    /// ROS 2 coordinator. A fixed-time signal times its cycle from these.
+    pub entrance_flows_vph: Option<[f64; 4]>,
+}
+
+/// How the open-traffic simulator must run a controller.
+#[derive(Debug, Clone, Copy)]
+pub struct OpenTrafficNeeds {
+    /// Apply the collision test between vehicles of different entrances (`false` only for
+    /// the overpass, whose vehicles of different entrances ignore each other).
+    pub cross_entrance_collisions: bool,
+    /// Deadlock grace beyond 60 s for a run with these inputs (s): one cycle for a signal.
+    pub deadlock_extra_s: fn(&BuildInputs<'_>) -> anyhow::Result<f64>,
+}
+
+impl OpenTrafficNeeds {
+    /// The common case: every collision tested, no extra deadlock grace.
+    pub const STANDARD: OpenTrafficNeeds = OpenTrafficNeeds {
+        cross_entrance_collisions: true,
+        deadlock_extra_s: |_| Ok(0.0),
+    };
+}
+
 /// One registered controller.
 pub struct ControllerEntry {
     /// Name given to `--controller`.
     pub name: &'static str,
     /// One-line description.
     pub help: &'static str,
-    /// Builds a fresh controller (one per worker thread).
-    pub build: fn(&ControllerOptions) -> anyhow::Result<Box<dyn Controller>>,
+    /// Builds a fresh controller (one per worker thread or run).
+    pub build: fn(&BuildInputs<'_>) -> anyhow::Result<Box<dyn Controller>>,
+    /// Simulator settings under open traffic (`crossway traffic`).
+    pub open_traffic: OpenTrafficNeeds,
 }
 
 /// Every controller the command line can build.
@@ -36,7 +67,8 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
     ControllerEntry {
         name: "policy",
         help: "trained MA-PPO/PPO policy (--policy FILE), mean action",
-        build: |o| {
+        build: |i| {
+            let o = i.options;
             let path = o
                 .policy
                 .as_ref()
@@ -44,11 +76,13 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
             let world = crossway::scenario::WorldParams::default();
             Ok(Box::new(crossway::control::policy::PolicyController::load(path, &world)?))
         },
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
         name: "policy-shielded",
         help: "policy (--policy FILE) behind a predictive safety shield; fcfs takes over an episode the policy would crash",
-        build: |o| {
+        build: |i| {
+            let o = i.options;
             let path = o
                 .policy
                 .as_ref()
@@ -58,56 +92,71 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
             let shield = Shield::new(policy, &world, ShieldConfig::default());
             Ok(Box::new(Fallback::new("policy-shielded", shield, Fcfs::default())))
         },
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
         name: "fcfs",
         help: "reservation baseline (first come, first served; never collides)",
         build: |_| Ok(Box::new(Fcfs::default())),
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
         name: "vics",
         help: "VICS MPC fallback (paper's cost + car following, stretch risk, priority order)",
-        build: |o| {
+        build: |i| {
+            let o = i.options;
             let config = VicsConfig::fallback().with_budget_ms(o.vics_budget_ms);
             Ok(Box::new(Vics::new(config)))
         },
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
         name: "vics-paper",
         help: "VICS exactly as in the paper (Sec. IV-B), solved with SLSQP",
-        build: |o| {
+        build: |i| {
+            let o = i.options;
             let config = VicsConfig::paper().with_budget_ms(o.vics_budget_ms);
             Ok(Box::new(Vics::new(config)))
         },
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
         name: "cruise",
         help: "everyone accelerates to 10 m/s, no coordination",
         build: |_| Ok(Box::new(Cruise)),
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
         name: "brake",
         help: "everyone stops before the box (the fallback's last link)",
         build: |_| Ok(Box::new(Brake)),
+        open_traffic: OpenTrafficNeeds::STANDARD,
     },
 ];
 
-/// Builds the controller registered as `name`.
-pub fn build_controller(
-    name: &str,
-    options: &ControllerOptions,
-) -> anyhow::Result<Box<dyn Controller>> {
-    match CONTROLLERS.iter().find(|e| e.name == name) {
-        Some(entry) => (entry.build)(options),
-        None => anyhow::bail!(
+/// The registry entry of `name`, or an error listing the known names.
+pub fn controller_entry(name: &str) -> anyhow::Result<&'static ControllerEntry> {
+    CONTROLLERS.iter().find(|e| e.name == name).ok_or_else(|| {
+        anyhow::anyhow!(
             "unknown controller {name:?}; known: {}",
             CONTROLLERS
                 .iter()
                 .map(|e| e.name)
                 .collect::<Vec<_>>()
                 .join(", ")
-        ),
-    }
+        )
+    })
+}
+
+/// Builds the controller registered as `name` (no open-traffic demand).
+pub fn build_controller(
+    name: &str,
+    options: &ControllerOptions,
+) -> anyhow::Result<Box<dyn Controller>> {
+    (controller_entry(name)?.build)(&BuildInputs {
+        options,
+        entrance_flows_vph: None,
+    })
 }
 
 /// `NAME  help` lines for `--help` texts and error messages.
