@@ -8,6 +8,7 @@ mod eval;
 mod plot;
 mod report;
 mod serve;
+mod traffic;
 mod train;
 mod vehicles;
 use std::process::ExitCode;
@@ -37,6 +38,8 @@ enum Command {
     Serve(serve::ServeArgs),
     /// The simulated vehicles node: runs scenario episodes over ROS 2 (DDS).
     Vehicles(vehicles::VehiclesArgs),
+    /// Open traffic: controllers against a flow sweep (delay, throughput, capacity).
+    Traffic(traffic::TrafficArgs),
 }
 
 /// Parses the command line, runs the subcommand, and maps errors to a non-zero exit code.
@@ -51,6 +54,7 @@ pub fn run() -> ExitCode {
         Command::Demo(args) => demo::run(args),
         Command::Serve(args) => serve::run(args),
         Command::Vehicles(args) => vehicles::run(args),
+        Command::Traffic(args) => traffic::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

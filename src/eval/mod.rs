@@ -10,6 +10,7 @@ pub mod report;
 pub mod stats;
 pub mod table;
 pub mod trace;
+pub mod traffic;
 
 pub use episode::{run_episode, EpisodeResult, EpisodeRunner};
 pub use lane_order::{lane_order_key, lane_order_rows, lane_order_table, LaneOrderRow};

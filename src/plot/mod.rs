@@ -6,9 +6,11 @@
 mod chart;
 pub mod episode;
 pub mod font;
+pub mod traffic;
 pub mod training;
 
 pub use episode::plot_episode;
+pub use traffic::{plot_throughput_delay, plot_time_space};
 pub use training::{plot_training, read_training_log, TrainingLog, TrainingRecord};
 
 /// Why a figure could not be made.
