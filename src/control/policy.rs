@@ -7,6 +7,7 @@
 //! a vehicle get the "left" marker, as during training. `decide` does not allocate.
 
 pub mod file;
+pub mod guard;
 pub mod observation;
 
 pub use file::{
@@ -88,6 +89,7 @@ impl Controller for PolicyController {
                 scene.vehicles.len()
             )));
         }
+        guard::check_trained_envelope(scene.vehicles)?;
         observation::clear_slots(&mut self.obs);
         self.slot_of_vehicle.clear();
         let mut used = 0u32;
