@@ -182,4 +182,64 @@ mod tests {
             assert_eq!(decide(&mut c, &vehicles).is_ok(), inside);
         }
     }
+
+    /// The shipped policy behind fcfs on open traffic: never a panic; prints how often the
+    /// guarded policy serves (`cargo test --release --lib guard -- --nocapture`).
+    #[test]
+    fn shipped_policy_on_open_traffic_serves_only_inside_and_falls_back() {
+        use crate::control::fcfs::Fcfs;
+        use crate::control::shield::Fallback;
+        use crate::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/ma-ppo.json");
+        let world = crate::scenario::WorldParams::default();
+        let policy = PolicyController::load(&path, &world).unwrap();
+        for flow in [600.0, 1800.0] {
+            let mut config = TrafficConfig::new(Demand::new(flow).unwrap(), 1);
+            config.warmup_s = 60.0;
+            config.window_s = 600.0;
+            let mut chain = Fallback::new("chain", policy.clone(), Fcfs::default());
+            let mut sim = TrafficSim::new(config);
+            let (mut cycles, mut slot_scenes) = (0u64, 0u64);
+            let mut scene = Vec::new();
+            let mut accel = Vec::new();
+            while !sim.finished() {
+                scene.clear();
+                scene.extend(
+                    sim.vehicles()
+                        .iter()
+                        .map(|v| veh(v.key, v.route, v.s_m, v.speed_mps)),
+                );
+                accel.clear();
+                accel.resize(scene.len(), 0.0);
+                if !scene.is_empty() {
+                    cycles += 1;
+                    // What the policy accepted before the guard: slot routes, one per route.
+                    let mut used = 0u32;
+                    slot_scenes += u64::from(scene.iter().all(|v| {
+                        slot_of_route(v.route).is_some_and(|k| {
+                            let fresh = used & (1 << k) == 0;
+                            used |= 1 << k;
+                            fresh
+                        })
+                    }));
+                    let view = Scene {
+                        vehicles: &scene,
+                        cycle: sim.step_index(),
+                    };
+                    chain.decide(&view, &mut accel).unwrap();
+                }
+                sim.step(&accel);
+            }
+            let served = cycles - chain.handovers();
+            let log = sim.into_log();
+            println!(
+                "{flow:.0} veh/h: guarded policy decided {served} of {cycles} cycles ({:.1}%); \
+                 slot routes alone would have let it decide {slot_scenes} ({:.1}%); {} collisions",
+                100.0 * served as f64 / cycles as f64,
+                100.0 * slot_scenes as f64 / cycles as f64,
+                log.collisions.len()
+            );
+            assert!(cycles > 1000 && chain.handovers() > 0 && served <= slot_scenes);
+        }
+    }
 }
