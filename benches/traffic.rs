@@ -40,13 +40,7 @@ fn main() {
         // fcfs decides every tenth measured step (it is much slower than a step).
         if measured && steps % FCFS_EVERY == 0 {
             decisions += 1;
-            scene.clear();
-            scene.extend(sim.vehicles().iter().map(|v| SceneVehicle {
-                key: v.key,
-                route: v.route,
-                s_m: v.s_m,
-                speed_mps: v.speed_mps,
-            }));
+            crossway::eval::traffic::scene_of(sim.vehicles(), &mut scene);
             fcfs_out.clear();
             fcfs_out.resize(n, 0.0);
             let t = Instant::now();

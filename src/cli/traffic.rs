@@ -188,28 +188,39 @@ pub fn run(args: TrafficArgs) -> anyhow::Result<()> {
     bar.set_prefix("traffic");
     let mut runs = execute(&plan, &jobs, &bar)?;
     let mut highest = flows.iter().copied().fold(0.0, f64::max);
-    while sweep {
-        let figures: Vec<TrafficFigures> = runs.iter().map(TrafficFigures::of_run).collect();
-        let pending: Vec<usize> = (0..names.len())
-            .filter(|&k| !capacity_passed(&of_controller(&figures, &names[k])))
-            .collect();
-        if pending.is_empty() {
-            break;
+    // Without --flow, carry on upwards until every controller has passed its capacity.
+    if sweep {
+        while let Some((next, pending)) = continuation(&runs, &names, highest) {
+            highest = next;
+            let more = pending
+                .iter()
+                .map(|&k| plan.job(k, next))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            bar.inc_length(more.len() as u64);
+            runs.extend(execute(&plan, &more, &bar)?);
         }
-        let Some(next) = traffic::next_flow(highest) else {
-            eprintln!("sweep stopped at its ceiling, {highest:.0} veh/h");
-            break;
-        };
-        highest = next;
-        let more = pending
-            .iter()
-            .map(|&k| plan.job(k, next))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        bar.inc_length(more.len() as u64);
-        runs.extend(execute(&plan, &more, &bar)?);
     }
     bar.finish_and_clear();
     report(&args, &names, &runs)
+}
+
+/// The next flow of the sweep and the controllers still to run at it (those that have not
+/// yet failed the capacity criterion), or `None` when all have or the ceiling is reached.
+fn continuation(runs: &[TrafficRun], names: &[String], highest: f64) -> Option<(f64, Vec<usize>)> {
+    let figures: Vec<TrafficFigures> = runs.iter().map(TrafficFigures::of_run).collect();
+    let pending: Vec<usize> = (0..names.len())
+        .filter(|&k| !capacity_passed(&of_controller(&figures, &names[k])))
+        .collect();
+    if pending.is_empty() {
+        return None;
+    }
+    match traffic::next_flow(highest) {
+        Some(next) => Some((next, pending)),
+        None => {
+            eprintln!("sweep stopped at its ceiling, {highest:.0} veh/h");
+            None
+        }
+    }
 }
 
 /// Runs `jobs` on the command's threads, the bar counting them.

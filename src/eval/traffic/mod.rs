@@ -12,10 +12,10 @@ pub mod trace;
 pub use figures::{
     capacity_passed, capacity_vph, SceneSizeCompute, TrafficFigures, CAPACITY_DELAY_S,
 };
-pub use runner::{run_traffic, TrafficRun, TrajectoryPoint, TrajectoryWindow};
+pub use runner::{run_traffic, scene_of, TrafficRun, TrajectoryPoint, TrajectoryWindow};
 pub use sweep::{default_flows, next_flow, run_jobs, TrafficControllerFactory, TrafficJob};
 pub use table::{capacity_table, sweep_table};
-pub use trace::{replay_trace, TrafficTraceError, TrafficTraceLine, TrafficTraceWriter};
+pub use trace::{replay_trace, TrafficTraceLine, TrafficTraceWriter};
 
 use crate::control::ControlError;
 
@@ -27,7 +27,7 @@ pub enum TrafficEvalError {
     Build(ControlError),
     /// Writing the trace failed.
     #[error(transparent)]
-    Trace(#[from] TrafficTraceError),
+    Trace(#[from] crate::eval::TraceError),
     /// Workers stopped before every run was made.
     #[error("only {done} of {total} runs were made")]
     Incomplete {

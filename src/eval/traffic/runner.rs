@@ -5,7 +5,7 @@ use super::trace::TrafficTraceWriter;
 use super::TrafficEvalError;
 use crate::control::{Controller, Scene, SceneVehicle};
 use crate::scenario::params::ACCEL_MAX_MPS2;
-use crate::scenario::traffic::{TrafficConfig, TrafficLog, TrafficSim};
+use crate::scenario::traffic::{RoadVehicle, TrafficConfig, TrafficLog, TrafficSim};
 use crate::scenario::Route;
 use std::time::Instant;
 
@@ -53,6 +53,18 @@ pub struct TrafficRun {
     pub trajectories: Vec<TrajectoryPoint>,
 }
 
+/// Fills `out` with the scene of open-traffic road vehicles, keyed by arrival index (how a
+/// controller sees open traffic). Reuses `out`'s buffer.
+pub fn scene_of(vehicles: &[RoadVehicle], out: &mut Vec<SceneVehicle>) {
+    out.clear();
+    out.extend(vehicles.iter().map(|v| SceneVehicle {
+        key: v.key,
+        route: v.route,
+        s_m: v.s_m,
+        speed_mps: v.speed_mps,
+    }));
+}
+
 /// Runs `controller` on `config` to the end. Every cycle with vehicles on the road is decided
 /// and timed; a controller error makes every vehicle brake for that cycle and is counted. With
 /// a trace writer, writes the run's lines (arrivals, steps, result) as it goes.
@@ -87,13 +99,7 @@ pub fn run_traffic(
                 t.arrival(a)?;
             }
         }
-        scene.clear();
-        scene.extend(sim.vehicles().iter().map(|v| SceneVehicle {
-            key: v.key,
-            route: v.route,
-            s_m: v.s_m,
-            speed_mps: v.speed_mps,
-        }));
+        scene_of(sim.vehicles(), &mut scene);
         if keep.is_some_and(|w| (w.start_step..w.end_step).contains(&step)) {
             run.trajectories
                 .extend(scene.iter().map(|v| TrajectoryPoint {

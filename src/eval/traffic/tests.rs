@@ -22,13 +22,7 @@ fn noise_draws(controller: &mut dyn Controller, config: TrafficConfig) -> Vec<Ve
     let mut scene = Vec::new();
     let mut accel = Vec::new();
     while !sim.finished() {
-        scene.clear();
-        scene.extend(sim.vehicles().iter().map(|v| crate::control::SceneVehicle {
-            key: v.key,
-            route: v.route,
-            s_m: v.s_m,
-            speed_mps: v.speed_mps,
-        }));
+        scene_of(sim.vehicles(), &mut scene);
         accel.clear();
         accel.resize(scene.len(), 0.0);
         if !scene.is_empty() {

@@ -11,6 +11,7 @@
 
 use super::figures::TrafficFigures;
 use crate::control::SceneVehicle;
+use crate::eval::TraceError;
 use crate::scenario::traffic::{Arrival, StepEvents, TrafficConfig, TrafficLog, TrafficSim};
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, Write};
@@ -53,39 +54,6 @@ pub enum TrafficTraceLine {
     },
 }
 
-/// Why a trace could not be written, read or replayed.
-#[derive(Debug, thiserror::Error)]
-pub enum TrafficTraceError {
-    /// Reading or writing failed.
-    #[error("trace {path}: {source}")]
-    Io {
-        /// File.
-        path: String,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// A line is not a trace line.
-    #[error("trace {path}:{line}: {source}")]
-    Parse {
-        /// File.
-        path: String,
-        /// 1-based line.
-        line: usize,
-        /// Cause.
-        source: serde_json::Error,
-    },
-    /// The trace does not replay.
-    #[error("trace {path}:{line}: {reason}")]
-    Mismatch {
-        /// File.
-        path: String,
-        /// 1-based line.
-        line: usize,
-        /// What differs.
-        reason: String,
-    },
-}
-
 /// Writes the lines of one run.
 pub struct TrafficTraceWriter {
     out: Box<dyn Write + Send>,
@@ -94,8 +62,8 @@ pub struct TrafficTraceWriter {
 
 impl TrafficTraceWriter {
     /// A buffered trace file at `path` (created or truncated).
-    pub fn create(path: &Path) -> Result<Self, TrafficTraceError> {
-        let file = std::fs::File::create(path).map_err(|source| TrafficTraceError::Io {
+    pub fn create(path: &Path) -> Result<Self, TraceError> {
+        let file = std::fs::File::create(path).map_err(|source| TraceError::Io {
             path: path.display().to_string(),
             source,
         })?;
@@ -110,8 +78,8 @@ impl TrafficTraceWriter {
         Self { out, path: name }
     }
 
-    fn write(&mut self, line: &TrafficTraceLine) -> Result<(), TrafficTraceError> {
-        let io = |source| TrafficTraceError::Io {
+    fn write(&mut self, line: &TrafficTraceLine) -> Result<(), TraceError> {
+        let io = |source| TraceError::Io {
             path: self.path.clone(),
             source,
         };
@@ -120,11 +88,7 @@ impl TrafficTraceWriter {
     }
 
     /// The run line.
-    pub fn header(
-        &mut self,
-        controller: &str,
-        config: &TrafficConfig,
-    ) -> Result<(), TrafficTraceError> {
+    pub fn header(&mut self, controller: &str, config: &TrafficConfig) -> Result<(), TraceError> {
         self.write(&TrafficTraceLine::Run {
             controller: controller.to_string(),
             config: *config,
@@ -132,7 +96,7 @@ impl TrafficTraceWriter {
     }
 
     /// An arrival line.
-    pub fn arrival(&mut self, arrival: &Arrival) -> Result<(), TrafficTraceError> {
+    pub fn arrival(&mut self, arrival: &Arrival) -> Result<(), TraceError> {
         self.write(&TrafficTraceLine::Arrival(*arrival))
     }
 
@@ -143,7 +107,7 @@ impl TrafficTraceWriter {
         scene: &[SceneVehicle],
         accel_mps2: &[f64],
         events: &StepEvents,
-    ) -> Result<(), TrafficTraceError> {
+    ) -> Result<(), TraceError> {
         if scene.is_empty() {
             return Ok(());
         }
@@ -159,27 +123,27 @@ impl TrafficTraceWriter {
     }
 
     /// The result line; flushes.
-    pub fn result(&mut self, figures: &TrafficFigures) -> Result<(), TrafficTraceError> {
+    pub fn result(&mut self, figures: &TrafficFigures) -> Result<(), TraceError> {
         self.write(&TrafficTraceLine::Result {
             figures: Box::new(figures.clone()),
         })?;
         let path = self.path.clone();
         self.out
             .flush()
-            .map_err(|source| TrafficTraceError::Io { path, source })
+            .map_err(|source| TraceError::Io { path, source })
     }
 }
 
 /// Re-runs the simulator of a trace's run line on its recorded commands, checking every
 /// arrival, scene (keys, positions, speeds, exactly) and pass/collision against the trace;
 /// returns the replayed records.
-pub fn replay_trace(path: &Path) -> Result<TrafficLog, TrafficTraceError> {
+pub fn replay_trace(path: &Path) -> Result<TrafficLog, TraceError> {
     let p = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|source| TrafficTraceError::Io {
+    let file = std::fs::File::open(path).map_err(|source| TraceError::Io {
         path: p.clone(),
         source,
     })?;
-    let mismatch = |line: usize, reason: String| TrafficTraceError::Mismatch {
+    let mismatch = |line: usize, reason: String| TraceError::Structure {
         path: p.clone(),
         line,
         reason,
@@ -187,7 +151,7 @@ pub fn replay_trace(path: &Path) -> Result<TrafficLog, TrafficTraceError> {
     let mut sim: Option<TrafficSim> = None;
     for (i, text) in std::io::BufReader::new(file).lines().enumerate() {
         let line_no = i + 1;
-        let text = text.map_err(|source| TrafficTraceError::Io {
+        let text = text.map_err(|source| TraceError::Io {
             path: p.clone(),
             source,
         })?;
@@ -195,7 +159,7 @@ pub fn replay_trace(path: &Path) -> Result<TrafficLog, TrafficTraceError> {
             continue;
         }
         let line: TrafficTraceLine =
-            serde_json::from_str(&text).map_err(|source| TrafficTraceError::Parse {
+            serde_json::from_str(&text).map_err(|source| TraceError::Parse {
                 path: p.clone(),
                 line: line_no,
                 source,
