@@ -205,12 +205,12 @@ fn a_scene_the_policy_cannot_serve_falls_back() {
         );
     }
     // One vehicle per slot route, on routes that never conflict (so the safety shield has
-    // nothing to refuse): the policy decides.
+    // nothing to refuse), inside the policy's training envelope (s >= 20 m): it decides.
     let got = statuses(
         "fallback-servable",
         39,
         &["--chain", "policy,fcfs,brake", "--policy", policy],
-        &[(Route::DL, 10.0), (Route::RU, 20.0)],
+        &[(Route::DL, 25.0), (Route::RU, 30.0)],
     );
     assert!(
         got.iter()
