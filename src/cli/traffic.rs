@@ -48,7 +48,7 @@ pub struct TrafficArgs {
     pub json: Option<PathBuf>,
     /// Write a replayable JSON Lines trace of every run (arrival lines, step lines with the
     /// vehicle keys, result): PATH with `.CONTROLLER.Q` inserted before its extension.
-    /// Large: about 1 MB per minute of busy traffic.
+    /// About 1 MB per 10 minutes of traffic at 1800 veh/h.
     #[arg(long, value_name = "PATH")]
     pub trace: Option<PathBuf>,
     /// Draw the throughput-delay figure and one run's time-space diagram into DIR.
