@@ -128,6 +128,7 @@ fn write_cycle(rec: &Recorder, ch: &Channels, i: u32) {
         cycle_latency_s: if active { f64::from(i) * 1e-5 } else { 9.0 },
         deadline_misses: i.min(90) / 30,
         rejected_inputs: if i >= 50 { 7 } else { 0 },
+        clamped_commands: 0,
     };
     rec.record_message(ch.status, (t + 5_000_000) as u64, t as u64, &status)
         .unwrap();

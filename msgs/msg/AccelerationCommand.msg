@@ -4,6 +4,7 @@ std_msgs/Header header
 # Vehicle the command is for.
 string vehicle_id
 # Commanded longitudinal acceleration [m/s^2], held until the next command.
+# Always finite and within [-5, 5]: the coordinator clamps every command at its output.
 float64 acceleration
 # Stamp of the vehicle state the command was computed from.
 builtin_interfaces/Time state_stamp

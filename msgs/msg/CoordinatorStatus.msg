@@ -1,4 +1,5 @@
-# Coordinator status, published on /crossway/status once per cycle.
+# Coordinator status, published on /crossway/status once per cycle, also while no vehicle
+# is present (then vehicles is 0, controller empty, the times NaN): a heartbeat.
 # header.frame_id is "intersection".
 std_msgs/Header header
 # Coordinator cycle number.
@@ -19,3 +20,6 @@ float64 cycle_latency_s
 uint32 deadline_misses
 # Cumulative number of rejected input messages.
 uint32 rejected_inputs
+# Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (0 in cycles without
+# vehicles). Appended last: the fields above keep their layout.
+uint32 clamped_commands

@@ -6,6 +6,7 @@ mod controllers;
 mod demo;
 mod eval;
 mod plot;
+mod replay;
 mod report;
 mod serve;
 mod train;
@@ -33,6 +34,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// The latency report of a recording (compute times, latency, fallbacks, episodes).
     Report(report::ReportArgs),
+    /// Feed a recording's vehicle states through the coordinator again and compare the commands.
+    Replay(replay::ReplayArgs),
     /// The coordinator node: decides every vehicle's acceleration over ROS 2 (DDS).
     Serve(serve::ServeArgs),
     /// The simulated vehicles node: runs scenario episodes over ROS 2 (DDS).
@@ -48,6 +51,7 @@ pub fn run() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Report(args) => report::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Serve(args) => serve::run(args),
         Command::Vehicles(args) => vehicles::run(args),

@@ -1,19 +1,13 @@
 //! `crossway serve`: the coordinator node (see `crossway::ros::coordinator`).
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use crossway::record::{ChannelHandle, ChannelSpec, Recorder, RecorderOptions};
-use crossway::ros::coordinator::{
-    self, ChainLink, CoordinatorConfig, FallbackChain, MessageKind, MessageTap,
-};
+use crossway::record::{RecorderOptions, RecordingTap};
+use crossway::ros::coordinator::chain::LAST_RESORT;
+use crossway::ros::coordinator::{self, ChainLink, CoordinatorConfig, FallbackChain, MessageTap};
 use crossway::ros::dds::{DdsConfig, DdsContext, DiscoveryRange};
-use crossway::ros::msgs::{
-    AccelerationCommand, CoordinatorStatus, EpisodeEvent, RejectedInput, VehicleState,
-};
-use crossway::ros::qos;
 use crossway::ros::signals::ShutdownSignal;
 
 use crossway::control::policy::PolicyController;
@@ -32,7 +26,9 @@ const DEFAULT_POLICY: &str = "policies/ma-ppo.json";
 pub struct ServeArgs {
     /// Fallback chain, tried in order every cycle (comma-separated controller names). The
     /// default is the paper's policy, VICS when the policy cannot serve, the reservation
-    /// controller when VICS overruns its budget, and brake as the last resort.
+    /// controller when VICS overruns its budget, and brake as the last resort. The chain
+    /// must end in `brake` (the chain's built-in last resort, which always serves) and name
+    /// it only there.
     #[arg(
         long,
         value_name = "LIST",
@@ -40,7 +36,7 @@ pub struct ServeArgs {
         value_delimiter = ','
     )]
     pub chain: Vec<String>,
-    /// Largest compute time accepted from a chain link other than `brake` (ms); beyond it
+    /// Largest compute time accepted from a chain link (ms); beyond it
     /// the link's commands are discarded and the next link decides.
     /// 6 ms keeps a cycle's commands within 10 ms of its newest state even when VICS
     /// decides.
@@ -102,132 +98,80 @@ fn ms(value: f64, name: &str) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(value / 1e3))
 }
 
-/// The chain's links; a controller that cannot be built becomes an unavailable link whose
-/// reason is published every cycle (a missing policy file is a fallback, not a crash).
-fn build_chain(args: &ServeArgs, budget: Duration) -> anyhow::Result<FallbackChain> {
-    if args.chain.is_empty() {
-        anyhow::bail!("--chain needs at least one controller");
+/// Checks that `chain` ends in braking: `brake` (the chain's built-in last resort) last,
+/// and nowhere before (links after it would never run).
+pub fn check_chain(chain: &[String]) -> anyhow::Result<()> {
+    let listed = chain.join(",");
+    match chain.iter().position(|n| n == LAST_RESORT) {
+        None => anyhow::bail!(
+            "--chain {listed:?} cannot end in braking: its last link must be `{LAST_RESORT}` (the \
+             built-in last resort, which always serves), e.g. --chain {listed},{LAST_RESORT}"
+        ),
+        Some(k) if k + 1 != chain.len() => anyhow::bail!(
+            "--chain {listed:?} names `{LAST_RESORT}` before its end: `{LAST_RESORT}` always \
+             serves, so {} would never run; put `{LAST_RESORT}` last",
+            chain[k + 1..].join(", ")
+        ),
+        Some(_) => Ok(()),
     }
-    let mut options = args.options.clone();
+}
+
+/// The chain's links before the last resort; a controller that cannot be built becomes an
+/// unavailable link whose reason is published every cycle (a missing policy file is a
+/// fallback, not a crash).
+pub fn build_chain(
+    chain: &[String],
+    no_shield: bool,
+    options: &ControllerOptions,
+    link_budget_ms: f64,
+) -> anyhow::Result<FallbackChain> {
+    check_chain(chain)?;
+    let budget = ms(link_budget_ms, "link-budget-ms")?;
+    let mut options = options.clone();
     options
         .policy
         .get_or_insert_with(|| PathBuf::from(DEFAULT_POLICY));
-    options.vics_budget_ms = options.vics_budget_ms.min(args.link_budget_ms);
+    options.vics_budget_ms = options.vics_budget_ms.min(link_budget_ms);
     let mut links: Vec<ChainLink> = Vec::new();
-    for asked in &args.chain {
-        let name = asked.clone();
-        let built = if name == "policy" && !args.no_shield {
+    for name in &chain[..chain.len() - 1] {
+        let built = if name == "policy" && !no_shield {
             build_shielded_policy(&options)
         } else {
-            build_controller(&name, &options)
+            build_controller(name, &options)
         };
         if let Err(e) = &built {
             if format!("{e:#}").starts_with("unknown controller") {
                 return Err(built
                     .err()
-                    .unwrap_or_else(|| anyhow::anyhow!("unknown controller {asked}")));
+                    .unwrap_or_else(|| anyhow::anyhow!("unknown controller {name}")));
             }
         }
-        if links.last().is_some_and(|l| l.name == name) {
+        if links.last().is_some_and(|l| &l.name == name) {
             continue;
         }
         let controller = built.map_err(|e| {
             let why = format!("{e:#}");
             tracing::warn!(link = %name, reason = %why, "chain link unavailable; the next link serves");
-            format!("unavailable: {why}")
+            why
         });
-        let name = name.as_str();
         links.push(ChainLink {
-            name: name.to_string(),
+            name: name.clone(),
             controller,
-            budget: (name != "brake").then_some(budget),
+            budget: Some(budget),
         });
-    }
-    if args.chain.last().map(String::as_str) != Some("brake") {
-        tracing::warn!("the chain does not end in brake: a cycle may find no controller");
     }
     Ok(FallbackChain::new(links))
-}
-
-/// Records through `crossway::record`, one channel per topic created on first use.
-struct RecordingTap {
-    recorder: Recorder,
-    channels: HashMap<String, ChannelHandle>,
-    failed: bool,
-}
-
-impl RecordingTap {
-    fn channel(&mut self, topic: &str, kind: MessageKind) -> Option<ChannelHandle> {
-        if let Some(h) = self.channels.get(topic) {
-            return Some(*h);
-        }
-        let spec = match kind {
-            MessageKind::VehicleState => {
-                ChannelSpec::for_message::<VehicleState>(topic, &[qos::state_publisher_qos()])
-            }
-            MessageKind::AccelerationCommand => {
-                ChannelSpec::for_message::<AccelerationCommand>(topic, &[qos::command_qos()])
-            }
-            MessageKind::CoordinatorStatus => {
-                ChannelSpec::for_message::<CoordinatorStatus>(topic, &[qos::status_qos()])
-            }
-            MessageKind::EpisodeEvent => {
-                ChannelSpec::for_message::<EpisodeEvent>(topic, &[qos::episode_qos()])
-            }
-            MessageKind::RejectedInput => {
-                ChannelSpec::for_message::<RejectedInput>(topic, &[qos::status_qos()])
-            }
-        };
-        let handle = spec
-            .map_err(|e| e.to_string())
-            .and_then(|s| self.recorder.add_channel(s).map_err(|e| e.to_string()));
-        match handle {
-            Ok(h) => {
-                self.channels.insert(topic.to_string(), h);
-                Some(h)
-            }
-            Err(e) => {
-                tracing::warn!(topic, error = %e, "cannot record topic");
-                None
-            }
-        }
-    }
-}
-
-impl MessageTap for RecordingTap {
-    fn message(
-        &mut self,
-        topic: &str,
-        kind: MessageKind,
-        log_time_ns: u64,
-        publish_time_ns: u64,
-        cdr: &[u8],
-    ) {
-        if self.failed {
-            return;
-        }
-        let Some(ch) = self.channel(topic, kind) else {
-            return;
-        };
-        match self
-            .recorder
-            .record(ch, log_time_ns, publish_time_ns, cdr.to_vec())
-        {
-            Ok(()) => {}
-            Err(crossway::record::RecordError::QueueFull) => {}
-            Err(e) => {
-                tracing::error!(error = %e, "recording stopped; the coordinator goes on without it");
-                self.failed = true;
-            }
-        }
-    }
 }
 
 /// Runs `crossway serve` until SIGINT/SIGTERM.
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let shutdown = ShutdownSignal::install().context("installing signal handling")?;
-    let budget = ms(args.link_budget_ms, "link-budget-ms")?;
-    let chain = build_chain(&args, budget)?;
+    let chain = build_chain(
+        &args.chain,
+        args.no_shield,
+        &args.options,
+        args.link_budget_ms,
+    )?;
     let shadow = if args.shadow_vics {
         let mut options = args.options.clone();
         options
@@ -253,14 +197,10 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         ..CoordinatorConfig::default()
     };
     let mut tap = match &args.record {
-        Some(path) => match Recorder::open(path, RecorderOptions::default()) {
-            Ok(recorder) => {
+        Some(path) => match RecordingTap::open(path, RecorderOptions::default()) {
+            Ok(tap) => {
                 tracing::info!(path = %path.display(), "recording");
-                Some(RecordingTap {
-                    recorder,
-                    channels: HashMap::new(),
-                    failed: false,
-                })
+                Some(tap)
             }
             Err(e) => {
                 tracing::error!(error = %e, "cannot record; the coordinator runs without recording");
@@ -280,7 +220,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         &shutdown,
     );
     if let Some(tap) = tap {
-        match tap.recorder.finish() {
+        match tap.finish() {
             Ok(report) => tracing::info!(
                 messages = report.message_count,
                 dropped = report.status.dropped,
@@ -290,16 +230,16 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
         }
     }
     let summary = result?;
-    let mut lat = summary.latencies_s.clone();
-    lat.sort_by(f64::total_cmp);
-    if !lat.is_empty() {
-        let q = |p: f64| lat[((lat.len() - 1) as f64 * p).round() as usize];
+    let lat = &summary.latency;
+    if let (Some(p50), Some(p99)) = (lat.quantile_s(0.5), lat.quantile_s(0.99)) {
         tracing::info!(
             cycles = summary.cycles,
-            p50_ms = q(0.5) * 1e3,
-            p99_ms = q(0.99) * 1e3,
-            max_ms = q(1.0) * 1e3,
-            "cycle latency"
+            commanded_cycles = lat.count(),
+            p50_ms = p50 * 1e3,
+            p99_ms = p99 * 1e3,
+            max_ms = lat.max_s() * 1e3,
+            clamped_commands = summary.clamped_commands,
+            "cycle latency (p50, p99 from a histogram, within 12%; max exact)"
         );
     }
     Ok(())

@@ -61,7 +61,16 @@ impl Decoded {
         });
         let name = m.schema_name.as_str();
         let ok = if name == CoordinatorStatus::type_name() {
-            push(&mut self.statuses, m)
+            match CoordinatorStatus::decode_compatible(&m.data) {
+                Ok(msg) => {
+                    self.statuses.push(Logged {
+                        log_time_ns: t,
+                        msg,
+                    });
+                    true
+                }
+                Err(_) => false,
+            }
         } else if name == AccelerationCommand::type_name() {
             push(&mut self.commands, m)
         } else if name == RejectedInput::type_name() {

@@ -160,15 +160,35 @@ impl DdsContext {
         })
     }
 
-    /// Creates a node `namespace/name` (signals blocked, like the context).
+    /// Creates a node `namespace/name` (signals blocked, like the context) and starts its
+    /// ros2-client spinner on a thread of its own: the spinner keeps the ROS 2 graph
+    /// information (`ros_discovery_info`) up to date, so `ros2 node list` sees the node. The
+    /// spinner stops when the node is dropped. Crossway's nodes have no parameters, so the
+    /// parameter services are not started.
     pub fn create_node(&self, namespace: &str, name: &str) -> Result<Node, DdsError> {
         let node_err = |reason: String| DdsError::Node {
             name: format!("{namespace}/{name}"),
             reason,
         };
         let node_name = NodeName::new(namespace, name).map_err(|e| node_err(format!("{e:?}")))?;
-        with_signals_blocked(|| self.context.new_node(node_name, NodeOptions::new()))?
-            .map_err(|e| node_err(format!("{e:?}")))
+        let options = NodeOptions::new().start_parameter_services(false);
+        let mut node = with_signals_blocked(|| self.context.new_node(node_name, options))?
+            .map_err(|e| node_err(format!("{e:?}")))?;
+        let spinner = node
+            .spinner()
+            .map_err(|e| node_err(format!("spinner: {e:?}")))?;
+        let fqn = node.fully_qualified_name();
+        with_signals_blocked(|| {
+            std::thread::Builder::new()
+                .name("crossway-ros-spin".into())
+                .spawn(move || {
+                    if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                        tracing::warn!(node = %fqn, error = ?e, "ROS 2 spinner stopped");
+                    }
+                })
+        })?
+        .map_err(|e| node_err(format!("spinner thread: {e}")))?;
+        Ok(node)
     }
 
     /// Ok while RustDDS's threads are all alive; the node must exit non-zero otherwise.

@@ -194,7 +194,8 @@ pub struct AccelerationCommand {
     pub header: Header,
     /// Vehicle the command is for.
     pub vehicle_id: String,
-    /// Commanded acceleration [m/s^2], held until the next command.
+    /// Commanded acceleration [m/s^2], held until the next command; always finite and
+    /// within [-5, 5] (clamped at the coordinator's output).
     pub acceleration: f64,
     /// Stamp of the state the command was computed from.
     pub state_stamp: Time,
@@ -241,6 +242,9 @@ pub struct CoordinatorStatus {
     pub deadline_misses: u32,
     /// Cumulative rejected input messages.
     pub rejected_inputs: u32,
+    /// Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (appended last,
+    /// so the fields before keep their layout).
+    pub clamped_commands: u32,
 }
 
 impl RosMessage for CoordinatorStatus {
@@ -258,7 +262,48 @@ impl RosMessage for CoordinatorStatus {
         ("cycle_latency_s", FieldType::Float64),
         ("deadline_misses", FieldType::Uint32),
         ("rejected_inputs", FieldType::Uint32),
+        ("clamped_commands", FieldType::Uint32),
     ];
+}
+
+impl CoordinatorStatus {
+    /// Decodes a status in CDR, also one written before `clamped_commands` was appended
+    /// (read as 0): recordings made before the output clamp stay readable.
+    pub fn decode_compatible(bytes: &[u8]) -> Result<CoordinatorStatus, crate::ros::cdr::CdrError> {
+        /// The layout before `clamped_commands`.
+        #[derive(Deserialize)]
+        struct Legacy {
+            header: Header,
+            cycle: u64,
+            vehicles: u32,
+            controller: String,
+            fallback_reason: String,
+            policy_compute_s: f64,
+            vics_compute_s: f64,
+            cycle_latency_s: f64,
+            deadline_misses: u32,
+            rejected_inputs: u32,
+        }
+        match crate::ros::cdr::decode::<CoordinatorStatus>(bytes) {
+            Ok(s) => Ok(s),
+            Err(current) => match crate::ros::cdr::decode::<Legacy>(bytes) {
+                Ok(l) => Ok(CoordinatorStatus {
+                    header: l.header,
+                    cycle: l.cycle,
+                    vehicles: l.vehicles,
+                    controller: l.controller,
+                    fallback_reason: l.fallback_reason,
+                    policy_compute_s: l.policy_compute_s,
+                    vics_compute_s: l.vics_compute_s,
+                    cycle_latency_s: l.cycle_latency_s,
+                    deadline_misses: l.deadline_misses,
+                    rejected_inputs: l.rejected_inputs,
+                    clamped_commands: 0,
+                }),
+                Err(_) => Err(current),
+            },
+        }
+    }
 }
 
 /// `crossway_msgs/msg/EpisodeEvent`: outcome of one simulated episode.

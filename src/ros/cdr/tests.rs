@@ -47,6 +47,7 @@ fn every_type_round_trips() {
         cycle_latency_s: 4e-3,
         deadline_misses: 1,
         rejected_inputs: 9,
+        clamped_commands: 2,
     });
     round_trip(&EpisodeEvent {
         header: Header::intersection(Time { sec: 5, nanosec: 6 }),

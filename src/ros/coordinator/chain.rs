@@ -1,19 +1,31 @@
-//! The fallback chain: the first controller that can serve the scene decides.
+//! The fallback chain: the first controller that can serve the scene decides, and braking
+//! is the built-in last resort.
 //!
 //! A chain is a list of links, tried in order every cycle. A link is skipped, and the reason
 //! recorded, when its controller could not be built (for example a missing or corrupt
 //! policy file), when it says it cannot serve the scene (the policy with two vehicles on one
 //! slot route), when it fails, or when it overran its time budget (its commands are then
-//! discarded). The last link should be `brake`, which always serves. Compute times of the
-//! links named `policy` and `vics*` are reported separately, as the status message wants.
+//! discarded). When every link was skipped the chain's own last resort decides: [`Brake`]
+//! (every vehicle stops before the box, those inside clear it), which needs no model and
+//! always serves; were even its commands unusable, every vehicle brakes at full rate. The
+//! chain never hands out "keep your speed". Compute times of the links named `policy` and
+//! `vics*` are reported separately, as the status message wants; they are read on the
+//! [`Clock`] passed in.
 
-use std::time::{Duration, Instant};
+use std::fmt;
+use std::time::Duration;
 
+use super::clock::Clock;
+use crate::control::brake::Brake;
 use crate::control::{ControlError, Controller, Scene};
+use crate::scenario::params::ACCEL_MAX_MPS2;
+
+/// Name of the built-in last resort (and of the controller that is it).
+pub const LAST_RESORT: &str = "brake";
 
 /// One link of the chain.
 pub struct ChainLink {
-    /// Name the link was asked for (`policy`, `vics`, `fcfs`, `brake`, ...).
+    /// Name the link was asked for (`policy`, `vics`, `fcfs`, ...).
     pub name: String,
     /// The controller, or why it is unavailable.
     pub controller: Result<Box<dyn Controller>, String>,
@@ -21,37 +33,141 @@ pub struct ChainLink {
     pub budget: Option<Duration>,
 }
 
+/// Why a link did not decide.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Skip {
+    /// Its controller could not be built.
+    Unavailable(String),
+    /// It said it cannot serve the scene.
+    CannotServe(String),
+    /// It failed.
+    Failed(String),
+    /// It stopped on its own time budget (a budget-cut solve).
+    BudgetExhausted {
+        /// Compute time (s).
+        compute_s: f64,
+    },
+    /// It returned after the link's time budget; its commands were discarded.
+    OverBudget {
+        /// Compute time (s).
+        compute_s: f64,
+        /// The link's budget (s).
+        budget_s: f64,
+    },
+    /// It returned a non-finite command.
+    NonFinite,
+}
+
+impl fmt::Display for Skip {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Skip::Unavailable(why) => write!(f, "unavailable: {why}"),
+            Skip::CannotServe(why) => write!(f, "cannot serve: {why}"),
+            Skip::Failed(why) => write!(f, "failed: {why}"),
+            Skip::BudgetExhausted { compute_s } => {
+                write!(f, "time budget exhausted after {:.2} ms", compute_s * 1e3)
+            }
+            Skip::OverBudget {
+                compute_s,
+                budget_s,
+            } => write!(
+                f,
+                "over time budget: {:.2} ms > {:.2} ms",
+                compute_s * 1e3,
+                budget_s * 1e3
+            ),
+            Skip::NonFinite => f.write_str("non-finite command"),
+        }
+    }
+}
+
+/// A link that did not decide, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkippedLink {
+    /// The link's name.
+    pub link: String,
+    /// Why.
+    pub why: Skip,
+}
+
+/// Who decided a cycle.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Decider {
+    /// A link, by its controller's name.
+    Link(String),
+    /// The chain's built-in last resort ([`LAST_RESORT`]).
+    LastResort,
+}
+
 /// What the chain decided in one cycle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChainDecision {
-    /// Name of the controller whose commands are used (`none` if every link failed).
-    pub controller: String,
-    /// Why earlier links did not decide, `; `-separated (empty when the first link decided).
-    pub fallback_reason: String,
-    /// Compute time of the `policy` link (s); NaN when it did not run.
-    pub policy_compute_s: f64,
-    /// Compute time of a `vics*` link (s); NaN when it did not run.
-    pub vics_compute_s: f64,
+    /// Whose commands are used.
+    pub decider: Decider,
+    /// The links tried before, in order, and why each did not decide (empty when the first
+    /// link decided).
+    pub skipped: Vec<SkippedLink>,
+    /// Compute time of the `policy` link (s), when it ran.
+    pub policy_compute_s: Option<f64>,
+    /// Compute time of a `vics*` link (s), when it ran.
+    pub vics_compute_s: Option<f64>,
 }
 
-/// The ordered list of controllers.
+impl ChainDecision {
+    /// The deciding controller's name as published (`policy`, `vics`, `fcfs`, `brake`).
+    pub fn controller(&self) -> &str {
+        match &self.decider {
+            Decider::Link(name) => name,
+            Decider::LastResort => LAST_RESORT,
+        }
+    }
+
+    /// The skipped links as published in `fallback_reason`: `link: why`, `; `-separated
+    /// (empty when the first link decided).
+    pub fn fallback_reason(&self) -> String {
+        self.skipped
+            .iter()
+            .map(|s| format!("{}: {}", s.link, s.why))
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
+    /// Some link stopped on, or overran, its time budget (its result depends on the host's
+    /// speed, so a replay need not reproduce it).
+    pub fn budget_cut(&self) -> bool {
+        self.skipped.iter().any(|s| {
+            matches!(
+                s.why,
+                Skip::BudgetExhausted { .. } | Skip::OverBudget { .. }
+            )
+        })
+    }
+}
+
+/// The ordered list of controllers, ending in the built-in last resort.
 pub struct FallbackChain {
     links: Vec<ChainLink>,
+    last_resort: Brake,
     scratch: Vec<f64>,
 }
 
 impl FallbackChain {
-    /// A chain of these links, tried in order.
+    /// A chain of these links, tried in order, then the last resort.
     pub fn new(links: Vec<ChainLink>) -> Self {
         Self {
             links,
+            last_resort: Brake,
             scratch: Vec::new(),
         }
     }
 
-    /// Link names in order.
+    /// Names in order, the last resort last.
     pub fn names(&self) -> Vec<String> {
-        self.links.iter().map(|l| l.name.clone()).collect()
+        self.links
+            .iter()
+            .map(|l| l.name.clone())
+            .chain(std::iter::once(LAST_RESORT.to_string()))
+            .collect()
     }
 
     /// Forgets every controller's per-episode state.
@@ -69,87 +185,93 @@ impl FallbackChain {
         let mut out = vec![0.0; scene.vehicles.len()];
         for link in &mut self.links {
             if let Ok(c) = link.controller.as_mut() {
-                let started = Instant::now();
                 let _ = c.decide(scene, &mut out);
                 c.reset();
-                tracing::debug!(link = %link.name, ms = started.elapsed().as_secs_f64() * 1e3, "warmed up");
             }
         }
     }
 
-    /// Decides one command per scene vehicle into `accel_mps2` (zeros if every link failed,
-    /// which a chain ending in `brake` never does).
-    pub fn decide(&mut self, scene: &Scene<'_>, accel_mps2: &mut [f64]) -> ChainDecision {
-        let mut reasons: Vec<String> = Vec::new();
+    /// Decides one command per scene vehicle into `accel_mps2`, compute times read on
+    /// `clock`. Always decides: when no link does, the last resort does.
+    pub fn decide(
+        &mut self,
+        scene: &Scene<'_>,
+        accel_mps2: &mut [f64],
+        clock: &dyn Clock,
+    ) -> ChainDecision {
         let mut decision = ChainDecision {
-            controller: "none".into(),
-            fallback_reason: String::new(),
-            policy_compute_s: f64::NAN,
-            vics_compute_s: f64::NAN,
+            decider: Decider::LastResort,
+            skipped: Vec::new(),
+            policy_compute_s: None,
+            vics_compute_s: None,
         };
         self.scratch.clear();
         self.scratch.resize(accel_mps2.len(), 0.0);
-        let mut decided = false;
         for link in &mut self.links {
             let controller = match link.controller.as_mut() {
                 Ok(c) => c,
                 Err(why) => {
-                    reasons.push(format!("{}: {why}", link.name));
+                    decision.skipped.push(SkippedLink {
+                        link: link.name.clone(),
+                        why: Skip::Unavailable(why.clone()),
+                    });
                     continue;
                 }
             };
             let name = controller.name().to_string();
-            let started = Instant::now();
+            let started = clock.now();
             let result = controller.decide(scene, &mut self.scratch);
-            let elapsed = started.elapsed();
+            let elapsed = clock.now().saturating_duration_since(started);
             let compute_s = elapsed.as_secs_f64();
             if name == "policy" {
-                decision.policy_compute_s = compute_s;
+                decision.policy_compute_s = Some(compute_s);
             } else if name.starts_with("vics") {
-                decision.vics_compute_s = compute_s;
+                decision.vics_compute_s = Some(compute_s);
             }
-            let failure = match result {
-                Err(ControlError::CannotServe(why)) => Some(format!("cannot serve: {why}")),
-                Err(ControlError::Failed(why)) => Some(format!("failed: {why}")),
-                Ok(info) if info.budget_exhausted => Some(format!(
-                    "time budget exhausted after {:.2} ms",
-                    compute_s * 1e3
-                )),
+            let skip = match result {
+                Err(ControlError::CannotServe(why)) => Some(Skip::CannotServe(why)),
+                Err(ControlError::Failed(why)) => Some(Skip::Failed(why)),
+                Ok(info) if info.budget_exhausted => Some(Skip::BudgetExhausted { compute_s }),
                 Ok(_) => match link.budget {
-                    Some(b) if elapsed > b => Some(format!(
-                        "over time budget: {:.2} ms > {:.2} ms",
-                        compute_s * 1e3,
-                        b.as_secs_f64() * 1e3
-                    )),
+                    Some(b) if elapsed > b => Some(Skip::OverBudget {
+                        compute_s,
+                        budget_s: b.as_secs_f64(),
+                    }),
+                    _ if !self.scratch.iter().all(|a| a.is_finite()) => Some(Skip::NonFinite),
                     _ => None,
                 },
             };
-            match failure {
-                Some(why) => reasons.push(format!("{}: {why}", link.name)),
+            match skip {
+                Some(why) => decision.skipped.push(SkippedLink {
+                    link: link.name.clone(),
+                    why,
+                }),
                 None => {
-                    if self.scratch.iter().all(|a| a.is_finite()) {
-                        accel_mps2.copy_from_slice(&self.scratch);
-                        decision.controller = name;
-                        decided = true;
-                        break;
-                    }
-                    reasons.push(format!("{}: non-finite command", link.name));
+                    accel_mps2.copy_from_slice(&self.scratch);
+                    decision.decider = Decider::Link(name);
+                    return decision;
                 }
             }
         }
-        if !decided {
-            accel_mps2.iter_mut().for_each(|a| *a = 0.0);
-        }
-        decision.fallback_reason = reasons.join("; ");
+        self.last_resort_decide(scene, accel_mps2);
         decision
+    }
+
+    /// The last resort's commands; full braking for everyone should even they be unusable.
+    fn last_resort_decide(&mut self, scene: &Scene<'_>, accel_mps2: &mut [f64]) {
+        let usable = self.last_resort.decide(scene, accel_mps2).is_ok()
+            && accel_mps2.iter().all(|a| a.is_finite());
+        if !usable {
+            accel_mps2.iter_mut().for_each(|a| *a = -ACCEL_MAX_MPS2);
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::brake::Brake;
     use crate::control::{DecisionInfo, SceneVehicle};
+    use crate::ros::coordinator::clock::SystemClock;
     use crate::scenario::Route;
 
     /// Test controller: refuses scenes of more than `max` vehicles, optionally sleeps.
@@ -211,11 +333,6 @@ mod tests {
                 })),
                 budget,
             },
-            ChainLink {
-                name: "brake".into(),
-                controller: Ok(Box::new(Brake)),
-                budget: None,
-            },
         ])
     }
 
@@ -230,13 +347,14 @@ mod tests {
                 cycle: 0,
             },
             &mut a,
+            &SystemClock,
         );
         assert_eq!(
-            (d.controller.as_str(), d.fallback_reason.as_str()),
+            (d.controller(), d.fallback_reason().as_str()),
             ("policy", "")
         );
         assert_eq!(a, vec![1.0]);
-        assert!(d.policy_compute_s.is_finite() && d.vics_compute_s.is_nan());
+        assert!(d.policy_compute_s.is_some() && d.vics_compute_s.is_none());
 
         let two = scene_of(2);
         let mut a = vec![0.0; 2];
@@ -246,19 +364,20 @@ mod tests {
                 cycle: 1,
             },
             &mut a,
+            &SystemClock,
         );
-        assert_eq!(d.controller, "vics");
+        assert_eq!(d.controller(), "vics");
         assert!(
-            d.fallback_reason.starts_with("policy: cannot serve"),
+            d.fallback_reason().starts_with("policy: cannot serve"),
             "{}",
-            d.fallback_reason
+            d.fallback_reason()
         );
         assert_eq!(a, vec![2.0, 2.0]);
-        assert!(d.vics_compute_s.is_finite());
+        assert!(d.vics_compute_s.is_some() && !d.budget_cut());
     }
 
     #[test]
-    fn budget_overrun_and_unavailable_links_fall_through_to_brake() {
+    fn budget_overrun_and_unavailable_links_fall_through_to_the_last_resort() {
         let mut c = chain(Duration::from_millis(3), Some(Duration::from_millis(1)));
         let two = scene_of(2);
         let mut a = vec![9.0; 2];
@@ -268,24 +387,22 @@ mod tests {
                 cycle: 0,
             },
             &mut a,
+            &SystemClock,
         );
-        assert_eq!(d.controller, "brake");
+        assert_eq!(d.decider, Decider::LastResort);
+        assert_eq!(d.controller(), "brake");
         assert!(
-            d.fallback_reason.contains("vics: over time budget"),
+            d.fallback_reason().contains("vics: over time budget"),
             "{}",
-            d.fallback_reason
+            d.fallback_reason()
         );
-        assert!(a.iter().all(|&x| x <= 0.0));
+        assert!(d.budget_cut());
+        assert!(a.iter().all(|&x| x < 0.0), "{a:?}");
 
         let mut c = FallbackChain::new(vec![
             ChainLink {
                 name: "policy".into(),
                 controller: Err("cannot load policies/x.json: missing".into()),
-                budget: None,
-            },
-            ChainLink {
-                name: "brake".into(),
-                controller: Ok(Box::new(Brake)),
                 budget: None,
             },
         ]);
@@ -295,9 +412,69 @@ mod tests {
                 cycle: 0,
             },
             &mut a,
+            &SystemClock,
         );
-        assert_eq!(d.controller, "brake");
-        assert!(d.fallback_reason.contains("policy: cannot load"));
-        assert!(d.policy_compute_s.is_nan());
+        assert_eq!(d.controller(), "brake");
+        assert_eq!(
+            d.fallback_reason(),
+            "policy: unavailable: cannot load policies/x.json: missing"
+        );
+        assert!(d.policy_compute_s.is_none());
+    }
+
+    #[test]
+    fn a_chain_whose_every_link_fails_brakes_instead_of_keeping_speed() {
+        // Vehicles at 8 m/s before the box: keeping speed (0 m/s^2) would carry them in.
+        let scene: Vec<SceneVehicle> = (0..4)
+            .map(|k| SceneVehicle {
+                key: k,
+                route: Route::ALL[k * 3],
+                s_m: 20.0,
+                speed_mps: 8.0,
+            })
+            .collect();
+        let mut c = FallbackChain::new(vec![ChainLink {
+            name: "policy".into(),
+            controller: Ok(Box::new(Picky {
+                name: "policy",
+                max: 0,
+                sleep: Duration::ZERO,
+                accel: 3.0,
+            })),
+            budget: None,
+        }]);
+        assert_eq!(c.names(), vec!["policy".to_string(), "brake".to_string()]);
+        let mut a = vec![0.0; scene.len()];
+        let d = c.decide(
+            &Scene {
+                vehicles: &scene,
+                cycle: 0,
+            },
+            &mut a,
+            &SystemClock,
+        );
+        assert_eq!(d.decider, Decider::LastResort);
+        assert!(a.iter().all(|&x| x < -0.5), "{a:?}");
+        // A link with non-finite commands is skipped too.
+        let mut c = FallbackChain::new(vec![ChainLink {
+            name: "nan".into(),
+            controller: Ok(Box::new(Picky {
+                name: "nan",
+                max: 99,
+                sleep: Duration::ZERO,
+                accel: f64::NAN,
+            })),
+            budget: None,
+        }]);
+        let d = c.decide(
+            &Scene {
+                vehicles: &scene,
+                cycle: 0,
+            },
+            &mut a,
+            &SystemClock,
+        );
+        assert_eq!(d.fallback_reason(), "nan: non-finite command");
+        assert!(a.iter().all(|&x| x < -0.5), "{a:?}");
     }
 }

@@ -1,5 +1,6 @@
-//! What comes in: vehicle topics found by discovery, and every received sample checked,
-//! recorded and either taken into the registry or rejected.
+//! What comes in over DDS: vehicle topics found by discovery, and every received sample
+//! checked ([`Admission`]), recorded, and either taken into the registry or rejected (and
+//! the rejection published).
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -8,15 +9,15 @@ use ros2_client::Publisher;
 use rustdds::DomainParticipant;
 use tokio::sync::mpsc;
 
+use super::admission::{Admission, Admitted};
+use super::clock::Clock;
 use super::inputs::{forward, Input, ReaderTask, Source};
-use super::io::{msg_type, now_ns, stamp_ns, Io};
+use super::io::{msg_type, stamp_ns, Io};
 use super::node::{CoordinatorError, MessageKind};
 use super::raw::RawReader;
-use super::registry::{Accepted, Registry};
-use super::rejects::RejectCounter;
-use super::validate::{validate, ValidationLimits};
+use super::validate::ValidationLimits;
 use crate::ros::discovery::discovered_vehicles;
-use crate::ros::msgs::{AccelerationCommand, EpisodeEvent, Header, RejectedInput, Time};
+use crate::ros::msgs::{AccelerationCommand, EpisodeEvent};
 use crate::ros::{qos, topics};
 
 /// DDS endpoints of one vehicle.
@@ -33,15 +34,12 @@ pub(super) struct Endpoint {
 
 /// The followed vehicles, their registry and the reject counters.
 pub(super) struct Intake {
-    /// What is known of every vehicle (scene, keys, cycle trigger).
-    pub(super) registry: Registry,
+    /// The registry and the reject counters.
+    pub(super) admission: Admission,
     /// Endpoints by vehicle id.
     pub(super) endpoints: BTreeMap<String, Endpoint>,
-    /// Rejected inputs.
-    pub(super) rejects: RejectCounter,
     /// Episode events received.
     pub(super) episodes_seen: u64,
-    limits: ValidationLimits,
     inputs: mpsc::Sender<Input>,
     next_generation: u64,
     _episodes: ReaderTask,
@@ -58,11 +56,9 @@ impl Intake {
     ) -> Self {
         let episodes = forward(episode_reader, Source::Episode, inputs.clone());
         Self {
-            registry: Registry::new(stale_after),
+            admission: Admission::new(limits, stale_after),
             endpoints: BTreeMap::new(),
-            rejects: RejectCounter::new(Duration::from_secs(1)),
             episodes_seen: 0,
-            limits,
             inputs,
             next_generation: 0,
             _episodes: episodes,
@@ -102,7 +98,7 @@ impl Intake {
                 generation,
             };
             tracing::info!(vehicle_id = %v.vehicle_id, topic = %v.topic, "vehicle topic discovered, subscribed");
-            self.registry.add(&v.vehicle_id, now);
+            self.admission.registry.add(&v.vehicle_id, now);
             self.endpoints.insert(
                 v.vehicle_id.clone(),
                 Endpoint {
@@ -123,13 +119,13 @@ impl Intake {
         for id in gone {
             tracing::info!(vehicle_id = %id, "vehicle topic has no writer any more, unsubscribed");
             self.endpoints.remove(&id);
-            self.registry.remove(&id);
+            self.admission.registry.remove(&id);
         }
         Ok(())
     }
 
     /// Takes one received sample.
-    pub(super) fn receive(&mut self, input: Input, io: &mut Io<'_>) {
+    pub(super) fn receive(&mut self, input: Input, io: &mut Io<'_>, clock: &dyn Clock) {
         match &input.source {
             Source::Vehicle { id, generation } => {
                 let current = self
@@ -142,50 +138,30 @@ impl Intake {
                     self.state(id, &topic, &input, io);
                 }
             }
-            Source::Episode => self.episode(&input.bytes, io),
+            Source::Episode => self.episode(&input.bytes, io, clock),
         }
     }
 
     fn state(&mut self, id: &str, topic: &str, input: &Input, io: &mut Io<'_>) {
-        let bytes = &input.bytes;
-        let wall = input.wall;
-        let checked = validate(bytes, id, self.registry.previous(id), wall, &self.limits);
-        match checked {
-            Ok((msg, valid)) => {
-                io.tap_bytes(
-                    topic,
-                    MessageKind::VehicleState,
-                    stamp_ns(wall),
-                    msg.header.stamp,
-                    bytes,
-                );
-                if self.registry.accept(id, &valid, input.received) == Accepted::Passed {
-                    tracing::info!(vehicle_id = %id, s_m = valid.s_m, "vehicle passed the box");
-                }
-            }
-            Err(rej) => {
-                if let Some(stamp) = rej.stamp {
-                    io.tap_bytes(
-                        topic,
-                        MessageKind::VehicleState,
-                        stamp_ns(wall),
-                        stamp,
-                        bytes,
-                    );
-                }
-                self.rejects
-                    .count(rej.reason, topic, &rej.claimed_id, input.received);
-                io.publish_rejected(RejectedInput {
-                    header: Header::intersection(Time::now()),
-                    vehicle_id: rej.claimed_id,
-                    topic: topic.to_string(),
-                    reason: rej.reason.name().to_string(),
-                });
-            }
+        let (bytes, wall) = (&input.bytes, input.wall);
+        let admitted = self
+            .admission
+            .state(id, topic, bytes, wall, input.received);
+        let (stamp, rejected) = match admitted {
+            Admitted::Taken { stamp } => (Some(stamp), None),
+            Admitted::Rejected { message, stamp } => (stamp, Some(message)),
+        };
+        // Every state that decoded is recorded, accepted or not (a replay sees them all).
+        if let Some(stamp) = stamp {
+            let kind = MessageKind::VehicleState;
+            io.tap_bytes(topic, kind, stamp_ns(wall), stamp, bytes);
+        }
+        if let Some(message) = rejected {
+            io.publish_rejected(message);
         }
     }
 
-    fn episode(&mut self, bytes: &[u8], io: &mut Io<'_>) {
+    fn episode(&mut self, bytes: &[u8], io: &mut Io<'_>, clock: &dyn Clock) {
         match crate::ros::cdr::decode::<EpisodeEvent>(bytes) {
             Ok(ev) => {
                 self.episodes_seen += 1;
@@ -193,7 +169,7 @@ impl Intake {
                 io.tap_bytes(
                     topics::EPISODE_TOPIC,
                     MessageKind::EpisodeEvent,
-                    now_ns(),
+                    stamp_ns(clock.wall()),
                     ev.header.stamp,
                     bytes,
                 );

@@ -6,11 +6,18 @@
 //! - [`inputs`]: one tokio task per reader, forwarding samples as they arrive.
 //! - [`validate`]: decoding, checks and map matching of one state.
 //! - [`registry`]: which vehicles are in the scene, their keys, and when a cycle is due.
-//! - [`chain`]: the fallback chain (policy -> VICS -> brake by default).
+//! - [`clock`]: where the logic reads time (the system clock, or a recording's).
+//! - [`admission`]: one state taken in (validation, registry, reject counters), no I/O.
+//! - [`chain`]: the fallback chain (policy -> VICS -> fcfs by default), braking built in as
+//!   its last resort.
+//! - [`output`]: the output clamp into [-5, 5] m/s^2, the last step before publishing.
+//! - [`cycle_logic`]: one cycle without I/O (trigger, scene, decision, clamp, commands,
+//!   status): the code `serve` and `crossway replay` share.
+//! - [`latency`]: the bounded cycle-latency summary.
 //! - [`shadow`]: `--shadow-vics`, VICS timed on every cycle's states on its own thread.
 //! - [`rejects`]: counters by reason and rate-limited logs.
 //! - `intake`: discovery of vehicle topics, and every received sample checked and recorded.
-//! - `cycle`: one cycle, from the scene to the commands and the status.
+//! - `cycle`: one cycle over DDS: publishes what [`cycle_logic`] decided.
 //! - `pending`: statuses waiting for their shadow result.
 //! - `io`: the node's topics, readers and publishers, and the recording tap.
 //! - [`node`]: the event loop tying them together on a tokio runtime.
@@ -20,12 +27,17 @@
 //! after the first one came), so commands leave within a few milliseconds of the newest
 //! state; with vehicles publishing every 0.1 s this is the 0.1 s control cycle.
 
+pub mod admission;
 pub mod chain;
+pub mod clock;
 mod cycle;
+pub mod cycle_logic;
 pub mod inputs;
 mod intake;
 mod io;
+pub mod latency;
 pub mod node;
+pub mod output;
 mod pending;
 pub mod raw;
 pub mod registry;
@@ -33,7 +45,8 @@ pub mod rejects;
 pub mod shadow;
 pub mod validate;
 
-pub use chain::{ChainDecision, ChainLink, FallbackChain};
+pub use chain::{ChainDecision, ChainLink, Decider, FallbackChain, Skip, SkippedLink};
+pub use clock::{Clock, ManualClock, SystemClock};
 pub use node::{
     run, CoordinatorConfig, CoordinatorError, CoordinatorSummary, MessageKind, MessageTap,
 };

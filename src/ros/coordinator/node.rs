@@ -16,7 +16,8 @@
 //! - SIGINT/SIGTERM, received on the signal thread of [`ShutdownSignal`] (signals stay
 //!   blocked in RustDDS's threads) and passed on through a watch channel.
 //!
-//! After each of them a cycle runs if one is due, so a cycle starts within microseconds of
+//! While no vehicle is in the scene a status-only cycle runs every idle period (0.15 s), the
+//! coordinator's heartbeat. After each of them a cycle runs if one is due, so a cycle starts within microseconds of
 //! the state that completes it; the timers have tokio's millisecond resolution, which only
 //! matters for gather and idle cycles. The commands never wait for the shadow controller: a
 //! cycle's status waits for its shadow result (briefly) so both compute times refer to the
@@ -29,10 +30,12 @@ use tokio::sync::mpsc;
 use tokio::time::MissedTickBehavior;
 
 use super::chain::FallbackChain;
+use super::clock::{Clock, SystemClock};
 use super::cycle::Cycler;
 use super::inputs::INPUT_QUEUE;
 use super::intake::Intake;
 use super::io::Io;
+use super::latency::LatencyHistogram;
 use super::registry::TriggerConfig;
 use super::validate::ValidationLimits;
 use crate::ros::dds::{DdsContext, DdsError};
@@ -123,13 +126,18 @@ pub enum CoordinatorError {
     },
 }
 
-/// What a run did, for the final log line and tests.
+/// What a run did, for the final log line and tests. Bounded: a long-running `serve` keeps
+/// a latency histogram, not every latency.
 #[derive(Debug, Clone, Default)]
 pub struct CoordinatorSummary {
-    /// Cycles run.
+    /// Cycles run (those without vehicles included).
     pub cycles: u64,
-    /// Cycle latencies (s), one per cycle.
-    pub latencies_s: Vec<f64>,
+    /// Cycles without vehicles (only a status went out).
+    pub empty_cycles: u64,
+    /// Latencies of the cycles that commanded vehicles (s).
+    pub latency: LatencyHistogram,
+    /// Commands the output clamp changed (into [-5, 5] m/s^2).
+    pub clamped_commands: u64,
     /// Deadline misses.
     pub deadline_misses: u64,
     /// Rejected inputs by reason.
@@ -157,8 +165,9 @@ pub fn run(
         .build()
         .map_err(CoordinatorError::Runtime)?;
     runtime.block_on(async move {
+        let clock = SystemClock;
         let (mut io, episode_reader) = Io::create(ctx, tap)?;
-        let mut cycler = Cycler::new(chain, shadow, config)?;
+        let mut cycler = Cycler::new(chain, shadow, config, &clock)?;
         let (input_tx, mut inputs) = mpsc::channel(INPUT_QUEUE);
         let mut intake = Intake::new(config.limits, config.stale_after, input_tx, episode_reader);
         let participant = ctx.context.domain_participant();
@@ -172,7 +181,7 @@ pub fn run(
         health.set_missed_tick_behavior(MissedTickBehavior::Delay);
 
         loop {
-            let wake = cycler.next_wake(&intake, Instant::now());
+            let wake = cycler.next_wake(&intake, clock.now());
             tokio::select! {
                 biased;
                 signal = shutdown.wait() => {
@@ -180,26 +189,25 @@ pub fn run(
                     break;
                 }
                 Some(input) = inputs.recv() => {
-                    intake.receive(input, &mut io);
+                    intake.receive(input, &mut io, &clock);
                     while let Ok(input) = inputs.try_recv() {
-                        intake.receive(input, &mut io);
+                        intake.receive(input, &mut io, &clock);
                     }
                 }
                 Some(result) = cycler.next_shadow_result() => cycler.shadow_result(result, &mut io),
                 () = sleep_until(wake) => {}
-                _ = discovery.tick() => intake.discover(&participant, &mut io, Instant::now())?,
+                _ = discovery.tick() => intake.discover(&participant, &mut io, clock.now())?,
                 _ = health.tick() => ctx.check_alive()?,
             }
-            let now = Instant::now();
-            cycler.expire_pending(now, &mut io);
-            let commanded = cycler.run_if_due(now, &mut intake, &mut io, &mut summary);
+            cycler.expire_pending(clock.now(), &mut io);
+            let commanded = cycler.run_if_due(&clock, &mut intake, &mut io, &mut summary);
             if commanded && config.max_cycles.is_some_and(|m| summary.cycles >= m) {
                 break;
             }
         }
         cycler.finish(&mut io);
-        summary.rejected = intake.rejects.by_reason();
-        tracing::info!(cycles = summary.cycles, episodes_seen = intake.episodes_seen, deadline_misses = summary.deadline_misses, rejected = ?summary.rejected, decided_by = ?summary.decided_by, "coordinator stopped");
+        summary.rejected = intake.admission.rejects.by_reason();
+        tracing::info!(cycles = summary.cycles, empty_cycles = summary.empty_cycles, episodes_seen = intake.episodes_seen, deadline_misses = summary.deadline_misses, clamped_commands = summary.clamped_commands, rejected = ?summary.rejected, decided_by = ?summary.decided_by, "coordinator stopped");
         Ok(summary)
     })
 }

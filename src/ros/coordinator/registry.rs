@@ -142,6 +142,23 @@ pub fn cycle_due(
     view.active > 0 && since_last_cycle >= cfg.idle_period
 }
 
+/// Whether a status-only cycle (the coordinator's heartbeat) is due: no vehicle in the scene,
+/// no fresh state pending, and no cycle for `idle_period`. It publishes a status and touches
+/// no track, so vehicles discovered and not yet heard stay expected by the next cycle.
+pub fn heartbeat_due(view: &TriggerView, since_last_cycle: Duration, cfg: &TriggerConfig) -> bool {
+    !view.any_fresh && view.active == 0 && since_last_cycle >= cfg.idle_period
+}
+
+/// When [`heartbeat_due`] next becomes true if nothing arrives (`None`: vehicles are in the
+/// scene or states pending, and [`next_due`] names the next cycle).
+pub fn next_heartbeat(
+    view: &TriggerView,
+    last_cycle: Instant,
+    cfg: &TriggerConfig,
+) -> Option<Instant> {
+    (!view.any_fresh && view.active == 0).then(|| last_cycle + cfg.idle_period)
+}
+
 /// The earlier of two optional instants (`None` is "never").
 pub fn earliest(a: Option<Instant>, b: Option<Instant>) -> Option<Instant> {
     match (a, b) {
@@ -427,6 +444,27 @@ mod tests {
         r.accept("c", &valid(Route::RL, 5.0, 4), t2);
         r.take_scene(t2, &mut scene);
         assert_eq!(scene[0].vehicle.key, 0);
+    }
+
+    #[test]
+    fn a_heartbeat_is_due_only_with_an_empty_scene_and_nothing_pending() {
+        let t0 = Instant::now();
+        let cfg = TriggerConfig::default();
+        let mut r = Registry::new(Duration::from_millis(300));
+        let idle = cfg.idle_period;
+        assert!(!heartbeat_due(&r.trigger_view(t0), idle / 2, &cfg));
+        assert!(heartbeat_due(&r.trigger_view(t0), idle, &cfg));
+        assert_eq!(next_heartbeat(&r.trigger_view(t0), t0, &cfg), Some(t0 + idle));
+        r.add("a", t0);
+        // Discovered, not heard: still a heartbeat, and "a" stays expected.
+        assert!(heartbeat_due(&r.trigger_view(t0), idle, &cfg));
+        r.accept("a", &valid(Route::DL, 10.0, 1), t0);
+        let v = r.trigger_view(t0);
+        assert!(!heartbeat_due(&v, idle, &cfg) && next_heartbeat(&v, t0, &cfg).is_none());
+        let mut scene = Vec::new();
+        r.take_scene(t0, &mut scene);
+        // A vehicle in the scene: vehicle cycles, no heartbeat.
+        assert!(!heartbeat_due(&r.trigger_view(t0), idle, &cfg));
     }
 
     #[test]

@@ -34,6 +34,8 @@ pub enum RejectReason {
     RouteChanged,
     /// Position more than the allowed distance off the route's centre line (or beyond its ends).
     OffRoute,
+    /// Stamp with `nanosec >= 1e9` (not normalised: rejected, never reinterpreted).
+    MalformedStamp,
     /// Stamp too far in the future.
     FutureStamp,
     /// Stamp not newer than the last accepted one.
@@ -42,7 +44,7 @@ pub enum RejectReason {
 
 impl RejectReason {
     /// Every reason, for counters.
-    pub const ALL: [RejectReason; 11] = [
+    pub const ALL: [RejectReason; 12] = [
         RejectReason::MalformedCdr,
         RejectReason::VehicleIdConflict,
         RejectReason::WrongFrame,
@@ -52,6 +54,7 @@ impl RejectReason {
         RejectReason::UnknownRoute,
         RejectReason::RouteChanged,
         RejectReason::OffRoute,
+        RejectReason::MalformedStamp,
         RejectReason::FutureStamp,
         RejectReason::StaleStamp,
     ];
@@ -68,6 +71,7 @@ impl RejectReason {
             RejectReason::UnknownRoute => "unknown_route",
             RejectReason::RouteChanged => "route_changed",
             RejectReason::OffRoute => "off_route",
+            RejectReason::MalformedStamp => "malformed_stamp",
             RejectReason::FutureStamp => "future_stamp",
             RejectReason::StaleStamp => "stale_stamp",
         }
@@ -180,6 +184,12 @@ pub fn validate(
         return Err(reject(RejectReason::OffRoute));
     }
     let stamp = msg.header.stamp;
+    // `Time`'s ordering and `as_nanos` disagree on a non-normalised stamp (1 s + 1.5e9 ns
+    // sorts before 2 s yet is later): such a stamp is refused, so both checks below compare
+    // alike.
+    if stamp.nanosec >= 1_000_000_000 {
+        return Err(reject(RejectReason::MalformedStamp));
+    }
     let lead_s = (stamp.as_nanos() - now.as_nanos()) as f64 * 1e-9;
     if lead_s > limits.max_future_s {
         return Err(reject(RejectReason::FutureStamp));
@@ -290,6 +300,19 @@ mod tests {
             nanosec: 0,
         };
         cases.push((m, RejectReason::StaleStamp));
+        let mut m = good.clone();
+        // 99 s + 1.5e9 ns: after the last stamp by nanoseconds, before it by field order.
+        m.header.stamp = Time {
+            sec: 99,
+            nanosec: 1_500_000_000,
+        };
+        cases.push((m, RejectReason::MalformedStamp));
+        let mut m = good.clone();
+        m.header.stamp = Time {
+            sec: 99,
+            nanosec: 1_000_000_000,
+        };
+        cases.push((m, RejectReason::MalformedStamp));
         let mut m = good.clone();
         m.vehicle_id = "v2".into();
         cases.push((m, RejectReason::VehicleIdConflict));

@@ -1,0 +1,435 @@
+//! `crossway replay`: a recording's vehicle states fed again through the coordinator's own
+//! intake ([`Admission`]), registry and cycle code ([`CycleLogic`]), on the recording's
+//! clock ([`ManualClock`] set to each state's recorded arrival), and the commands compared
+//! with the recorded ones.
+//!
+//! - Commands are matched by vehicle and the stamp of the state they were computed from
+//!   (cycle numbers need not agree: heartbeats in quiet spells are timer-driven). A command
+//!   is reproduced when the same controller produced it and its acceleration agrees within
+//!   a tolerance, after the output clamp (a recording made before the clamp existed is
+//!   compared as it would be published now; such recorded values are counted).
+//! - A difference in a cycle whose decision hung on the host's speed (a link stopped on, or
+//!   overran, its time budget, in the recording or in the replay) is excepted and listed
+//!   apart: budget-cut solves cannot be replayed. So are later differences for the vehicles
+//!   of such a cycle: the cut solve left the controller's warm start elsewhere, and its
+//!   later solves converge from another point (listed apart too, with their largest
+//!   difference). Give the replay's VICS an ample budget (the CLI does) and the replay
+//!   itself never depends on the host's speed.
+//! - Recordings do not hold DDS discovery. A vehicle counts as discovered at the first state
+//!   of its group: vehicles whose first states arrive within the gather window of one
+//!   another are discovered together (as `crossway vehicles` starts an episode only once the
+//!   coordinator matched every vehicle). Compute times read on the recording's clock are
+//!   zero, so the chain's link budgets never trip in a replay.
+
+use std::collections::{BTreeMap, HashMap};
+use std::time::Instant;
+
+use crate::record::read::Recording;
+use crate::ros::cdr;
+use crate::ros::coordinator::admission::Admission;
+use crate::ros::coordinator::cycle_logic::{CycleLogic, Due};
+use crate::ros::coordinator::output::clamp_commands;
+use crate::ros::coordinator::{
+    Clock, CoordinatorConfig, CoordinatorSummary, FallbackChain, ManualClock,
+};
+use crate::ros::msgs::{AccelerationCommand, CoordinatorStatus, RosMessage, Time, VehicleState};
+use crate::ros::topics::vehicle_id_of_state_topic;
+
+/// Default tolerance on accelerations (m/s^2): the replay runs the same code on the same
+/// inputs, so anything beyond rounding is a difference.
+pub const DEFAULT_TOLERANCE_MPS2: f64 = 1e-9;
+
+/// Why a recording cannot be replayed at all.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// No `VehicleState` on a vehicle state topic.
+    #[error("the recording holds no vehicle states on /crossway/vehicle/<id>/state topics")]
+    NoStates,
+}
+
+/// What differs for one command.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Mismatch {
+    /// Another controller decided.
+    Controller {
+        /// In the recording.
+        recorded: String,
+        /// In the replay.
+        replayed: String,
+    },
+    /// Same controller, another acceleration (m/s^2, after the clamp).
+    Acceleration {
+        /// In the recording.
+        recorded: f64,
+        /// In the replay.
+        replayed: f64,
+    },
+    /// Recorded, but the replay sent no command for that state.
+    MissingInReplay,
+    /// Sent by the replay, but not in the recording.
+    ExtraInReplay,
+}
+
+/// One command that was not reproduced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Difference {
+    /// Vehicle.
+    pub vehicle_id: String,
+    /// Stamp of the state the command answers.
+    pub state_stamp: Time,
+    /// Cycle in the recording, if it has the command.
+    pub recorded_cycle: Option<u64>,
+    /// Cycle in the replay, if it has the command.
+    pub replayed_cycle: Option<u64>,
+    /// What differs.
+    pub mismatch: Mismatch,
+}
+
+/// The outcome of a replay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayReport {
+    /// Vehicle states fed in.
+    pub vehicle_states: usize,
+    /// Of those, rejected again by the intake.
+    pub rejected_states: u64,
+    /// Replay cycles that commanded vehicles.
+    pub commanded_cycles: u64,
+    /// Commands in the recording.
+    pub recorded_commands: usize,
+    /// Commands of the replay.
+    pub replayed_commands: usize,
+    /// Commands reproduced (same controller, same acceleration within the tolerance).
+    pub reproduced: usize,
+    /// Largest acceleration difference among the reproduced commands (m/s^2).
+    pub max_abs_diff_mps2: f64,
+    /// Recorded commands outside [-5, 5] m/s^2 (made before the output clamp existed);
+    /// compared after clamping.
+    pub recorded_outside_limit: usize,
+    /// Recorded commands by controller.
+    pub recorded_by_controller: BTreeMap<String, usize>,
+    /// Differences in budget-cut cycles (excepted).
+    pub budget_cut: Vec<Difference>,
+    /// Differences for vehicles of a budget-cut cycle in later cycles (excepted: the cut
+    /// solve moved the controller's warm start).
+    pub after_budget_cut: Vec<Difference>,
+    /// Every other difference.
+    pub differences: Vec<Difference>,
+}
+
+impl ReplayReport {
+    /// Every recorded command was reproduced, budget-cut cycles excepted.
+    pub fn reproduced_all(&self) -> bool {
+        self.differences.is_empty()
+    }
+}
+
+/// A command with what the comparison needs.
+struct Sent {
+    cycle: u64,
+    controller: String,
+    accel_mps2: f64,
+    budget_cut: bool,
+}
+
+type Key = (String, Time);
+
+/// A vehicle state of the recording.
+struct RecordedState<'a> {
+    id: &'a str,
+    topic: &'a str,
+    log_ns: i64,
+    bytes: &'a [u8],
+}
+
+/// Replays `recording` through `chain` with `config` (the coordinator's settings) and
+/// compares with the recorded commands.
+pub fn replay(
+    recording: &Recording,
+    chain: FallbackChain,
+    config: &CoordinatorConfig,
+    tolerance_mps2: f64,
+) -> Result<ReplayReport, ReplayError> {
+    let states = recorded_states(recording);
+    let Some(first) = states.first() else {
+        return Err(ReplayError::NoStates);
+    };
+    let start_ns = recording
+        .messages
+        .iter()
+        .map(|m| i64::try_from(m.log_time_ns).unwrap_or(i64::MAX))
+        .min()
+        .unwrap_or(first.log_ns);
+    let end_ns = recording
+        .messages
+        .iter()
+        .map(|m| i64::try_from(m.log_time_ns).unwrap_or(i64::MAX))
+        .max()
+        .unwrap_or(first.log_ns);
+    let discoveries = discovery_groups(&states, config);
+    let clock = ManualClock::new(start_ns);
+    let mut admission = Admission::new(config.limits, config.stale_after);
+    let mut logic = CycleLogic::new(chain, config.trigger, config.deadline, &clock);
+    let mut summary = CoordinatorSummary::default();
+    let mut replayed: HashMap<Key, Sent> = HashMap::new();
+    let mut next_discovery = 0;
+    for s in &states {
+        run_due_until(
+            &clock,
+            clock.instant_at(s.log_ns),
+            &mut logic,
+            &mut admission,
+            &mut summary,
+            &mut replayed,
+        );
+        clock.set_ns(s.log_ns);
+        while let Some((at, id)) = discoveries.get(next_discovery) {
+            if *at > s.log_ns {
+                break;
+            }
+            admission.registry.add(id, clock.instant_at(*at));
+            next_discovery += 1;
+        }
+        admission.state(s.id, s.topic, s.bytes, clock.wall(), clock.now());
+        run_due_until(
+            &clock,
+            clock.now(),
+            &mut logic,
+            &mut admission,
+            &mut summary,
+            &mut replayed,
+        );
+    }
+    run_due_until(
+        &clock,
+        clock.instant_at(end_ns),
+        &mut logic,
+        &mut admission,
+        &mut summary,
+        &mut replayed,
+    );
+    let mut report = compare(recording, &replayed, tolerance_mps2);
+    report.vehicle_states = states.len();
+    report.rejected_states = admission.rejects.total();
+    report.commanded_cycles = summary.latency.count();
+    Ok(report)
+}
+
+/// The recording's vehicle states in arrival order.
+fn recorded_states(recording: &Recording) -> Vec<RecordedState<'_>> {
+    let schema = VehicleState::type_name();
+    let mut states: Vec<RecordedState<'_>> = recording
+        .messages
+        .iter()
+        .filter(|m| m.schema_name == schema)
+        .filter_map(|m| {
+            Some(RecordedState {
+                id: vehicle_id_of_state_topic(&m.topic)?,
+                topic: &m.topic,
+                log_ns: i64::try_from(m.log_time_ns).ok()?,
+                bytes: &m.data,
+            })
+        })
+        .collect();
+    states.sort_by_key(|s| s.log_ns);
+    states
+}
+
+/// When each vehicle counts as discovered: the first arrival of its group (first states
+/// within the gather window of one another), in time order.
+fn discovery_groups(states: &[RecordedState<'_>], config: &CoordinatorConfig) -> Vec<(i64, String)> {
+    let mut firsts: Vec<(i64, &str)> = Vec::new();
+    for s in states {
+        if !firsts.iter().any(|(_, id)| *id == s.id) {
+            firsts.push((s.log_ns, s.id));
+        }
+    }
+    let gather_ns = i64::try_from(config.trigger.gather.as_nanos()).unwrap_or(i64::MAX);
+    let mut out = Vec::with_capacity(firsts.len());
+    let mut group_start = i64::MIN;
+    let mut previous = i64::MIN;
+    for (t, id) in firsts {
+        if previous == i64::MIN || t - previous >= gather_ns {
+            group_start = t;
+        }
+        previous = t;
+        out.push((group_start, id.to_string()));
+    }
+    out
+}
+
+/// Runs every cycle due up to `until` on the recording's clock.
+fn run_due_until(
+    clock: &ManualClock,
+    until: Instant,
+    logic: &mut CycleLogic,
+    admission: &mut Admission,
+    summary: &mut CoordinatorSummary,
+    replayed: &mut HashMap<Key, Sent>,
+) {
+    let mut last_idle_wake: Option<Instant> = None;
+    while let Some(wake) = logic.next_wake(&admission.registry, clock.now()) {
+        let at = wake.max(clock.now());
+        if at > until {
+            break;
+        }
+        clock.set_to(at);
+        let rejected = admission.rejects.total();
+        match logic.run_if_due(clock, &mut admission.registry, rejected, summary, &mut || {}) {
+            Some(Due::Commanded(decided)) => {
+                let status = logic.status(&decided, clock, rejected, summary);
+                for cmd in &decided.commands {
+                    replayed.insert(
+                        (cmd.vehicle_id.clone(), cmd.state_stamp),
+                        Sent {
+                            cycle: status.cycle,
+                            controller: cmd.source.clone(),
+                            accel_mps2: cmd.acceleration,
+                            budget_cut: decided.decision.budget_cut(),
+                        },
+                    );
+                }
+            }
+            Some(Due::Empty(_)) => {}
+            None => {
+                // Woken with nothing due: only a later instant can make a cycle due.
+                if last_idle_wake.is_some_and(|w| w >= at) {
+                    break;
+                }
+                last_idle_wake = Some(at);
+                clock.set_to(at + std::time::Duration::from_nanos(1));
+            }
+        }
+    }
+}
+
+/// Whether a recorded status says its decision hung on a time budget.
+fn status_budget_cut(s: &CoordinatorStatus) -> bool {
+    s.fallback_reason.contains("time budget exhausted")
+        || s.fallback_reason.contains("over time budget")
+}
+
+/// Compares the replay's commands with the recorded ones.
+fn compare(
+    recording: &Recording,
+    replayed: &HashMap<Key, Sent>,
+    tolerance_mps2: f64,
+) -> ReplayReport {
+    let mut budget_cut_cycles: HashMap<u64, bool> = HashMap::new();
+    let mut recorded: BTreeMap<Key, AccelerationCommand> = BTreeMap::new();
+    let mut report = ReplayReport {
+        vehicle_states: 0,
+        rejected_states: 0,
+        commanded_cycles: 0,
+        recorded_commands: 0,
+        replayed_commands: replayed.len(),
+        reproduced: 0,
+        max_abs_diff_mps2: 0.0,
+        recorded_outside_limit: 0,
+        recorded_by_controller: BTreeMap::new(),
+        budget_cut: Vec::new(),
+        after_budget_cut: Vec::new(),
+        differences: Vec::new(),
+    };
+    for m in &recording.messages {
+        if m.schema_name == CoordinatorStatus::type_name() {
+            if let Ok(s) = CoordinatorStatus::decode_compatible(&m.data) {
+                budget_cut_cycles.insert(s.cycle, status_budget_cut(&s));
+            }
+        } else if m.schema_name == AccelerationCommand::type_name() {
+            if let Ok(mut c) = cdr::decode::<AccelerationCommand>(&m.data) {
+                let mut a = [c.acceleration];
+                if clamp_commands(&mut a) > 0 {
+                    report.recorded_outside_limit += 1;
+                }
+                c.acceleration = a[0];
+                report.recorded_commands += 1;
+                *report
+                    .recorded_by_controller
+                    .entry(c.source.clone())
+                    .or_default() += 1;
+                recorded.insert((c.vehicle_id.clone(), c.state_stamp), c);
+            }
+        }
+    }
+    // Per vehicle, the first state answered in a budget-cut recorded cycle.
+    let mut cut_from: HashMap<&str, Time> = HashMap::new();
+    for ((id, stamp), c) in &recorded {
+        if budget_cut_cycles.get(&c.cycle).copied().unwrap_or(false) {
+            let first = cut_from.entry(id.as_str()).or_insert(*stamp);
+            *first = (*first).min(*stamp);
+        }
+    }
+    let after_cut = |key: &Key| cut_from.get(key.0.as_str()).is_some_and(|t| key.1 > *t);
+    let mut file = |d: Difference, cut: bool| {
+        if cut {
+            report.budget_cut.push(d);
+        } else if after_cut(&(d.vehicle_id.clone(), d.state_stamp)) {
+            report.after_budget_cut.push(d);
+        } else {
+            report.differences.push(d);
+        }
+    };
+    let mut reproduced = 0;
+    let mut max_diff: f64 = 0.0;
+    for (key, rec) in &recorded {
+        let rec_cut = budget_cut_cycles.get(&rec.cycle).copied().unwrap_or(false);
+        let diff = |mismatch, replayed_cycle| Difference {
+            vehicle_id: key.0.clone(),
+            state_stamp: key.1,
+            recorded_cycle: Some(rec.cycle),
+            replayed_cycle,
+            mismatch,
+        };
+        match replayed.get(key) {
+            None => file(diff(Mismatch::MissingInReplay, None), rec_cut),
+            Some(rep) if rep.controller != rec.source => file(
+                diff(
+                    Mismatch::Controller {
+                        recorded: rec.source.clone(),
+                        replayed: rep.controller.clone(),
+                    },
+                    Some(rep.cycle),
+                ),
+                rec_cut || rep.budget_cut,
+            ),
+            Some(rep) => {
+                let d = (rep.accel_mps2 - rec.acceleration).abs();
+                if d <= tolerance_mps2 {
+                    reproduced += 1;
+                    max_diff = max_diff.max(d);
+                } else {
+                    file(
+                        diff(
+                            Mismatch::Acceleration {
+                                recorded: rec.acceleration,
+                                replayed: rep.accel_mps2,
+                            },
+                            Some(rep.cycle),
+                        ),
+                        rec_cut || rep.budget_cut,
+                    );
+                }
+            }
+        }
+    }
+    let mut extra: Vec<(&Key, &Sent)> = replayed
+        .iter()
+        .filter(|(k, _)| !recorded.contains_key(*k))
+        .collect();
+    extra.sort_by(|a, b| a.0.cmp(b.0));
+    for (key, rep) in extra {
+        file(
+            Difference {
+                vehicle_id: key.0.clone(),
+                state_stamp: key.1,
+                recorded_cycle: None,
+                replayed_cycle: Some(rep.cycle),
+                mismatch: Mismatch::ExtraInReplay,
+            },
+            rep.budget_cut,
+        );
+    }
+    report.reproduced = reproduced;
+    report.max_abs_diff_mps2 = max_diff;
+    report
+}
