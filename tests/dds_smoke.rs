@@ -72,11 +72,12 @@ fn sample_state(id: &str) -> VehicleState {
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn vehicle_state_flows_and_is_discovered_at_run_time() {
-    if !in_private_netns() {
-        eprintln!("SKIPPED dds_smoke: not inside a private network namespace (see file header)");
-        return;
-    }
+    assert!(
+        in_private_netns(),
+        "opens DDS sockets: run only inside a private network namespace (see file header)"
+    );
     let config = DdsConfig {
         domain_id: 17,
         range: DiscoveryRange::Localhost,

@@ -19,11 +19,12 @@ fn only_loopback() -> bool {
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn demo_runs_episodes_records_and_reports() {
-    if !only_loopback() {
-        eprintln!("SKIPPED report_demo: not inside a private network namespace (see file header)");
-        return;
-    }
+    assert!(
+        only_loopback(),
+        "opens DDS sockets: run only inside a private network namespace (see file header)"
+    );
     let dir = std::env::temp_dir().join(format!("crossway-demo-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let record = dir.join("demo.mcap");
@@ -58,11 +59,12 @@ fn demo_runs_episodes_records_and_reports() {
 /// A coordinator SIGKILLed while recording leaves a file the report still reads:
 /// every chunk flushed before the kill (about one second each), marked truncated.
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn report_of_a_sigkilled_coordinators_recording() {
-    if !only_loopback() {
-        eprintln!("SKIPPED report_demo: not inside a private network namespace (see file header)");
-        return;
-    }
+    assert!(
+        only_loopback(),
+        "opens DDS sockets: run only inside a private network namespace (see file header)"
+    );
     let dir = std::env::temp_dir().join(format!("crossway-kill-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let record = dir.join("killed.mcap");

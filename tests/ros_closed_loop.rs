@@ -19,10 +19,9 @@ const FIRST_SEED: u64 = 11;
 const EPISODES: u64 = 3;
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn closed_loop_equals_offline_evaluation() {
-    if skip("ros_closed_loop") {
-        return;
-    }
+    require_private_netns("ros_closed_loop");
     let dir = scratch("closed-loop");
     let rec = dir.join("session.mcap");
     let json = dir.join("episodes.jsonl");

@@ -10,10 +10,9 @@ use crossway::scenario::params::{APPROACH_M, VEHICLE_LENGTH_M};
 use ros_common::*;
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn vehicles_brake_and_stop_before_the_box_when_the_coordinator_dies() {
-    if skip("ros_coordinator_killed") {
-        return;
-    }
+    require_private_netns("ros_coordinator_killed");
     let dir = scratch("killed");
     let trace = dir.join("trace.jsonl");
     let json = dir.join("episodes.jsonl");

@@ -104,10 +104,9 @@ fn statuses(
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn a_link_over_its_time_budget_falls_back_to_brake() {
-    if skip("ros_fallback budget") {
-        return;
-    }
+    require_private_netns("ros_fallback budget");
     let known = known_controllers();
     let link = if known.iter().any(|c| c == "vics") {
         "vics"
@@ -146,10 +145,9 @@ fn a_link_over_its_time_budget_falls_back_to_brake() {
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn a_missing_policy_file_is_a_published_fallback() {
-    if skip("ros_fallback missing policy") {
-        return;
-    }
+    require_private_netns("ros_fallback missing policy");
     if !known_controllers().iter().any(|c| c == "policy") {
         eprintln!(
             "SKIPPED missing policy file: the policy controller is not built into crossway yet"
@@ -179,10 +177,9 @@ fn a_missing_policy_file_is_a_published_fallback() {
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn a_scene_the_policy_cannot_serve_falls_back() {
-    if skip("ros_fallback unservable scene") {
-        return;
-    }
+    require_private_netns("ros_fallback unservable scene");
     let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/policies/ma-ppo.json");
     if !known_controllers().iter().any(|c| c == "policy") || !std::path::Path::new(policy).exists()
     {

@@ -65,10 +65,9 @@ fn drain(v: &TestVehicle) -> Vec<AccelerationCommand> {
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn vehicles_are_discovered_at_run_time_and_dropped_when_silent_or_gone() {
-    if skip("ros_inputs discovery") {
-        return;
-    }
+    require_private_netns("ros_inputs discovery");
     let dir = scratch("discovery");
     let domain = 33;
     let mut serve = Proc::start(&dir, "serve", domain, &["serve", "--chain", "brake"]);
@@ -172,10 +171,9 @@ struct Junk {
 }
 
 #[test]
+#[ignore = "needs a private network namespace: see README"]
 fn every_bad_input_is_rejected_with_its_reason_and_never_commanded() {
-    if skip("ros_inputs bad input") {
-        return;
-    }
+    require_private_netns("ros_inputs bad input");
     let dir = scratch("bad-input");
     let domain = 34;
     let mut serve = Proc::start(&dir, "serve", domain, &["serve", "--chain", "brake"]);

@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::decoded::Decoded;
 use super::stats::{Stats, StatsRatio};
 use crate::record::read::Recording;
+use crate::ros::coordinator::output::ACCEL_LIMIT_MPS2;
 use crate::ros::msgs::AccelerationCommand;
 
 /// Name of the policy controller in `CoordinatorStatus.controller`.
@@ -60,6 +61,8 @@ pub struct LatencyReport {
     pub rejected: Rejected,
     /// Episodes the simulator reported.
     pub episodes: Episodes,
+    /// The coordinator's output clamp into [-5, 5] m/s^2.
+    pub clamp: Clamp,
     /// `AccelerationCommand` messages in the recording.
     pub commands: usize,
     /// `VehicleState` messages in the recording.
@@ -130,6 +133,18 @@ pub struct Fallbacks {
     pub by_reason: BTreeMap<String, usize>,
     /// Those cycles by the controller that decided instead.
     pub by_controller: BTreeMap<String, usize>,
+}
+
+/// The output clamp: commands changed into [-5, 5] m/s^2 before publication.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Clamp {
+    /// Commands the coordinator clamped (sum of `CoordinatorStatus.clamped_commands`).
+    pub clamped_commands: u64,
+    /// Cycles with at least one clamped command.
+    pub cycles: usize,
+    /// Recorded commands outside [-5, 5] m/s^2 or not finite (0 since the clamp exists;
+    /// older recordings have them).
+    pub commands_outside_limit: usize,
 }
 
 /// Rejected inputs.
@@ -300,6 +315,15 @@ impl LatencyReport {
                 coordinator_cumulative: statuses.map(|s| s.rejected_inputs).max().unwrap_or(0),
             },
             episodes,
+            clamp: Clamp {
+                clamped_commands: active.iter().map(|s| u64::from(s.clamped_commands)).sum(),
+                cycles: active.iter().filter(|s| s.clamped_commands > 0).count(),
+                commands_outside_limit: d
+                    .commands
+                    .iter()
+                    .filter(|c| !(c.msg.acceleration.abs() <= ACCEL_LIMIT_MPS2))
+                    .count(),
+            },
             commands: d.commands.len(),
             vehicle_states: d.vehicle_states,
         }

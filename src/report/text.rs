@@ -195,6 +195,12 @@ pub fn render(r: &LatencyReport) -> String {
         spread(&r.state_age_s)
     );
     let _ = writeln!(out, "Cycles decided by: {}", counts(&r.controllers));
+    let cl = &r.clamp;
+    let _ = writeln!(
+        out,
+        "Output clamp into [-5, 5] m/s^2: {} commands clamped in {} cycles; recorded commands outside the range: {}",
+        cl.clamped_commands, cl.cycles, cl.commands_outside_limit
+    );
 
     let dm = &r.deadline_misses;
     let per_episode: Vec<String> = dm

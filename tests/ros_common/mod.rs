@@ -1,10 +1,11 @@
 //! Helpers of the ROS 2 integration tests: the namespace check, starting the built
 //! `crossway` binary, signals, and a test-side DDS participant.
 //!
-//! Every test opens DDS sockets: run them only inside a private network namespace:
-//! `unshare -n sh -c 'ip link set lo up; ip link set lo multicast on;
-//!  ip route add 224.0.0.0/4 dev lo; exec cargo test --release --test ros_...'`
-//! Outside one they print SKIPPED and pass without doing anything.
+//! Every test opens DDS sockets: run them only inside a private network namespace. They are
+//! `#[ignore]`d, so a plain `cargo test` leaves them out, and fail (never pass) when run
+//! outside one; `.ci/run` runs them inside one:
+//! `unshare -rn sh -c 'ip link set lo up; ip link set lo multicast on;
+//!  ip route add 224.0.0.0/4 dev lo; exec cargo test --release -- --include-ignored'`
 
 #![allow(dead_code)]
 
@@ -28,16 +29,14 @@ pub fn in_private_netns() -> bool {
     }
 }
 
-/// Prints the skip notice and returns true outside a private namespace.
-pub fn skip(test: &str) -> bool {
-    if in_private_netns() {
-        false
-    } else {
-        eprintln!(
-            "SKIPPED {test}: not inside a private network namespace (see tests/ros_common/mod.rs)"
-        );
-        true
-    }
+/// Fails the test outside a private namespace (a DDS test never runs on a real network,
+/// and never passes without running).
+pub fn require_private_netns(test: &str) {
+    assert!(
+        in_private_netns(),
+        "{test} opens DDS sockets: run it only inside a private network namespace with only \
+         loopback (see tests/ros_common/mod.rs)"
+    );
 }
 
 /// A scratch directory for one test.

@@ -278,3 +278,154 @@ impl CycleLogic {
         summary.cycles = self.cycle;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{ControlError, Controller, DecisionInfo};
+    use crate::ros::coordinator::chain::ChainLink;
+    use crate::ros::coordinator::clock::ManualClock;
+    use crate::ros::coordinator::validate::ValidState;
+    use crate::ros::msgs::Time;
+    use crate::scenario::Route;
+
+    /// Asks every vehicle for `accel` m/s^2.
+    struct Asks(f64);
+
+    impl Controller for Asks {
+        fn name(&self) -> &str {
+            "policy"
+        }
+        fn decide(
+            &mut self,
+            _scene: &Scene<'_>,
+            accel_mps2: &mut [f64],
+        ) -> Result<DecisionInfo, ControlError> {
+            accel_mps2.iter_mut().for_each(|a| *a = self.0);
+            Ok(DecisionInfo::default())
+        }
+    }
+
+    fn logic_asking(accel: f64, clock: &ManualClock) -> CycleLogic {
+        let chain = FallbackChain::new(vec![ChainLink {
+            name: "policy".into(),
+            controller: Ok(Box::new(Asks(accel))),
+            budget: None,
+        }]);
+        CycleLogic::new(
+            chain,
+            TriggerConfig::default(),
+            Duration::from_millis(100),
+            clock,
+        )
+    }
+
+    fn state(route: Route, ns: i64) -> ValidState {
+        ValidState {
+            route,
+            s_m: 20.0,
+            lateral_m: 0.0,
+            speed_mps: 6.0,
+            stamp: Time::from_nanos(ns),
+        }
+    }
+
+    /// Runs the cycle due now, if any; the status of a commanded cycle is completed.
+    fn run(
+        logic: &mut CycleLogic,
+        clock: &ManualClock,
+        registry: &mut Registry,
+        summary: &mut CoordinatorSummary,
+    ) -> Option<(Vec<AccelerationCommand>, CoordinatorStatus)> {
+        match logic.run_if_due(clock, registry, 0, summary, &mut || {})? {
+            Due::Commanded(d) => {
+                let status = logic.status(&d, clock, 0, summary);
+                Some((d.commands.clone(), status))
+            }
+            Due::Empty(status) => Some((Vec::new(), status)),
+        }
+    }
+
+    #[test]
+    fn a_controller_asking_30_mps2_never_gets_past_the_output_clamp() {
+        for asked in [30.0, -30.0, f64::INFINITY] {
+            let clock = ManualClock::new(1_000_000_000_000);
+            let mut logic = logic_asking(asked, &clock);
+            let mut registry = Registry::new(Duration::from_millis(300));
+            let mut summary = CoordinatorSummary::default();
+            let mut published = Vec::new();
+            for step in 0..20i64 {
+                let ns = 1_000_000_000_000 + step * 100_000_000;
+                clock.set_ns(ns);
+                for (id, route) in [("a", Route::DL), ("b", Route::UD), ("c", Route::RL)] {
+                    registry.add(id, clock.now());
+                    registry.accept(id, &state(route, ns), clock.now());
+                }
+                let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary)
+                    .expect("all three fresh: a cycle is due");
+                if asked.is_finite() {
+                    assert_eq!(status.clamped_commands, 3, "{status:?}");
+                } else {
+                    // Non-finite commands never reach the clamp: the chain's last resort
+                    // decides instead.
+                    assert_eq!(status.controller, "brake", "{status:?}");
+                }
+                published.extend(cmds);
+            }
+            assert_eq!(published.len(), 60);
+            for c in &published {
+                assert!(
+                    c.acceleration.is_finite() && c.acceleration.abs() <= 5.0,
+                    "{asked} m/s^2 asked, {} published",
+                    c.acceleration
+                );
+            }
+            let want = if asked.is_finite() { 60 } else { 0 };
+            assert_eq!(summary.clamped_commands, want);
+        }
+        // Within the range nothing is touched or counted.
+        let clock = ManualClock::new(0);
+        let mut logic = logic_asking(4.5, &clock);
+        let mut registry = Registry::new(Duration::from_millis(300));
+        let mut summary = CoordinatorSummary::default();
+        registry.add("a", clock.now());
+        registry.accept("a", &state(Route::DL, 1), clock.now());
+        let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
+        assert_eq!((cmds[0].acceleration, status.clamped_commands), (4.5, 0));
+    }
+
+    #[test]
+    fn a_status_goes_out_every_idle_period_while_no_vehicle_is_present() {
+        let clock = ManualClock::new(5_000_000_000);
+        let mut logic = logic_asking(1.0, &clock);
+        let mut registry = Registry::new(Duration::from_millis(300));
+        let mut summary = CoordinatorSummary::default();
+        let idle = TriggerConfig::default().idle_period;
+        let mut statuses = Vec::new();
+        // Two seconds with nobody there, woken only when something is due.
+        let end = clock.now() + Duration::from_secs(2);
+        while let Some(wake) = logic.next_wake(&registry, clock.now()) {
+            if wake > end {
+                break;
+            }
+            clock.set_to(wake);
+            let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary)
+                .expect("the instant next_wake names is due");
+            assert!(cmds.is_empty());
+            statuses.push(status);
+        }
+        assert_eq!(statuses.len() as u128, 2000 / idle.as_millis());
+        for (k, s) in statuses.iter().enumerate() {
+            assert_eq!(s.cycle, k as u64);
+            assert_eq!((s.vehicles, s.controller.as_str()), (0, NO_CONTROLLER));
+        }
+        // A vehicle arrives: its cycle follows the heartbeats' numbering.
+        registry.add("a", clock.now());
+        registry.accept("a", &state(Route::DL, 1), clock.now());
+        let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
+        assert_eq!((cmds.len(), status.vehicles), (1, 1));
+        assert_eq!(status.cycle, statuses.len() as u64);
+        assert_eq!(summary.empty_cycles, statuses.len() as u64);
+        assert_eq!(summary.latency.count(), 1);
+    }
+}
