@@ -49,19 +49,23 @@ fn an_idle_coordinator_sends_heartbeats_and_is_in_the_ros_graph() {
     > = subscriber
         .create_datareader_no_key(&topic, Some(ros_discovery::QOS_PUB.clone()))
         .unwrap();
-    let announced = wait_for("/crossway/coordinator on ros_discovery_info", Duration::from_secs(15), || {
-        while let Ok(Some(sample)) = reader.take_next_sample() {
-            let info = sample.into_value();
-            if info
-                .nodes()
-                .iter()
-                .any(|n| n.fully_qualified_name() == "/crossway/coordinator")
-            {
-                return Some(info);
+    let announced = wait_for(
+        "/crossway/coordinator on ros_discovery_info",
+        Duration::from_secs(15),
+        || {
+            while let Ok(Some(sample)) = reader.take_next_sample() {
+                let info = sample.into_value();
+                if info
+                    .nodes()
+                    .iter()
+                    .any(|n| n.fully_qualified_name() == "/crossway/coordinator")
+                {
+                    return Some(info);
+                }
             }
-        }
-        None
-    });
+            None
+        },
+    );
     assert!(
         announced.gid() != ros2_client::Gid::from(participant.guid()),
         "the test's own participant announced the coordinator"
@@ -89,7 +93,10 @@ fn an_idle_coordinator_sends_heartbeats_and_is_in_the_ros_graph() {
     assert!(got.len() >= 8, "{} statuses in 2 s: {got:?}", got.len());
     for s in &got {
         assert_eq!(s.vehicles, 0, "{s:?}");
-        assert!(s.controller.is_empty() && s.fallback_reason.is_empty(), "{s:?}");
+        assert!(
+            s.controller.is_empty() && s.fallback_reason.is_empty(),
+            "{s:?}"
+        );
         assert!(s.cycle_latency_s.is_nan() && s.policy_compute_s.is_nan());
         assert_eq!(s.clamped_commands, 0);
     }

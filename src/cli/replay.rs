@@ -15,8 +15,10 @@ use super::serve::build_chain;
 
 /// Arguments of `crossway replay`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "The chain and controller options must be those the recording was \
-    made with (serve's defaults unless you gave others). See docs/replay.md.")]
+#[command(
+    after_help = "The chain and controller options must be those the recording was \
+    made with (serve's defaults unless you gave others). See docs/replay.md."
+)]
 pub struct ReplayArgs {
     /// The recording (MCAP, as written by `crossway serve --record` or `crossway demo`).
     #[arg(value_name = "REC.mcap")]

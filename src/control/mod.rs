@@ -96,7 +96,7 @@ pub trait Controller: Send {
     fn reset(&mut self) {}
 
     /// Writes one command (m/s^2) per vehicle of `scene` into `accel_mps2` (same order and
-    /// length). Commands beyond [-5, 5] are clipped by the vehicles, not here.
+    /// length). Commands beyond [-5, 5] are clamped once, at the coordinator's output.
     fn decide(
         &mut self,
         scene: &Scene<'_>,

@@ -236,7 +236,10 @@ fn recorded_states(recording: &Recording) -> Vec<RecordedState<'_>> {
 
 /// When each vehicle counts as discovered: the first arrival of its group (first states
 /// within the gather window of one another), in time order.
-fn discovery_groups(states: &[RecordedState<'_>], config: &CoordinatorConfig) -> Vec<(i64, String)> {
+fn discovery_groups(
+    states: &[RecordedState<'_>],
+    config: &CoordinatorConfig,
+) -> Vec<(i64, String)> {
     let mut firsts: Vec<(i64, &str)> = Vec::new();
     for s in states {
         if !firsts.iter().any(|(_, id)| *id == s.id) {
@@ -274,7 +277,13 @@ fn run_due_until(
         }
         clock.set_to(at);
         let rejected = admission.rejects.total();
-        match logic.run_if_due(clock, &mut admission.registry, rejected, summary, &mut || {}) {
+        match logic.run_if_due(
+            clock,
+            &mut admission.registry,
+            rejected,
+            summary,
+            &mut || {},
+        ) {
             Some(Due::Commanded(decided)) => {
                 let status = logic.status(&decided, clock, rejected, summary);
                 for cmd in &decided.commands {

@@ -399,13 +399,11 @@ mod tests {
         assert!(d.budget_cut());
         assert!(a.iter().all(|&x| x < 0.0), "{a:?}");
 
-        let mut c = FallbackChain::new(vec![
-            ChainLink {
-                name: "policy".into(),
-                controller: Err("cannot load policies/x.json: missing".into()),
-                budget: None,
-            },
-        ]);
+        let mut c = FallbackChain::new(vec![ChainLink {
+            name: "policy".into(),
+            controller: Err("cannot load policies/x.json: missing".into()),
+            budget: None,
+        }]);
         let d = c.decide(
             &Scene {
                 vehicles: &two,

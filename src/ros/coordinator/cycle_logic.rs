@@ -121,7 +121,11 @@ impl CycleLogic {
             if heartbeat_due(&view, since, &self.trigger) {
                 self.last_cycle = now;
                 self.end_episode(registry, reset);
-                return Some(Due::Empty(self.empty_status(clock, rejected_total, summary)));
+                return Some(Due::Empty(self.empty_status(
+                    clock,
+                    rejected_total,
+                    summary,
+                )));
             }
             return None;
         }
@@ -135,7 +139,11 @@ impl CycleLogic {
         self.last_cycle = now;
         if self.scene.is_empty() {
             self.end_episode(registry, reset);
-            return Some(Due::Empty(self.empty_status(clock, rejected_total, summary)));
+            return Some(Due::Empty(self.empty_status(
+                clock,
+                rejected_total,
+                summary,
+            )));
         }
         // A new episode whose vehicles arrived before the scene was seen empty: none of the
         // previous cycle's vehicles is left, so forget per-episode state now.

@@ -144,9 +144,7 @@ impl Intake {
 
     fn state(&mut self, id: &str, topic: &str, input: &Input, io: &mut Io<'_>) {
         let (bytes, wall) = (&input.bytes, input.wall);
-        let admitted = self
-            .admission
-            .state(id, topic, bytes, wall, input.received);
+        let admitted = self.admission.state(id, topic, bytes, wall, input.received);
         let (stamp, rejected) = match admitted {
             Admitted::Taken { stamp } => (Some(stamp), None),
             Admitted::Rejected { message, stamp } => (stamp, Some(message)),

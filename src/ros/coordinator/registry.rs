@@ -454,7 +454,10 @@ mod tests {
         let idle = cfg.idle_period;
         assert!(!heartbeat_due(&r.trigger_view(t0), idle / 2, &cfg));
         assert!(heartbeat_due(&r.trigger_view(t0), idle, &cfg));
-        assert_eq!(next_heartbeat(&r.trigger_view(t0), t0, &cfg), Some(t0 + idle));
+        assert_eq!(
+            next_heartbeat(&r.trigger_view(t0), t0, &cfg),
+            Some(t0 + idle)
+        );
         r.add("a", t0);
         // Discovered, not heard: still a heartbeat, and "a" stays expected.
         assert!(heartbeat_due(&r.trigger_view(t0), idle, &cfg));
