@@ -321,7 +321,10 @@ impl LatencyReport {
                 commands_outside_limit: d
                     .commands
                     .iter()
-                    .filter(|c| !(c.msg.acceleration.abs() <= ACCEL_LIMIT_MPS2))
+                    .filter(|c| {
+                        let a = c.msg.acceleration;
+                        !a.is_finite() || a.abs() > ACCEL_LIMIT_MPS2
+                    })
                     .count(),
             },
             commands: d.commands.len(),
