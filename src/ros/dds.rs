@@ -148,11 +148,14 @@ impl DdsContext {
                 .map_err(|e| DdsError::Participant(format!("{e:?}")))
         })??;
         let after = super::health::count_threads_with_prefix(super::health::RUSTDDS_THREAD_PREFIX)?;
-        if after <= before {
+        // In a process with one context (a node) `before` is 0. With several (tests), other
+        // contexts' threads end at their own pace (a node's spinner keeps its context a
+        // little longer), so only "none at all" is an error; comparing counts would race.
+        if after == 0 {
             return Err(DdsError::Health(HealthError::NoThreads));
         }
         let watch = DdsThreadWatch::expecting(super::health::RUSTDDS_THREAD_PREFIX, after);
-        tracing::info!(domain_id = config.domain_id, range = ?config.range, dds_threads = after - before, "DDS context created");
+        tracing::info!(domain_id = config.domain_id, range = ?config.range, dds_threads = after.saturating_sub(before), "DDS context created");
         Ok(DdsContext {
             context,
             watch,

@@ -42,7 +42,8 @@ impl PendingStatuses {
             .is_some_and(|p| p.status.cycle == r.cycle)
         {
             if let Some(mut p) = self.queue.pop_front() {
-                p.status.vics_compute_s = r.compute_s;
+                // On the wire, NaN says "did not run" (see CoordinatorStatus.msg).
+                p.status.vics_compute_s = r.compute_s.unwrap_or(f64::NAN);
                 publish(p.status);
             }
         }
@@ -104,7 +105,7 @@ mod tests {
         p.complete(
             ShadowResult {
                 cycle: 1,
-                compute_s: 0.02,
+                compute_s: Some(0.02),
             },
             |s| out.push(s),
         );

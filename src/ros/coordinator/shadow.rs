@@ -21,8 +21,8 @@ use crate::control::{Controller, Scene, SceneVehicle};
 pub struct ShadowResult {
     /// Coordinator cycle the scene came from.
     pub cycle: u64,
-    /// Compute time (s); NaN when the controller refused or failed.
-    pub compute_s: f64,
+    /// Compute time (s); `None` when the controller refused or failed.
+    pub compute_s: Option<f64>,
 }
 
 struct Job {
@@ -67,7 +67,7 @@ impl Shadow {
                     let compute_s = started.elapsed().as_secs_f64();
                     let result = ShadowResult {
                         cycle: job.cycle,
-                        compute_s: if ok { compute_s } else { f64::NAN },
+                        compute_s: ok.then_some(compute_s),
                     };
                     if res_tx.send(result).is_err() {
                         break;
@@ -164,9 +164,7 @@ mod tests {
         }
         let cycles: Vec<u64> = got.iter().map(|r| r.cycle).collect();
         assert_eq!(cycles, offered);
-        assert!(got
-            .iter()
-            .all(|r| r.compute_s.is_finite() && r.compute_s >= 0.0));
+        assert!(got.iter().all(|r| r.compute_s.is_some_and(|t| t >= 0.0)));
     }
 
     #[test]
@@ -182,6 +180,6 @@ mod tests {
         });
         let r = got.ok().flatten().unwrap();
         assert_eq!(r.cycle, 7);
-        assert!(r.compute_s.is_finite());
+        assert!(r.compute_s.is_some());
     }
 }
