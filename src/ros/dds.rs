@@ -148,11 +148,14 @@ impl DdsContext {
                 .map_err(|e| DdsError::Participant(format!("{e:?}")))
         })??;
         let after = super::health::count_threads_with_prefix(super::health::RUSTDDS_THREAD_PREFIX)?;
-        if after <= before {
+        // In a process with one context (a node) `before` is 0. With several (tests), other
+        // contexts' threads end at their own pace (a node's spinner keeps its context a
+        // little longer), so only "none at all" is an error; comparing counts would race.
+        if after == 0 {
             return Err(DdsError::Health(HealthError::NoThreads));
         }
         let watch = DdsThreadWatch::expecting(super::health::RUSTDDS_THREAD_PREFIX, after);
-        tracing::info!(domain_id = config.domain_id, range = ?config.range, dds_threads = after - before, "DDS context created");
+        tracing::info!(domain_id = config.domain_id, range = ?config.range, dds_threads = after.saturating_sub(before), "DDS context created");
         Ok(DdsContext {
             context,
             watch,
@@ -160,15 +163,35 @@ impl DdsContext {
         })
     }
 
-    /// Creates a node `namespace/name` (signals blocked, like the context).
+    /// Creates a node `namespace/name` (signals blocked, like the context) and starts its
+    /// ros2-client spinner on a thread of its own: the spinner keeps the ROS 2 graph
+    /// information (`ros_discovery_info`) up to date, so `ros2 node list` sees the node. The
+    /// spinner stops when the node is dropped. Crossway's nodes have no parameters, so the
+    /// parameter services are not started.
     pub fn create_node(&self, namespace: &str, name: &str) -> Result<Node, DdsError> {
         let node_err = |reason: String| DdsError::Node {
             name: format!("{namespace}/{name}"),
             reason,
         };
         let node_name = NodeName::new(namespace, name).map_err(|e| node_err(format!("{e:?}")))?;
-        with_signals_blocked(|| self.context.new_node(node_name, NodeOptions::new()))?
-            .map_err(|e| node_err(format!("{e:?}")))
+        let options = NodeOptions::new().start_parameter_services(false);
+        let mut node = with_signals_blocked(|| self.context.new_node(node_name, options))?
+            .map_err(|e| node_err(format!("{e:?}")))?;
+        let spinner = node
+            .spinner()
+            .map_err(|e| node_err(format!("spinner: {e:?}")))?;
+        let fqn = node.fully_qualified_name();
+        with_signals_blocked(|| {
+            std::thread::Builder::new()
+                .name("crossway-ros-spin".into())
+                .spawn(move || {
+                    if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                        tracing::warn!(node = %fqn, error = ?e, "ROS 2 spinner stopped");
+                    }
+                })
+        })?
+        .map_err(|e| node_err(format!("spinner thread: {e}")))?;
+        Ok(node)
     }
 
     /// Ok while RustDDS's threads are all alive; the node must exit non-zero otherwise.
