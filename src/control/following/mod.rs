@@ -15,6 +15,12 @@
 //! (braking at 5 m/s^2 now is never worse than holding first).
 //! Reaction times below one step are read as one step.
 
+pub mod desired_speed;
+pub mod leader;
+
+pub use desired_speed::DesiredSpeeds;
+pub use leader::lane_leaders;
+
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
 
 /// Braking the rule assumes for both vehicles (m/s^2).
