@@ -6,8 +6,10 @@ pub mod brake;
 pub mod cruise;
 pub mod fcfs;
 pub mod following;
+pub mod open_traffic;
 pub mod policy;
 pub mod shield;
+pub mod signal;
 pub mod vics;
 
 use crate::scenario::Route;
