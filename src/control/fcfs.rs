@@ -9,7 +9,7 @@
 //!   the other has left (the usual case) or, if it can, entirely before the other arrives;
 //! - keeps a safe gap to the vehicle ahead in its lane: on the shared approach lane, and on
 //!   the shared exit lane when merging, its position and its stopping point stay a
-//!   geometric gap (see [`gaps`]) plus a margin behind the leader's;
+//!   geometric gap (see [`crate::scenario::lanes`]) plus a margin behind the leader's;
 //! - leaves the vehicles behind it in its lane room to stop (it never brakes so hard that
 //!   a follower braking at full rate would hit it);
 //! - drives the earliest profile of the delayed full-acceleration family (see [`profile`],
@@ -21,11 +21,11 @@
 //! longer keep a booking (it cannot stop before the stretch any more) hands it over and
 //! moves ahead of the other vehicle, which then yields (the step is re-planned at once).
 
-pub mod gaps;
 pub mod profile;
 pub mod search;
 
 use super::{ControlError, Controller, DecisionInfo, Scene};
+use crate::scenario::lanes::follow_gap_m;
 use crate::scenario::params::{ACCEL_MAX_MPS2, APPROACH_M, DT_S, SPEED_MAX_MPS, VEHICLE_LENGTH_M};
 use crate::scenario::{conflict, share_approach, share_exit, Route};
 use profile::{stopping_distance_m, Bounds, PlanBuffers};
@@ -104,7 +104,7 @@ impl Fcfs {
     pub fn new(config: FcfsConfig) -> Self {
         // Build the geometric tables now rather than inside the first timed decision.
         let _ = conflict(Route::DR, Route::DL);
-        let _ = gaps::follow_gap_m(Route::DR, Route::DL);
+        let _ = follow_gap_m(Route::DR, Route::DL);
         Self {
             config,
             order_keys: Vec::new(),
@@ -195,8 +195,7 @@ impl Fcfs {
                     continue;
                 }
                 // Car following while the leader can still touch us.
-                let gap = gaps::follow_gap_m(me.route, other.route).unwrap_or(VEHICLE_LENGTH_M)
-                    + self.config.gap_margin_m;
+                let gap = follow_gap_m(other.route, me.route) + self.config.gap_margin_m;
                 let reach = conflict(me.route, other.route)
                     .map(|c| c.stretch_m[1].1)
                     .unwrap_or_else(|| other.route.passed_s_m());
@@ -230,8 +229,7 @@ impl Fcfs {
             if share_exit(me.route, other.route) {
                 // Merging: trail the leader into the exit lane, by a geometric gap in the
                 // lane's coordinate, once on the stretch.
-                let gap = gaps::follow_gap_m(me.route, other.route).unwrap_or(VEHICLE_LENGTH_M)
-                    + self.config.gap_margin_m;
+                let gap = follow_gap_m(other.route, me.route) + self.config.gap_margin_m;
                 let offset_m = me.route.box_exit_s_m() - other.route.box_exit_s_m() - gap;
                 if me.s_m > my_lo && me.s_m > other.s_m + offset_m {
                     // Already merging ahead of it: it has to trail us instead.
@@ -363,8 +361,7 @@ impl Fcfs {
             if me.s_m > reach {
                 continue;
             }
-            let gap = gaps::follow_gap_m(f.route, me.route).unwrap_or(VEHICLE_LENGTH_M)
-                + LOWER_BOUND_MARGIN_M;
+            let gap = follow_gap_m(me.route, f.route) + LOWER_BOUND_MARGIN_M;
             any = true;
             let (mut s, mut v) = (f.s_m, f.speed_mps);
             for k in 1..=h {

@@ -6,6 +6,7 @@ pub mod conflicts;
 pub mod dynamics;
 pub mod episode;
 pub mod free_flow;
+pub mod lanes;
 pub mod params;
 pub mod route;
 pub mod sim;

@@ -83,7 +83,7 @@ pub enum RiskDistance {
 /// `u_lead - u_follow >= gap + standstill_gap_m + headway_s * v_follow` at every predicted
 /// step while the two can still touch, in lane coordinates `u` (`s` on a shared approach,
 /// `s - s_merge` on a shared exit), where `gap` is the least overlap-free lead derived from
-/// the geometry ([`super::lanes`]; 4.7 to 5.4 m), and at `T` the follower can stop behind
+/// the geometry ([`crate::scenario::lanes`]; 4.7 to 5.4 m), and at `T` the follower can stop behind
 /// the leader's stopping point.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CarFollowing {

@@ -28,7 +28,6 @@ pub mod clock;
 pub mod closed_loop;
 pub mod compare;
 pub mod config;
-pub mod lanes;
 pub mod lbfgs;
 pub mod newton;
 pub mod order;
@@ -88,7 +87,10 @@ impl Vics {
     pub fn new(config: VicsConfig) -> Self {
         // Build the conflict and gap tables now rather than inside the first timed decision.
         let _ = crate::scenario::conflict(crate::scenario::Route::DR, crate::scenario::Route::DL);
-        let _ = lanes::follow_gap_m(crate::scenario::Route::DR, crate::scenario::Route::DL);
+        let _ = crate::scenario::lanes::follow_gap_m(
+            crate::scenario::Route::DR,
+            crate::scenario::Route::DL,
+        );
         let mut slsqp = SlsqpSolver::default();
         if config.solver == SolverKind::Slsqp {
             // Time one SLSQP iteration on the paper's eight-vehicle scene, so that even the

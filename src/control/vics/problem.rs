@@ -15,8 +15,8 @@
 //! vehicles at one step.
 
 use super::config::{CarFollowing, RiskDistance, VicsConfig};
-use super::lanes::{follow_gap_m, lane_offset_m, SharedLane};
 use crate::scenario::dynamics::{applied_accel_mps2, step_prior};
+use crate::scenario::lanes::{follow_gap_m, lane_offset_m, SharedLane};
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S, SPEED_MAX_MPS};
 use crate::scenario::{conflict, share_approach, share_exit, Route};
 
