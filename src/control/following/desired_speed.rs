@@ -40,7 +40,8 @@ impl DesiredSpeeds {
             match self.by_key.get_mut(&v.key) {
                 Some(entry) => entry.1 = cycle,
                 None => {
-                    self.by_key.insert(v.key, (first_sight_estimate_mps(scene, i), cycle));
+                    self.by_key
+                        .insert(v.key, (first_sight_estimate_mps(scene, i), cycle));
                 }
             }
         }
@@ -100,7 +101,14 @@ mod tests {
         d.update(&[v(0, Route::DU, 30.0, 3.0), v(1, Route::LR, 0.0, 7.0)], 0);
         assert_eq!(d.get_mps(1), 7.0);
         // Key 2 enters behind key 0 at key 0's speed: held, v0 somewhere in [20, 30] km/h.
-        d.update(&[v(0, Route::DU, 30.3, 3.0), v(1, Route::LR, 0.7, 7.0), v(2, Route::DL, 0.0, 3.0)], 1);
+        d.update(
+            &[
+                v(0, Route::DU, 30.3, 3.0),
+                v(1, Route::LR, 0.7, 7.0),
+                v(2, Route::DL, 0.0, 3.0),
+            ],
+            1,
+        );
         assert!((d.get_mps(2) - (lo + hi) / 2.0).abs() < 1e-12);
         // Key 3 enters slower than the vehicle ahead: its own v0.
         d.update(&[v(1, Route::LR, 1.4, 7.0), v(3, Route::LD, 0.0, 6.0)], 2);

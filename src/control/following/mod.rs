@@ -19,7 +19,7 @@ pub mod desired_speed;
 pub mod leader;
 
 pub use desired_speed::DesiredSpeeds;
-pub use leader::lane_leaders;
+pub use leader::{lane_leaders, LaneScope};
 
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
 
@@ -199,16 +199,13 @@ mod tests {
             for v in [2.0, 5.0, 8.0, 10.0] {
                 // Settle behind a cruising leader, then the leader brakes fully.
                 let (_, gap0, _) = drive_pair(rule, 50.0, v, v, |_| 0.0, 600);
-                let (least, gap, v_f) = drive_pair(
-                    rule,
-                    gap0,
-                    v,
-                    v,
-                    |k| if k >= 3 { -5.0 } else { 0.0 },
-                    200,
-                );
+                let (least, gap, v_f) =
+                    drive_pair(rule, gap0, v, v, |k| if k >= 3 { -5.0 } else { 0.0 }, 200);
                 assert!(v_f < 0.2, "still {v_f} m/s");
-                assert!(least > 0.0 && gap >= STANDSTILL_GAP_M - 0.05, "{rule:?} v {v}: {gap}");
+                assert!(
+                    least > 0.0 && gap >= STANDSTILL_GAP_M - 0.05,
+                    "{rule:?} v {v}: {gap}"
+                );
             }
         }
     }
@@ -262,7 +259,10 @@ mod tests {
                 }
                 (s, v) = step_prior(s, v, a);
             }
-            assert!(v.abs() < 1e-9 && s <= d0 + 1e-9 && s > d0 - 0.2, "{v0} {d0}: {s} {v}");
+            assert!(
+                v.abs() < 1e-9 && s <= d0 + 1e-9 && s > d0 - 0.2,
+                "{v0} {d0}: {s} {v}"
+            );
             assert!(hardest >= -3.0 - 0.05, "{v0} {d0}: {hardest}");
         }
         assert!(can_stop_within(6.0, 6.3, 3.0) && !can_stop_within(6.0, 6.2, 3.0));

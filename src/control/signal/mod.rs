@@ -25,7 +25,9 @@ mod tests;
 
 pub use timing::{Light, SignalError, SignalTiming};
 
-use super::following::{accel_to_stop_within_mps2, can_stop_within, DesiredSpeeds, FollowingRule};
+use super::following::{
+    accel_to_stop_within_mps2, can_stop_within, DesiredSpeeds, FollowingRule, LaneScope,
+};
 use super::{ControlError, Controller, DecisionInfo, Scene};
 use crate::scenario::params::{DT_S, SPEED_MAX_MPS, VEHICLE_LENGTH_M};
 use crate::scenario::Arm;
@@ -52,7 +54,9 @@ pub struct Signal {
 impl Signal {
     /// The signal timed by Webster's method for per-entrance flows (veh/h, D, U, L, R).
     pub fn new(entrance_flows_vph: [f64; 4]) -> Result<Self, SignalError> {
-        Ok(Self::with_timing(SignalTiming::from_flows(entrance_flows_vph)?))
+        Ok(Self::with_timing(SignalTiming::from_flows(
+            entrance_flows_vph,
+        )?))
     }
 
     /// The signal with a given timing.
@@ -104,7 +108,9 @@ impl Controller for Signal {
             } else {
                 SPEED_MAX_MPS
             };
-            let mut a = self.rule.accel_in_lane_mps2(scene.vehicles, i, target);
+            let mut a = self
+                .rule
+                .accel_in_lane_mps2(scene.vehicles, i, target, LaneScope::AnyLane);
             if before {
                 let arm = v.route.entrance();
                 let stop = match self.timing.light(cycle, arm) {

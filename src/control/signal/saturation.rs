@@ -25,10 +25,16 @@ use crate::scenario::Arm;
 use std::collections::HashSet;
 
 /// Saturation flow of one approach (veh/h of effective green), measured by [`measure`]
-/// (seed 1, noise c1 = 1/30; see the module doc).
-pub const SATURATION_FLOW_VPH: f64 = 1800.0;
-/// Lost time per phase `l` (s): start-up plus clearance, measured by [`measure`].
-pub const LOST_TIME_PER_PHASE_S: f64 = 2.0;
+/// (seed 1, noise c1 = 1/30; see the module doc): 1713.3 veh/h, r^2 0.9997 over 12 greens.
+/// Below the 1800-1900 veh/h of a real lane: the platoon entering the 44 m approach keeps
+/// the insertion headway (2 m + 1 s) at the slowest desired speed ahead (20-30 km/h).
+pub const SATURATION_FLOW_VPH: f64 = 1713.0;
+/// Lost time per phase `l` (s): start-up plus clearance, measured by [`measure`]: -1.175 s.
+/// Negative: the reference drivers start the moment the light turns green and follow their
+/// leader without a start-up delay, the queue standing on the approach at 2 m gaps leaves
+/// faster than the saturation flow, and drivers that cannot stop at 3 m/s^2 use the amber.
+/// Webster's cycle formula reads a negative total lost time as 0 (see [`super::webster`]).
+pub const LOST_TIME_PER_PHASE_S: f64 = -1.18;
 
 /// Displayed greens of entrance D in the measurement (s).
 pub const MEASURED_GREENS_S: [f64; 12] = [
@@ -86,7 +92,11 @@ pub fn measure(seed: u64) -> Result<SaturationFit, ControlError> {
     Ok(SaturationFit {
         saturation_vph: slope * 3600.0,
         lost_per_phase_s: AMBER_S - intercept / slope,
-        r_squared: if syy > 0.0 { sxy * sxy / (sxx * syy) } else { 1.0 },
+        r_squared: if syy > 0.0 {
+            sxy * sxy / (sxx * syy)
+        } else {
+            1.0
+        },
         points,
     })
 }
@@ -103,7 +113,10 @@ fn measure_green(green_s: f64, seed: u64) -> Result<SaturationPoint, ControlErro
     let demand = Demand::with_shares(OVERLOAD_FLOW_VPH, shares, MOVEMENT_SHARES_DEFAULT)
         .map_err(|e| ControlError::Failed(format!("saturation demand: {e}")))?;
     let mut config = TrafficConfig::new(demand, seed);
-    let (first, last) = (SKIPPED_CYCLES * cycle_steps, (SKIPPED_CYCLES + MEASURED_CYCLES) * cycle_steps);
+    let (first, last) = (
+        SKIPPED_CYCLES * cycle_steps,
+        (SKIPPED_CYCLES + MEASURED_CYCLES) * cycle_steps,
+    );
     config.warmup_s = 0.0;
     config.window_s = last as f64 * DT_S;
     config.drain_s = 0.0;
@@ -113,7 +126,10 @@ fn measure_green(green_s: f64, seed: u64) -> Result<SaturationPoint, ControlErro
     let log = run_controller(&mut signal, config, |step, scene| {
         for v in scene {
             let front = v.s_m + VEHICLE_LENGTH_M / 2.0;
-            if front >= v.route.box_entry_s_m() && crossed.insert(v.key) && (first..last).contains(&step) {
+            if front >= v.route.box_entry_s_m()
+                && crossed.insert(v.key)
+                && (first..last).contains(&step)
+            {
                 counted += 1;
             }
         }
@@ -145,19 +161,41 @@ mod tests {
                 "  green {:5.1} s: {:6.2} vehicles per cycle{}",
                 p.green_s,
                 p.vehicles_per_cycle,
-                if p.queue_never_empty { "" } else { " (queue emptied!)" }
+                if p.queue_never_empty {
+                    ""
+                } else {
+                    " (queue emptied!)"
+                }
             );
         }
         println!(
             "  fit: saturation flow {:.1} veh/h, lost time {:.3} s per phase, r^2 {:.5}",
             fit.saturation_vph, fit.lost_per_phase_s, fit.r_squared
         );
+        check(&fit, 0.01, 0.1);
+    }
+
+    #[test]
+    fn another_seed_measures_the_same_within_its_noise() {
+        let fit = measure(2).unwrap();
+        println!(
+            "seed 2: saturation flow {:.1} veh/h, lost time {:.3} s per phase",
+            fit.saturation_vph, fit.lost_per_phase_s
+        );
+        check(&fit, 0.03, 0.6);
+    }
+
+    fn check(fit: &SaturationFit, rel_flow: f64, lost_s: f64) {
         assert!(fit.points.iter().all(|p| p.queue_never_empty));
         assert!(fit.r_squared > 0.99, "not a line: {fit:?}");
         let rel = (fit.saturation_vph - SATURATION_FLOW_VPH).abs() / SATURATION_FLOW_VPH;
-        assert!(rel < 0.02, "saturation flow {} vs recorded {SATURATION_FLOW_VPH}", fit.saturation_vph);
         assert!(
-            (fit.lost_per_phase_s - LOST_TIME_PER_PHASE_S).abs() < 0.2,
+            rel < rel_flow,
+            "saturation flow {} vs recorded {SATURATION_FLOW_VPH}",
+            fit.saturation_vph
+        );
+        assert!(
+            (fit.lost_per_phase_s - LOST_TIME_PER_PHASE_S).abs() < lost_s,
             "lost time {} vs recorded {LOST_TIME_PER_PHASE_S}",
             fit.lost_per_phase_s
         );

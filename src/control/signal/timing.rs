@@ -110,11 +110,18 @@ impl SignalTiming {
     /// A timing with explicit greens (s, D, U, L, R; at least one step each), the usual
     /// amber and all-red (for measurements such as the saturation flow).
     pub fn with_greens(green_s: [f64; PHASES]) -> Result<Self, SignalError> {
-        if let Some(&g) = green_s.iter().find(|g| !(g.is_finite() && **g >= DT_S - 1e-9)) {
+        if let Some(&g) = green_s
+            .iter()
+            .find(|g| !(g.is_finite() && **g >= DT_S - 1e-9))
+        {
             return Err(SignalError::BadGreen(g));
         }
         let amber_steps = steps(AMBER_S);
-        Ok(Self::build(green_s.map(steps), amber_steps, all_red_steps(amber_steps)))
+        Ok(Self::build(
+            green_s.map(steps),
+            amber_steps,
+            all_red_steps(amber_steps),
+        ))
     }
 
     fn build(green_steps: [u32; PHASES], amber_steps: u32, all_red_steps: u32) -> Self {
@@ -277,7 +284,9 @@ mod tests {
         let text = t.to_string();
         assert!(text.starts_with("cycle "), "{text}");
         assert!(text.contains("Webster delay"), "{text}");
-        assert!(t.webster_delay_s().is_some_and(|d| d > 0.0 && d < t.cycle_s()));
+        assert!(t
+            .webster_delay_s()
+            .is_some_and(|d| d > 0.0 && d < t.cycle_s()));
         assert!(t.green_s(Arm::R) >= MIN_GREEN_S - 1e-9);
         assert!(t.cycle_s() <= MAX_CYCLE_S + 1e-9);
     }

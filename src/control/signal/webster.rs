@@ -26,7 +26,7 @@ pub struct WebsterInputs {
     pub flows_vph: [f64; PHASES],
     /// Saturation flow of one approach (veh/h of green), measured.
     pub saturation_vph: f64,
-    /// Lost time of one phase `l` (s): start-up plus clearance, measured.
+    /// Lost time of one phase `l` (s): start-up plus clearance, measured (may be negative).
     pub lost_per_phase_s: f64,
     /// Amber (s).
     pub amber_s: f64,
@@ -49,7 +49,7 @@ pub struct WebsterPlan {
     pub flow_ratio_sum: f64,
     /// Total lost time of the cycle `L` (s).
     pub total_lost_s: f64,
-    /// Webster's optimum `C0 = (1.5 L + 5) / (1 - Y)` (s; infinite when `Y >= 1`).
+    /// Webster's optimum `C0 = (1.5 max(L, 0) + 5) / (1 - Y)` (s; infinite when `Y >= 1`).
     pub optimal_cycle_s: f64,
     /// Cycle used (s): `C0` within [every phase at its minimum green, the longest cycle],
     /// rounded to a step.
@@ -72,8 +72,10 @@ pub fn webster(inputs: &WebsterInputs) -> Result<WebsterPlan, WebsterError> {
     let y_sum: f64 = flow_ratios.iter().sum();
     let intergreen_s = i.amber_s + i.all_red_s;
     let total_lost_s = PHASES as f64 * (i.lost_per_phase_s + i.all_red_s);
+    // The formula assumes a lost time >= 0; drivers that lose less than nothing (see
+    // `saturation`) are given none in it, while the splits keep the measured value.
     let optimal_cycle_s = if y_sum < 1.0 {
-        (1.5 * total_lost_s + 5.0) / (1.0 - y_sum)
+        (1.5 * total_lost_s.max(0.0) + 5.0) / (1.0 - y_sum)
     } else {
         f64::INFINITY
     };
@@ -110,7 +112,11 @@ pub fn webster(inputs: &WebsterInputs) -> Result<WebsterPlan, WebsterError> {
 /// `d = C (1 - λ)^2 / (2 (1 - λ x)) + x^2 / (2 q (1 - x)) - 0.65 (C / q^2)^(1/3) x^(2 + 5 λ)`
 /// with `λ = g / C`, `x = q / (λ s)`, `q` and `s` in veh/s. `None` when some phase with flow
 /// is at or over saturation (`x >= 1`), where the formula does not hold, or without flow.
-pub fn webster_delay_s(plan: &WebsterPlan, flows_vph: &[f64; PHASES], saturation_vph: f64) -> Option<f64> {
+pub fn webster_delay_s(
+    plan: &WebsterPlan,
+    flows_vph: &[f64; PHASES],
+    saturation_vph: f64,
+) -> Option<f64> {
     let c = plan.cycle_s;
     let s = saturation_vph / 3600.0;
     let (mut weighted, mut total_q) = (0.0, 0.0);
@@ -150,8 +156,10 @@ fn validate(i: &WebsterInputs) -> Result<(), WebsterError> {
             return Err(bad(what, v));
         }
     }
+    if !i.lost_per_phase_s.is_finite() {
+        return Err(bad("lost time per phase (s)", i.lost_per_phase_s));
+    }
     let non_negative = [
-        ("lost time per phase (s)", i.lost_per_phase_s),
         ("amber (s)", i.amber_s),
         ("all-red (s)", i.all_red_s),
         ("minimum green (s)", i.min_green_s),
@@ -296,6 +304,20 @@ mod tests {
         let none = webster(&inputs([0.0; 4])).unwrap();
         assert!((none.cycle_s - 36.0).abs() < 1e-9, "{}", none.cycle_s);
         assert_eq!(none.green_s, [5.0; 4]);
+    }
+
+    #[test]
+    fn a_negative_lost_time_counts_as_none_in_the_cycle_formula() {
+        let mut i = inputs([360.0, 180.0, 270.0, 90.0]);
+        i.lost_per_phase_s = -2.0;
+        let plan = webster(&i).unwrap();
+        // L = 4 (-2 + 1) = -4 s; C0 = 5 / 0.5 = 10 s, below the 4 (5 + 4) = 36 s minimum.
+        assert!((plan.total_lost_s + 4.0).abs() < 1e-12);
+        assert!((plan.optimal_cycle_s - 10.0).abs() < 1e-9);
+        assert!((plan.cycle_s - 36.0).abs() < 1e-9);
+        // Effective greens still add up to C - L.
+        let g: f64 = plan.effective_green_s.iter().sum();
+        assert!((g - 40.0).abs() < 1e-9, "{g}");
     }
 
     #[test]
