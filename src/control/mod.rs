@@ -7,9 +7,11 @@ pub mod cruise;
 pub mod fcfs;
 pub mod following;
 pub mod open_traffic;
+pub mod overpass;
 pub mod policy;
 pub mod shield;
 pub mod signal;
+pub mod stop;
 pub mod vics;
 
 use crate::scenario::Route;

@@ -25,6 +25,9 @@ mod tests;
 
 pub use timing::{Light, SignalError, SignalTiming};
 
+#[cfg(test)]
+use super::SceneVehicle;
+
 use super::following::{
     accel_to_stop_within_mps2, can_stop_within, DesiredSpeeds, FollowingRule, LaneScope,
 };
@@ -32,7 +35,9 @@ use super::{ControlError, Controller, DecisionInfo, Scene};
 use crate::scenario::params::{DT_S, SPEED_MAX_MPS, VEHICLE_LENGTH_M};
 use crate::scenario::Arm;
 use std::collections::HashMap;
-use timing::{can_stop_for, AMBER_STOP_DECEL_MPS2, RED_STOP_DECEL_MPS2, STOP_MARGIN_M};
+use timing::{
+    can_stop_for, AMBER_STOP_DECEL_MPS2, LINE_SLACK_M, RED_STOP_DECEL_MPS2, STOP_MARGIN_M,
+};
 
 /// A driver's decision at amber onset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,7 +107,7 @@ impl Controller for Signal {
         for (i, v) in scene.vehicles.iter().enumerate() {
             let line_m = v.route.box_entry_s_m();
             let front_gap_m = line_m - (v.s_m + VEHICLE_LENGTH_M / 2.0);
-            let before = front_gap_m > 0.0;
+            let before = front_gap_m > -LINE_SLACK_M;
             let target = if before {
                 self.desired.get_mps(v.key)
             } else {

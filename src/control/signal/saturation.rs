@@ -25,16 +25,18 @@ use crate::scenario::Arm;
 use std::collections::HashSet;
 
 /// Saturation flow of one approach (veh/h of effective green), measured by [`measure`]
-/// (seed 1, noise c1 = 1/30; see the module doc): 1713.3 veh/h, r^2 0.9997 over 12 greens.
+/// (seed 1, noise c1 = 1/30; see the module doc): 1707.2 veh/h, r^2 0.9998 over 12 greens
+/// (seed 2: 1704.9 veh/h).
 /// Below the 1800-1900 veh/h of a real lane: the platoon entering the 44 m approach keeps
 /// the insertion headway (2 m + 1 s) at the slowest desired speed ahead (20-30 km/h).
-pub const SATURATION_FLOW_VPH: f64 = 1713.0;
-/// Lost time per phase `l` (s): start-up plus clearance, measured by [`measure`]: -1.175 s.
+pub const SATURATION_FLOW_VPH: f64 = 1707.0;
+/// Lost time per phase `l` (s): start-up plus clearance, measured by [`measure`]: -0.848 s
+/// (seed 2: -0.876 s).
 /// Negative: the reference drivers start the moment the light turns green and follow their
 /// leader without a start-up delay, the queue standing on the approach at 2 m gaps leaves
 /// faster than the saturation flow, and drivers that cannot stop at 3 m/s^2 use the amber.
 /// Webster's cycle formula reads a negative total lost time as 0 (see [`super::webster`]).
-pub const LOST_TIME_PER_PHASE_S: f64 = -1.18;
+pub const LOST_TIME_PER_PHASE_S: f64 = -0.85;
 
 /// Displayed greens of entrance D in the measurement (s).
 pub const MEASURED_GREENS_S: [f64; 12] = [

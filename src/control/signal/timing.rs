@@ -24,6 +24,12 @@ pub const RED_STOP_DECEL_MPS2: f64 = 5.0;
 /// Drivers stop with their front this far before the stop line (m, *ours*): room for the
 /// position noise, a few centimetres per step.
 pub const STOP_MARGIN_M: f64 = 0.25;
+/// A driver counts as still before the line while its front is less than this far past it
+/// (m, *ours*): a driver that had to brake hard may creep up to the line itself, and must
+/// not be taken for one in the box.
+pub const LINE_SLACK_M: f64 = 0.5;
+/// A driver slower than this (m/s) stands, and can always stay where it is.
+pub const STANDING_MPS: f64 = 0.05;
 /// Phase order (*ours*): counter-clockwise round the intersection, D (south) first.
 pub const PHASE_ORDER: [Arm; PHASES] = [Arm::D, Arm::R, Arm::U, Arm::L];
 
@@ -38,8 +44,9 @@ pub fn stop_distance_m(speed_mps: f64, decel_mps2: f64) -> f64 {
 /// Whether a driver whose front is `front_gap_m` before the line can stop before it at
 /// `decel_mps2` (the same bound as [`stop_distance_m`]). A driver that can aims to stop
 /// [`STOP_MARGIN_M`] before the line, and uses the margin only when it must.
+/// A standing driver always can.
 pub fn can_stop_for(speed_mps: f64, front_gap_m: f64, decel_mps2: f64) -> bool {
-    can_stop_within(speed_mps, front_gap_m, decel_mps2)
+    speed_mps < STANDING_MPS || can_stop_within(speed_mps, front_gap_m, decel_mps2)
 }
 
 /// What an entrance's signal shows.
@@ -293,9 +300,11 @@ mod tests {
 
     #[test]
     fn stopping_distance_matches_the_stop_test() {
-        for v in [0.0, 2.0, 5.5, 8.3] {
+        for v in [2.0, 5.5, 8.3] {
             let d = stop_distance_m(v, 3.0);
             assert!(can_stop_for(v, d + 1e-9, 3.0) && !can_stop_for(v, d - 1e-3, 3.0));
         }
+        // A standing driver can always stay, even a little past the line.
+        assert!(can_stop_for(0.0, -0.1, 5.0) && !can_stop_for(1.0, -0.1, 5.0));
     }
 }
