@@ -5,6 +5,9 @@
 use crossway::control::brake::Brake;
 use crossway::control::cruise::Cruise;
 use crossway::control::fcfs::Fcfs;
+use crossway::control::overpass::Overpass;
+use crossway::control::signal::{Signal, SignalTiming};
+use crossway::control::stop::AllWayStop;
 use crossway::control::shield::{Fallback, Shield, ShieldConfig};
 use crossway::control::vics::{Vics, VicsConfig};
 use crossway::control::Controller;
@@ -40,6 +43,9 @@ pub struct OpenTrafficNeeds {
     pub cross_entrance_collisions: bool,
     /// Deadlock grace beyond 60 s for a run with these inputs (s): one cycle for a signal.
     pub deadlock_extra_s: fn(&BuildInputs<'_>) -> anyhow::Result<f64>,
+    /// A line `crossway traffic` prints for a run with these inputs, if any (the signal's
+    /// timing and Webster's analytic delay).
+    pub note: fn(&BuildInputs<'_>) -> anyhow::Result<Option<String>>,
 }
 
 impl OpenTrafficNeeds {
@@ -47,6 +53,7 @@ impl OpenTrafficNeeds {
     pub const STANDARD: OpenTrafficNeeds = OpenTrafficNeeds {
         cross_entrance_collisions: true,
         deadlock_extra_s: |_| Ok(0.0),
+        note: |_| Ok(None),
     };
 }
 
@@ -121,6 +128,31 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         open_traffic: OpenTrafficNeeds::STANDARD,
     },
     ControllerEntry {
+        name: "overpass",
+        help: "the physical limit: entrances ignore each other, car following in each lane (open traffic skips cross-entrance collisions)",
+        build: |_| Ok(Box::new(Overpass::default())),
+        open_traffic: OpenTrafficNeeds {
+            cross_entrance_collisions: false,
+            ..OpenTrafficNeeds::STANDARD
+        },
+    },
+    ControllerEntry {
+        name: "signal",
+        help: "fixed-time signal, 4 phases, Webster's timing from the run's flows (minimum greens without a demand)",
+        build: |i| Ok(Box::new(Signal::with_timing(signal_timing(i)?))),
+        open_traffic: OpenTrafficNeeds {
+            cross_entrance_collisions: true,
+            deadlock_extra_s: |i| Ok(signal_timing(i)?.cycle_s()),
+            note: |i| Ok(Some(signal_timing(i)?.to_string())),
+        },
+    },
+    ControllerEntry {
+        name: "stop",
+        help: "all-way stop: every vehicle stops, then goes in order of arrival when no conflicting vehicle is in or committed to the box",
+        build: |_| Ok(Box::new(AllWayStop::default())),
+        open_traffic: OpenTrafficNeeds::STANDARD,
+    },
+    ControllerEntry {
         name: "cruise",
         help: "everyone accelerates to 10 m/s, no coordination",
         build: |_| Ok(Box::new(Cruise)),
@@ -133,6 +165,14 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         open_traffic: OpenTrafficNeeds::STANDARD,
     },
 ];
+
+/// The signal's timing for a run's inputs: Webster's from its per-entrance flows, or every
+/// green at the minimum when there is no demand (the paper's episodes, the coordinator).
+fn signal_timing(inputs: &BuildInputs<'_>) -> anyhow::Result<SignalTiming> {
+    Ok(SignalTiming::from_flows(
+        inputs.entrance_flows_vph.unwrap_or([0.0; 4]),
+    )?)
+}
 
 /// The registry entry of `name`, or an error listing the known names.
 pub fn controller_entry(name: &str) -> anyhow::Result<&'static ControllerEntry> {

@@ -257,6 +257,19 @@ fn report(args: &TrafficArgs, names: &[String], runs: &[TrafficRun]) -> anyhow::
     );
     print!("{}", sweep_table(&figures, names));
     print!("{}", capacity_table(&figures, names));
+    for (run, f) in runs.iter().zip(&figures) {
+        let inputs = BuildInputs {
+            options: &args.options,
+            entrance_flows_vph: Some(run.log.config.demand.entrance_flows_vph()),
+        };
+        if let Some(note) = (controller_entry(&run.controller)?.open_traffic.note)(&inputs)? {
+            let simulated = f.delay_mean_s.map_or("n/a".into(), |d| format!("{d:.1} s"));
+            println!(
+                "{} at {:.0} veh/h: {note}; simulated mean delay {simulated}",
+                run.controller, f.flow_vph
+            );
+        }
+    }
     for run in runs.iter().filter(|r| r.failed_cycles > 0) {
         println!(
             "note: {} at {:.0} veh/h failed on {} cycles (vehicles braked); first: {}",
