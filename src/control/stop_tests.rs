@@ -21,8 +21,10 @@ fn run_episode(vehicles: &[(Route, f64, f64)]) -> (Option<Outcome>, Vec<usize>, 
             })
             .collect(),
     };
-    let mut world = WorldParams::default();
-    world.max_steps = 3000;
+    let world = WorldParams {
+        max_steps: 3000,
+        ..Default::default()
+    };
     let mut sim = Simulator::new(world);
     sim.reset(&spec);
     let mut c = AllWayStop::default();

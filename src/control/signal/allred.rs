@@ -78,7 +78,7 @@ mod tests {
         // A left-turner at 30 km/h just too close to stop is among the slowest to clear.
         let v0 = 30.0 / 3.6;
         let left = clearance_steps(Route::DL, stop_distance_m(v0, 3.0), v0, v0);
-        assert!(left <= amber + all_red - 1, "{left} vs {amber} + {all_red}");
+        assert!(left < amber + all_red, "{left} vs {amber} + {all_red}");
         // Hand check: 30 km/h, 12.3 m to the line, 12.57 m of arc and 4.7 m of body:
         // about 1.5 s to the line and 1.75 s in the box, 3.2 to 3.3 s in all.
         assert!((31..=34).contains(&left), "{left}");

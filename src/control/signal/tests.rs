@@ -25,8 +25,10 @@ fn episode_with_queues_on_every_approach_passes_and_nobody_enters_on_red() {
         }
     }
     let spec = EpisodeSpec { seed: 2, vehicles };
-    let mut world = WorldParams::default();
-    world.max_steps = 3000;
+    let world = WorldParams {
+        max_steps: 3000,
+        ..Default::default()
+    };
     let mut sim = Simulator::new(world);
     sim.reset(&spec);
     let timing = SignalTiming::with_greens([6.0; 4]).unwrap();
@@ -121,7 +123,6 @@ fn amber_decision_is_taken_once_stop_if_comfortable_else_go() {
     .unwrap();
     assert_eq!(c.choices.get(&0).map(|x| x.2), Some(AmberChoice::Stop));
     assert_eq!(c.choices.get(&1).map(|x| x.2), Some(AmberChoice::Go));
-    assert!(out[0] < 0.0 || out[0] <= 5.0);
     assert!(out[1] >= 0.0, "a going driver does not brake: {}", out[1]);
     // Once decided, a driver keeps its choice for the rest of the amber.
     let slower = [
@@ -140,6 +141,23 @@ fn amber_decision_is_taken_once_stop_if_comfortable_else_go() {
     )
     .unwrap();
     assert_eq!(c.choices.get(&1).map(|x| x.2), Some(AmberChoice::Go));
+    // The stopping driver brakes once 3 m/s^2 is what it takes (11 m from the line at 8 m/s).
+    let closer = [
+        SceneVehicle {
+            s_m: line - 11.0,
+            ..scene[0]
+        },
+        slower[1],
+    ];
+    c.decide(
+        &Scene {
+            vehicles: &closer,
+            cycle: 52,
+        },
+        &mut out,
+    )
+    .unwrap();
+    assert!(out[0] < -3.0 && out[0] >= -5.0, "{}", out[0]);
     // After the amber the choices are gone.
     c.decide(
         &Scene {
