@@ -33,13 +33,7 @@ impl Controller for Overpass {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
-        if accel_mps2.len() != scene.vehicles.len() {
-            return Err(ControlError::Failed(format!(
-                "{} commands for {} vehicles",
-                accel_mps2.len(),
-                scene.vehicles.len()
-            )));
-        }
+        super::following::check_command_slots(scene, accel_mps2)?;
         for (i, a) in accel_mps2.iter_mut().enumerate() {
             *a =
                 self.rule

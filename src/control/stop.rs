@@ -133,13 +133,7 @@ impl Controller for AllWayStop {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
-        if accel_mps2.len() != scene.vehicles.len() {
-            return Err(ControlError::Failed(format!(
-                "{} commands for {} vehicles",
-                accel_mps2.len(),
-                scene.vehicles.len()
-            )));
-        }
+        super::following::check_command_slots(scene, accel_mps2)?;
         self.desired.update(scene.vehicles, scene.cycle);
         self.update_right_of_way(scene.vehicles, scene.cycle);
         for (i, v) in scene.vehicles.iter().enumerate() {

@@ -98,6 +98,21 @@ impl FollowingRule {
     }
 }
 
+/// The check every reference controller makes first: one command slot per scene vehicle.
+pub fn check_command_slots(
+    scene: &crate::control::Scene<'_>,
+    accel_mps2: &[f64],
+) -> Result<(), crate::control::ControlError> {
+    if accel_mps2.len() == scene.vehicles.len() {
+        return Ok(());
+    }
+    Err(crate::control::ControlError::Failed(format!(
+        "{} commands for {} vehicles",
+        accel_mps2.len(),
+        scene.vehicles.len()
+    )))
+}
+
 /// Free-road command: towards `target_mps` at up to 5 m/s^2 either way.
 pub fn free_accel_mps2(speed_mps: f64, target_mps: f64) -> f64 {
     ((target_mps - speed_mps) / DT_S).clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)

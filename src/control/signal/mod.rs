@@ -95,13 +95,7 @@ impl Controller for Signal {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
-        if accel_mps2.len() != scene.vehicles.len() {
-            return Err(ControlError::Failed(format!(
-                "{} commands for {} vehicles",
-                accel_mps2.len(),
-                scene.vehicles.len()
-            )));
-        }
+        super::following::check_command_slots(scene, accel_mps2)?;
         let cycle = scene.cycle;
         self.desired.update(scene.vehicles, cycle);
         for (i, v) in scene.vehicles.iter().enumerate() {
