@@ -7,6 +7,7 @@ pub mod cruise;
 pub mod fcfs;
 pub mod policy;
 pub mod shield;
+pub mod supervisor;
 pub mod vics;
 
 use crate::scenario::Route;

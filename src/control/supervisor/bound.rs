@@ -1,0 +1,28 @@
+//! How far a follower may be at each step ahead: at or before its stretch start, or a lane
+//! gap behind the leader's lower envelope, or anywhere once that envelope is past the
+//! leader's stretch end.
+
+use super::envelope::ENVELOPE_LEN;
+use super::order::OrderedPair;
+
+/// Bound on the follower's position `t` steps ahead, given the leader's lower envelope
+/// value `leader_low_m` at that step.
+#[inline]
+pub fn follower_bound_m(pair: &OrderedPair, leader_low_m: f64) -> f64 {
+    let g = pair.geometry;
+    if leader_low_m > g.leader_hi_m {
+        return f64::INFINITY;
+    }
+    let lane = g.lane.map_or(f64::NEG_INFINITY, |l| {
+        leader_low_m - l.leader_offset_m - l.gap_m + l.follower_offset_m
+    });
+    g.follower_lo_m.max(lane)
+}
+
+/// Lowers `bound[t]` to the pair's bound `t` steps ahead, for every `t`.
+#[inline]
+pub fn tighten(bound: &mut [f64; ENVELOPE_LEN], pair: &OrderedPair, leader_low: &[f64; ENVELOPE_LEN]) {
+    for (b, &low) in bound.iter_mut().zip(leader_low) {
+        *b = b.min(follower_bound_m(pair, low));
+    }
+}

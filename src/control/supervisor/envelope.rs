@@ -1,0 +1,161 @@
+//! Braking envelopes: where a vehicle can be at each of the next steps if it brakes at
+//! 5 m/s^2 from now on, with the position noise of every step within its bound.
+//!
+//! The lower envelope bounds from below where the vehicle can be whatever it is commanded
+//! (braking is the slowest it can go, and a faster speed gains more than it adds to the
+//! noise bound while `k * c1 < 1/2`); the upper envelope bounds from above where it ends up
+//! if it brakes. See docs/supervisor.md.
+
+use crate::scenario::dynamics::step_prior;
+use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S, SPEED_MAX_MPS};
+
+/// Steps covered by an envelope: braking from 10 m/s at 5 m/s^2 stops within 20 steps.
+pub const HORIZON_STEPS: usize = 20;
+
+/// Length of an envelope array: steps `0..=HORIZON_STEPS + 1` (one more than the horizon,
+/// so that a leader's envelope can be read one cycle ahead).
+pub const ENVELOPE_LEN: usize = HORIZON_STEPS + 2;
+
+/// Slack kept on every bound for the floor part of the noise, `k * c2` per step (m): at
+/// `k = 4` and `c2 = 2e-7` m, a follower and a leader each in the scene for up to 6,000
+/// steps (10 minutes), every step's floor noise at its bound against them, use 9.6 mm.
+pub const FLOOR_SLACK_M: f64 = 0.01;
+
+/// The stated per-step noise bound: `|psi| <= k * (c1 * v * tau + c2)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseBound {
+    /// Standard deviations covered per step (`k`).
+    pub k_sigma: f64,
+    /// Noise gain `c1` of the world protected against.
+    pub noise_c1: f64,
+    /// Noise floor `c2` (m).
+    pub noise_c2_m: f64,
+}
+
+impl NoiseBound {
+    /// Bound on the speed part of one step's position noise taken at speed `speed_mps`
+    /// (m): `k * c1 * v * tau`. The floor part (`k * c2` per step, 8e-7 m at `k = 4`) is
+    /// left to [`FLOOR_SLACK_M`]: counted per step it would grow a stopped vehicle's
+    /// envelope without end.
+    #[inline]
+    pub fn step_m(&self, speed_mps: f64) -> f64 {
+        self.k_sigma * self.noise_c1 * speed_mps * DT_S
+    }
+
+    /// The whole stated bound of one step's noise, floor included (m):
+    /// `k * (c1 * v * tau + c2)`.
+    pub fn full_step_m(&self, speed_mps: f64) -> f64 {
+        self.step_m(speed_mps) + self.k_sigma * self.noise_c2_m
+    }
+
+    /// Whether the bound keeps the envelopes sound (`k * c1 < 1/2`, see the proof).
+    pub fn is_sound(&self) -> bool {
+        self.k_sigma.is_finite()
+            && self.k_sigma >= 0.0
+            && self.noise_c1.is_finite()
+            && self.noise_c1 >= 0.0
+            && self.noise_c2_m.is_finite()
+            && self.noise_c2_m >= 0.0
+            && self.k_sigma * self.noise_c1 < 0.5
+    }
+}
+
+/// Fills `out[t]` (t = 0..len) with the braking positions from `(s, v)` shifted by the
+/// accumulated noise bound: `sign = -1` gives the lower envelope, `+1` the upper one.
+#[inline]
+pub fn braking_envelope(s_m: f64, speed_mps: f64, noise: &NoiseBound, sign: f64, out: &mut [f64]) {
+    let (mut s, mut v) = (s_m, speed_mps.clamp(0.0, SPEED_MAX_MPS));
+    let mut margin = 0.0;
+    for slot in out.iter_mut() {
+        *slot = s + sign * margin;
+        margin += noise.step_m(v);
+        let (s1, v1) = step_prior(s, v, -ACCEL_MAX_MPS2);
+        s = s1;
+        v = v1;
+    }
+}
+
+/// Upper envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
+/// the noise-free next state, plus this step's noise bound, then braking. `out[t]` bounds
+/// the position `t` steps after the next cycle.
+#[inline]
+pub fn upper_after_command(
+    s_m: f64,
+    speed_mps: f64,
+    accel_mps2: f64,
+    noise: &NoiseBound,
+    out: &mut [f64],
+) {
+    let v = speed_mps.clamp(0.0, SPEED_MAX_MPS);
+    let (s1, v1) = step_prior(s_m, v, accel_mps2);
+    braking_envelope(s1 + noise.step_m(v), v1, noise, 1.0, out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const NOISE: NoiseBound = NoiseBound {
+        k_sigma: 4.0,
+        noise_c1: 1.0 / 15.0,
+        noise_c2_m: 2e-7,
+    };
+
+    #[test]
+    fn braking_from_top_speed_stops_within_the_horizon() {
+        let mut up = [0.0; ENVELOPE_LEN];
+        braking_envelope(0.0, 10.0, &NOISE, 1.0, &mut up);
+        // 10 m of braking plus at most 4/15 * 10.5 m of noise bound plus the c2 floor.
+        let last = up[HORIZON_STEPS];
+        assert!((10.0..10.0 + 2.81).contains(&last), "{last}");
+        assert!(up.windows(2).all(|w| w[1] >= w[0]));
+        // Stopped: the envelope stays put.
+        assert_eq!(up[HORIZON_STEPS + 1], up[HORIZON_STEPS]);
+    }
+
+    #[test]
+    fn the_lower_envelope_of_any_command_lies_above_that_of_braking() {
+        // One step under command a then braking, against braking now, at every step ahead.
+        let mut now = [0.0; ENVELOPE_LEN];
+        let mut next = [0.0; ENVELOPE_LEN];
+        for v10 in 0..=100 {
+            let v = f64::from(v10) / 10.0;
+            braking_envelope(3.0, v, &NOISE, -1.0, &mut now);
+            for a10 in -50..=50 {
+                let a = f64::from(a10) / 10.0;
+                let (s1, v1) = step_prior(3.0, v, a);
+                braking_envelope(s1 - NOISE.step_m(v), v1, &NOISE, -1.0, &mut next);
+                for t in 0..ENVELOPE_LEN - 1 {
+                    assert!(
+                        next[t] >= now[t + 1] - 1e-12,
+                        "v {v} a {a} t {t}: {} < {}",
+                        next[t],
+                        now[t + 1]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn braking_keeps_the_upper_envelope() {
+        let mut now = [0.0; ENVELOPE_LEN];
+        let mut next = [0.0; ENVELOPE_LEN];
+        braking_envelope(7.0, 8.3, &NOISE, 1.0, &mut now);
+        upper_after_command(7.0, 8.3, -5.0, &NOISE, &mut next);
+        for t in 0..ENVELOPE_LEN - 1 {
+            assert!((next[t] - now[t + 1]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn soundness_condition() {
+        assert!(NOISE.is_sound());
+        assert!(!NoiseBound {
+            k_sigma: 4.0,
+            noise_c1: 1.0 / 6.0,
+            noise_c2_m: 0.0
+        }
+        .is_sound());
+    }
+}

@@ -1,0 +1,326 @@
+//! Property tests: random scenes (any number of vehicles, any routes, keys not contiguous,
+//! new vehicles entering at s = 0), random and adversarial commands, noise at its bound:
+//! after every supervised step the property holds and no bodies overlap, or the test
+//! prints the state that breaks it.
+
+use super::envelope::NoiseBound;
+use super::{Supervisor, SupervisorConfig};
+use crate::control::SceneVehicle;
+use crate::scenario::body::bodies_overlap;
+use crate::scenario::dynamics::applied_accel_mps2;
+use crate::scenario::params::{DT_S, SPEED_MAX_MPS, VEHICLE_LENGTH_M};
+use crate::scenario::{Arm, EpisodeSpec, Route};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// How the commands of a run are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Commands {
+    /// Uniform in [-8, 8] m/s^2, fresh every step.
+    Random,
+    /// Everyone at full acceleration (the `cruise` adversary).
+    Full,
+    /// Extremes: +-30 m/s^2, sometimes NaN or infinite.
+    Wild,
+    /// Each vehicle keeps a random command for a random number of steps.
+    Sticky,
+}
+
+/// How the noise of a run is drawn (always within the stated bound).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Noise {
+    /// Normal, truncated at the bound.
+    Truncated,
+    /// At the bound, with a random sign every step.
+    Extreme,
+}
+
+/// Totals of a property run.
+#[derive(Debug, Default)]
+struct RunStats {
+    steps: u64,
+    vehicle_steps: u64,
+    passed: u64,
+    entered: u64,
+    refused_entries: u64,
+    replaced: u64,
+}
+
+fn noise_bound(c1: f64) -> NoiseBound {
+    NoiseBound {
+        k_sigma: super::K_SIGMA_DEFAULT,
+        noise_c1: c1,
+        noise_c2_m: 2e-7,
+    }
+}
+
+fn dump(vs: &[SceneVehicle]) -> String {
+    vs.iter()
+        .map(|v| format!("  #{} {} s={:.4} v={:.4}\n", v.key, v.route, v.s_m, v.speed_mps))
+        .collect()
+}
+
+fn routes_of(arm: Arm) -> Vec<Route> {
+    Route::ALL.into_iter().filter(|r| r.entrance() == arm).collect()
+}
+
+/// A random scene that has the property: vehicles drawn one at a time, kept when the
+/// scene with them still has it.
+fn random_scene(rng: &mut ChaCha8Rng, sup: &mut Supervisor, next_key: &mut usize) -> Vec<SceneVehicle> {
+    let target = rng.random_range(1..=30);
+    let mut scene = Vec::new();
+    if rng.random_bool(0.3) {
+        // A paper episode's initial state, vehicle by vehicle.
+        let spec = EpisodeSpec::generate(rng.random());
+        for v in spec.vehicles {
+            *next_key += rng.random_range(1..5);
+            scene.push(SceneVehicle { key: *next_key, route: v.route, s_m: v.s, speed_mps: v.v });
+            if !sup.violations(&scene).is_empty() {
+                scene.pop();
+            }
+        }
+        return scene;
+    }
+    for _ in 0..4 * target {
+        if scene.len() >= target {
+            break;
+        }
+        let route = Route::ALL[rng.random_range(0..12)];
+        *next_key += rng.random_range(1..5);
+        scene.push(SceneVehicle {
+            key: *next_key,
+            route,
+            s_m: rng.random_range(0.0..route.passed_s_m()),
+            speed_mps: rng.random_range(0.0..=SPEED_MAX_MPS),
+        });
+        if !sup.violations(&scene).is_empty() {
+            scene.pop();
+        }
+    }
+    scene
+}
+
+/// Open-traffic entry (SCENARIO.md): at most one vehicle per entrance per step, its centre
+/// at s = 0, when the last vehicle of the entrance has its rear at least 2 m + v_in * 1 s
+/// ahead of the new front. Returns whether an entry was attempted and whether it was kept.
+fn try_entry(rng: &mut ChaCha8Rng, scene: &mut Vec<SceneVehicle>, sup: &mut Supervisor, next_key: &mut usize, stats: &mut RunStats) {
+    for arm in [Arm::D, Arm::R, Arm::U, Arm::L] {
+        if !rng.random_bool(0.08) {
+            continue;
+        }
+        let v0: f64 = rng.random_range(20.0..30.0) / 3.6;
+        let last = scene
+            .iter()
+            .filter(|v| v.route.entrance() == arm)
+            .min_by(|a, b| a.s_m.total_cmp(&b.s_m));
+        let v_in = match last {
+            Some(l) if l.s_m <= 50.0 => v0.min(l.speed_mps),
+            _ => v0,
+        };
+        if let Some(l) = last {
+            let rear_gap = (l.s_m - VEHICLE_LENGTH_M / 2.0) - VEHICLE_LENGTH_M / 2.0;
+            if rear_gap < 2.0 + v_in {
+                continue;
+            }
+        }
+        let routes = routes_of(arm);
+        *next_key += rng.random_range(1..1000);
+        scene.push(SceneVehicle {
+            key: *next_key,
+            route: routes[rng.random_range(0..routes.len())],
+            s_m: 0.0,
+            speed_mps: v_in,
+        });
+        if sup.violations(scene).is_empty() {
+            stats.entered += 1;
+        } else {
+            scene.pop();
+            stats.refused_entries += 1;
+        }
+    }
+}
+
+fn command(rng: &mut ChaCha8Rng, mode: Commands, sticky: &mut (f64, u32)) -> f64 {
+    match mode {
+        Commands::Random => rng.random_range(-8.0..8.0),
+        Commands::Full => 5.0,
+        Commands::Wild => match rng.random_range(0..10) {
+            0 => f64::NAN,
+            1 => f64::INFINITY,
+            2..=5 => 30.0,
+            _ => -30.0 * rng.random::<f64>(),
+        },
+        Commands::Sticky => {
+            if sticky.1 == 0 {
+                *sticky = (rng.random_range(-5.0..5.0), rng.random_range(1..30));
+            }
+            sticky.1 -= 1;
+            sticky.0
+        }
+    }
+}
+
+/// One property run: `episodes` random scenes of `steps` supervised steps each.
+fn property_run(seed: u64, episodes: usize, steps: usize, c1: f64, mode: Commands, noise: Noise, entries: bool) -> RunStats {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let bound = noise_bound(c1);
+    let config = SupervisorConfig { noise: bound };
+    let mut sup = Supervisor::new(config).expect("sound bound");
+    let mut checker = Supervisor::new(config).expect("sound bound");
+    let mut stats = RunStats::default();
+    let mut next_key = 0usize;
+    let mut accel = Vec::new();
+    let mut sticky: Vec<(f64, u32)> = Vec::new();
+    for _ in 0..episodes {
+        sup.reset();
+        checker.reset();
+        let mut scene = random_scene(&mut rng, &mut checker, &mut next_key);
+        for step in 0..steps {
+            if entries {
+                try_entry(&mut rng, &mut scene, &mut sup, &mut next_key, &mut stats);
+            }
+            if scene.is_empty() {
+                break;
+            }
+            sticky.resize(scene.len(), (0.0, 0));
+            accel.clear();
+            for st in sticky.iter_mut().take(scene.len()) {
+                accel.push(command(&mut rng, mode, st));
+            }
+            let before = scene.clone();
+            let done = sup.supervise(&scene, &mut accel);
+            stats.replaced += u64::from(done.replaced);
+            for (v, &a) in scene.iter_mut().zip(&accel) {
+                let v0 = v.speed_mps;
+                let a = applied_accel_mps2(a, v0);
+                let e = bound.full_step_m(v0);
+                let psi = match noise {
+                    Noise::Truncated => {
+                        let z: f64 = StandardNormal.sample(&mut rng);
+                        (z * (c1 * v0 * DT_S + bound.noise_c2_m)).clamp(-e, e)
+                    }
+                    Noise::Extreme => {
+                        if rng.random_bool(0.5) {
+                            e
+                        } else {
+                            -e
+                        }
+                    }
+                };
+                v.s_m += v0 * DT_S + 0.5 * a * DT_S * DT_S + psi;
+                v.speed_mps = (v0 + a * DT_S).clamp(0.0, SPEED_MAX_MPS);
+            }
+            stats.steps += 1;
+            stats.vehicle_steps += scene.len() as u64;
+            for i in 0..scene.len() {
+                for j in i + 1..scene.len() {
+                    let (a, b) = (&scene[i], &scene[j]);
+                    assert!(
+                        !bodies_overlap(&a.route.pose(a.s_m), &b.route.pose(b.s_m)),
+                        "collision of #{} and #{} at step {step} (seed {seed}, {mode:?}, {noise:?}, c1 {c1})\nbefore:\n{}commands {accel:?}\nafter:\n{}",
+                        a.key, b.key, dump(&before), dump(&scene)
+                    );
+                }
+            }
+            let before_len = scene.len();
+            scene.retain(|v| v.s_m < v.route.passed_s_m());
+            stats.passed += (before_len - scene.len()) as u64;
+            // The checker sees the orders the supervisor used (its own copy of them).
+            checker.orders.clone_from(&sup.orders);
+            let broken = checker.violations(&scene);
+            assert!(
+                broken.is_empty(),
+                "property broken after step {step} (seed {seed}, {mode:?}, {noise:?}, c1 {c1}):\n{}\nbefore:\n{}commands {accel:?}\nafter:\n{}",
+                broken.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("\n"),
+                dump(&before),
+                dump(&scene)
+            );
+        }
+    }
+    stats
+}
+
+fn suite(scale: usize) -> RunStats {
+    let mut total = RunStats::default();
+    let mut seed = 1;
+    for c1 in [1.0 / 30.0, 1.0 / 15.0] {
+        for mode in [Commands::Random, Commands::Full, Commands::Wild, Commands::Sticky] {
+            for noise in [Noise::Truncated, Noise::Extreme] {
+                for entries in [false, true] {
+                    let s = property_run(seed, scale, 200, c1, mode, noise, entries);
+                    seed += 1;
+                    total.steps += s.steps;
+                    total.vehicle_steps += s.vehicle_steps;
+                    total.passed += s.passed;
+                    total.entered += s.entered;
+                    total.refused_entries += s.refused_entries;
+                    total.replaced += s.replaced;
+                }
+            }
+        }
+    }
+    total
+}
+
+#[test]
+fn the_property_holds_after_every_supervised_step() {
+    // 32 configurations x 16 scenes x up to 200 steps: about 1e5 supervised steps.
+    let s = suite(16);
+    eprintln!("{s:?}");
+    assert!(s.steps > 50_000, "{s:?}");
+    assert!(s.passed > 1000, "vehicles must get through, not just stop: {s:?}");
+    assert!(s.replaced > 1000, "the adversaries must have been overruled: {s:?}");
+    assert!(s.entered > 1000, "{s:?}");
+}
+
+#[test]
+#[ignore = "long: millions of supervised steps (cargo test --release -- --ignored supervisor)"]
+fn the_property_holds_over_millions_of_steps() {
+    let s = suite(500);
+    eprintln!("{s:?}");
+    assert!(s.steps > 2_000_000, "{s:?}");
+}
+
+#[test]
+fn a_lone_vehicle_is_never_overruled_and_non_numbers_brake() {
+    let mut sup = Supervisor::new(SupervisorConfig::default()).expect("default is sound");
+    let lone = [SceneVehicle { key: 9, route: Route::DL, s_m: 40.0, speed_mps: 10.0 }];
+    let mut a = [5.0];
+    sup.supervise(&lone, &mut a);
+    assert_eq!(a, [5.0]);
+    let mut a = [f64::NAN];
+    sup.supervise(&lone, &mut a);
+    assert_eq!(a, [-5.0]);
+    assert_eq!(sup.interventions().totals.replaced, 1);
+    assert_eq!(sup.interventions().of_vehicle(9), 1);
+}
+
+#[test]
+fn crossing_vehicles_at_full_speed_one_yields() {
+    let mut sup = Supervisor::new(SupervisorConfig::default()).expect("default is sound");
+    let mut scene = vec![
+        SceneVehicle { key: 100, route: Route::DU, s_m: 20.0, speed_mps: 10.0 },
+        SceneVehicle { key: 7, route: Route::LR, s_m: 20.5, speed_mps: 10.0 },
+    ];
+    let mut replaced = [0u64; 2];
+    for _ in 0..100 {
+        let mut a = [5.0, 5.0];
+        sup.supervise(&scene, &mut a);
+        for (v, a) in scene.iter_mut().zip(a) {
+            replaced[usize::from(v.key == 7)] += u64::from(a != 5.0);
+            let (s, speed) = crate::scenario::dynamics::step_prior(v.s_m, v.speed_mps, a);
+            (v.s_m, v.speed_mps) = (s, speed);
+        }
+        scene.retain(|v| v.s_m < v.route.passed_s_m());
+    }
+    assert_eq!(replaced[1], 0, "the one further along leads");
+    assert!(replaced[0] > 0, "the other yields");
+    assert!(scene.is_empty(), "both got through: {scene:?}");
+}
+
+#[test]
+fn an_unsound_bound_is_refused() {
+    let config = SupervisorConfig { noise: noise_bound(1.0 / 6.0) };
+    assert!(Supervisor::new(config).is_err());
+}
