@@ -7,7 +7,10 @@ use crossway::control::cruise::Cruise;
 use crossway::control::fcfs::Fcfs;
 use crossway::control::shield::{Fallback, Shield, ShieldConfig};
 use crossway::control::vics::{Vics, VicsConfig};
+use crossway::control::supervisor::envelope::NoiseBound;
+use crossway::control::supervisor::{Supervised, SupervisorConfig};
 use crossway::control::Controller;
+use crossway::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
 use std::path::PathBuf;
 
 /// Options some controllers need, shared by every subcommand that builds controllers.
@@ -19,7 +22,30 @@ pub struct ControllerOptions {
     /// Wall-clock budget per VICS solve (ms).
     #[arg(long, value_name = "MS", default_value_t = 50.0)]
     pub vics_budget_ms: f64,
+    /// Noise bound of `supervised:NAME` controllers, in standard deviations of one step's
+    /// position noise (k * c1 must stay below 1/2).
+    #[arg(long, value_name = "K", default_value_t = crossway::control::supervisor::K_SIGMA_DEFAULT)]
+    pub supervisor_k: f64,
+    /// Noise gain c1 the supervisor protects against [default: the run's --noise, else 1/30].
+    #[arg(long, value_name = "C1")]
+    pub supervisor_noise: Option<f64>,
 }
+
+impl ControllerOptions {
+    /// The supervisor settings these options ask for.
+    pub fn supervisor_config(&self) -> SupervisorConfig {
+        SupervisorConfig {
+            noise: NoiseBound {
+                k_sigma: self.supervisor_k,
+                noise_c1: self.supervisor_noise.unwrap_or(NOISE_C1_DEFAULT),
+                noise_c2_m: NOISE_C2_M,
+            },
+        }
+    }
+}
+
+/// Prefix of a supervised controller's name: `supervised:NAME` is NAME behind the supervisor.
+pub const SUPERVISED_PREFIX: &str = "supervised:";
 
 /// One registered controller.
 pub struct ControllerEntry {
@@ -92,11 +118,16 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
     },
 ];
 
-/// Builds the controller registered as `name`.
+/// Builds the controller registered as `name`, or `supervised:NAME`: NAME behind the
+/// supervisor (`control::supervisor`).
 pub fn build_controller(
     name: &str,
     options: &ControllerOptions,
 ) -> anyhow::Result<Box<dyn Controller>> {
+    if let Some(inner) = name.strip_prefix(SUPERVISED_PREFIX) {
+        let inner = build_controller(inner, options)?;
+        return Ok(Box::new(Supervised::new(inner, options.supervisor_config())?));
+    }
     match CONTROLLERS.iter().find(|e| e.name == name) {
         Some(entry) => (entry.build)(options),
         None => anyhow::bail!(
@@ -112,9 +143,12 @@ pub fn build_controller(
 
 /// `NAME  help` lines for `--help` texts and error messages.
 pub fn controller_list() -> String {
-    CONTROLLERS
+    let mut lines: Vec<String> = CONTROLLERS
         .iter()
         .map(|e| format!("  {:<12} {}", e.name, e.help))
-        .collect::<Vec<_>>()
-        .join("\n")
+        .collect();
+    lines.push(format!(
+        "  {SUPERVISED_PREFIX}NAME  any of the above behind the safety supervisor (--supervisor-k, --supervisor-noise)"
+    ));
+    lines.join("\n")
 }

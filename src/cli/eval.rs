@@ -44,6 +44,10 @@ pub struct EvalArgs {
     /// at the start (e.g. `L:LU>LD`: LU ahead of LD), most failures first.
     #[arg(long)]
     pub by_lane_order: bool,
+    /// Run every controller behind the safety supervisor (as if named `supervised:NAME`),
+    /// protecting against this run's --noise unless --supervisor-noise says otherwise.
+    #[arg(long)]
+    pub supervise: bool,
     /// Options of the controllers.
     #[command(flatten)]
     pub options: ControllerOptions,
@@ -53,9 +57,17 @@ pub struct EvalArgs {
 const DEFAULT_EPISODES: usize = 1000;
 
 /// Runs `crossway eval`.
-pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
     if !(args.noise.is_finite() && args.noise >= 0.0) {
         anyhow::bail!("--noise must be a finite number >= 0, got {}", args.noise);
+    }
+    args.options.supervisor_noise.get_or_insert(args.noise);
+    if args.supervise {
+        for name in &mut args.controllers {
+            if !name.starts_with(super::controllers::SUPERVISED_PREFIX) {
+                *name = format!("{}{name}", super::controllers::SUPERVISED_PREFIX);
+            }
+        }
     }
     let params = WorldParams {
         noise_c1: args.noise,

@@ -99,3 +99,19 @@ pub fn choose(
         was_unsafe: false,
     }
 }
+
+/// [`choose`] against the stricter `strict` bound (hold before the first stretch, not
+/// inside the box) where full braking can keep it, else against the property's `bound`.
+pub fn choose_not_blocking(
+    v: &SceneVehicle,
+    proposed_mps2: f64,
+    strict: &[f64; ENVELOPE_LEN],
+    bound: &[f64; ENVELOPE_LEN],
+    noise: &NoiseBound,
+) -> Decision {
+    if keeps_bound(v, -ACCEL_MAX_MPS2, strict, noise, FLOOR_SLACK_M) {
+        choose(v, proposed_mps2, strict, noise)
+    } else {
+        choose(v, proposed_mps2, bound, noise)
+    }
+}

@@ -14,6 +14,11 @@
 //! are replaced by the largest acceleration not above the proposed one that keeps the
 //! property ([`choose`]); full braking always does from a state that has it.
 //!
+//! For liveness, not safety, a vehicle that must yield somewhere on its route is held
+//! before the first stretch it can still stop before (it does not enter the box to wait
+//! inside it, blocking others: waits could then form a cycle), whenever full braking can
+//! keep that stricter bound.
+//!
 //! Any number of vehicles on any routes, several per lane, keys unique but arbitrary, new
 //! vehicles any cycle. The cost per cycle is quadratic in the vehicles only through a table
 //! look-up per pair.
@@ -101,6 +106,9 @@ pub struct Supervisor {
     pairs: Vec<OrderedPair>,
     bound: Vec<[f64; ENVELOPE_LEN]>,
     has_leader: Vec<bool>,
+    first_lo: Vec<f64>,
+    strict: Vec<[f64; ENVELOPE_LEN]>,
+    proposed_stop: Vec<f64>,
     interventions: Interventions,
 }
 
@@ -124,6 +132,9 @@ impl Supervisor {
             pairs: Vec::new(),
             bound: Vec::new(),
             has_leader: Vec::new(),
+            first_lo: Vec::new(),
+            strict: Vec::new(),
+            proposed_stop: Vec::new(),
             interventions: Interventions::default(),
         })
     }
@@ -164,12 +175,13 @@ impl Supervisor {
 
     /// Orders the pairs of the prepared scene against the stored orders; the new orders go
     /// to the scratch map (`supervise` then keeps them, `check` does not).
-    fn order(&mut self, vehicles: &[SceneVehicle]) {
+    fn order(&mut self, vehicles: &[SceneVehicle], with_commands: bool) {
         let inputs = OrderInputs {
             vehicles,
             valid: &self.valid,
             upper: &self.up,
             keys: &self.keys,
+            proposed_stop_m: with_commands.then_some(&self.proposed_stop[..]),
         };
         assign_orders(&inputs, &self.orders, &mut self.pairs, &mut self.scratch_orders);
     }
@@ -185,17 +197,42 @@ impl Supervisor {
         let vehicles = &vehicles[..n];
         self.interventions.begin(n);
         self.prepare(vehicles);
-        self.order(vehicles);
+        self.proposed_stop.clear();
+        let noise = self.config.noise;
+        let mut up = [0.0; envelope::HORIZON_STEPS + 1];
+        for (v, &a) in vehicles.iter().zip(accel_mps2.iter()) {
+            let a = if a.is_finite() { a } else { -crate::scenario::params::ACCEL_MAX_MPS2 };
+            if v.s_m.is_finite() && v.speed_mps.is_finite() {
+                envelope::upper_after_command(v.s_m, v.speed_mps, a, &noise, &mut up);
+            }
+            self.proposed_stop.push(up[envelope::HORIZON_STEPS]);
+        }
+        self.order(vehicles, true);
         std::mem::swap(&mut self.orders, &mut self.scratch_orders);
+        self.first_lo.clear();
+        self.first_lo.resize(n, f64::INFINITY);
+        for p in &self.pairs {
+            let follower_lo = p.geometry.follower_lo_m;
+            let leader_lo = pairs::pair_geometry(vehicles[p.leader].route, vehicles[p.follower].route)
+                .map_or(f64::INFINITY, |g| g.follower_lo_m);
+            for (k, lo) in [(p.follower, follower_lo), (p.leader, leader_lo)] {
+                if lo.is_finite() && self.up[k][envelope::HORIZON_STEPS] + envelope::FLOOR_SLACK_M <= lo {
+                    self.first_lo[k] = self.first_lo[k].min(lo);
+                }
+            }
+        }
         self.bound.clear();
         self.bound.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
+        self.strict.clear();
+        self.strict.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
         self.has_leader.clear();
         self.has_leader.resize(n, false);
         for p in &self.pairs {
-            bound::tighten(&mut self.bound[p.follower], p, &self.low[p.leader]);
+            let low = &self.low[p.leader];
+            bound::tighten(&mut self.bound[p.follower], p, low, f64::INFINITY);
+            bound::tighten(&mut self.strict[p.follower], p, low, self.first_lo[p.follower]);
             self.has_leader[p.follower] = true;
         }
-        let noise = self.config.noise;
         for (i, v) in vehicles.iter().enumerate() {
             let proposed = accel_mps2[i];
             let decision = if !self.valid[i] {
@@ -206,7 +243,7 @@ impl Supervisor {
             } else if !self.has_leader[i] {
                 choose::keep_or_brake_if_broken(proposed)
             } else {
-                choose::choose(v, proposed, &self.bound[i], &noise)
+                choose::choose_not_blocking(v, proposed, &self.strict[i], &self.bound[i], &noise)
             };
             if let choose::Decision::Replace {
                 accel_mps2: a,

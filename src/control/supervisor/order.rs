@@ -76,6 +76,11 @@ pub struct OrderInputs<'a> {
     pub upper: &'a [[f64; super::envelope::ENVELOPE_LEN]],
     /// Arrival keys (see [`arrival_keys`]).
     pub keys: &'a [f64],
+    /// Upper stopping point of each vehicle one cycle on under its proposed command, when
+    /// the commands are known: a vehicle its controller keeps able to stop before the
+    /// stretch while the other's goes in yields, whatever the arrival keys say (the
+    /// supervisor follows the deciding controller's order wherever that is safe).
+    pub proposed_stop_m: Option<&'a [f64]>,
 }
 
 /// Orders every pair of `inputs` whose bodies can still meet: appends to `pairs`, records
@@ -120,10 +125,17 @@ pub fn assign_orders(
                 },
                 (true, true) => {
                     let (ki, kj) = (inputs.keys[i], inputs.keys[j]);
-                    match previous {
-                        Some(k) if k == a.key => kj >= ki - ORDER_HYSTERESIS_S,
-                        Some(_) => ki < kj - ORDER_HYSTERESIS_S,
-                        None => ki < kj || (ki == kj && a.key < b.key),
+                    let stays_out = |k: usize, lo: f64| {
+                        inputs
+                            .proposed_stop_m
+                            .map(|p| p[k] + FLOOR_SLACK_M <= lo)
+                    };
+                    match (stays_out(i, gi.follower_lo_m), stays_out(j, gj.follower_lo_m)) {
+                        (Some(true), Some(false)) => false,
+                        (Some(false), Some(true)) => true,
+                        // The controller sends both in (or keeps both out): first come,
+                        // first served, with no memory, so that waits never form a cycle.
+                        _ => ki < kj || (ki == kj && a.key < b.key),
                     }
                 }
             };
