@@ -314,8 +314,9 @@ fn crossing_vehicles_at_full_speed_one_yields() {
         }
         scene.retain(|v| v.s_m < v.route.passed_s_m());
     }
-    assert_eq!(replaced[1], 0, "the one further along leads");
-    assert!(replaced[0] > 0, "the other yields");
+    // DU's stretch starts 4 m earlier on its route than LR's on its: DU goes first.
+    assert_eq!(replaced[0], 0, "the one closer to the crossing leads: {replaced:?}");
+    assert!(replaced[1] > 0, "the other yields: {replaced:?}");
     assert!(scene.is_empty(), "both got through: {scene:?}");
 }
 
