@@ -39,7 +39,7 @@ use crate::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
 use envelope::{braking_envelope, NoiseBound, ENVELOPE_LEN};
-use order::{arrival_keys, assign_orders, OrderInputs, OrderedPair, PairOrders};
+use order::{arrival_keys, assign_orders, Candidate, OrderInputs, OrderedPair, PairOrders};
 
 pub use check::Violation;
 pub use supervised::Supervised;
@@ -103,6 +103,7 @@ pub struct Supervisor {
     up: Vec<[f64; ENVELOPE_LEN]>,
     keys: Vec<f64>,
     by_s: Vec<usize>,
+    candidates: Vec<Candidate>,
     pairs: Vec<OrderedPair>,
     bound: Vec<[f64; ENVELOPE_LEN]>,
     has_leader: Vec<bool>,
@@ -129,6 +130,7 @@ impl Supervisor {
             up: Vec::new(),
             keys: Vec::new(),
             by_s: Vec::new(),
+            candidates: Vec::new(),
             pairs: Vec::new(),
             bound: Vec::new(),
             has_leader: Vec::new(),
@@ -180,10 +182,16 @@ impl Supervisor {
             vehicles,
             valid: &self.valid,
             upper: &self.up,
-            keys: &self.keys,
             proposed_stop_m: with_commands.then_some(&self.proposed_stop[..]),
         };
-        assign_orders(&inputs, &self.orders, &mut self.pairs, &mut self.scratch_orders);
+        assign_orders(
+            &inputs,
+            &mut self.keys,
+            &self.orders,
+            &mut self.candidates,
+            &mut self.pairs,
+            &mut self.scratch_orders,
+        );
     }
 
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per

@@ -74,8 +74,6 @@ pub struct OrderInputs<'a> {
     pub valid: &'a [bool],
     /// Upper braking envelopes, one per vehicle.
     pub upper: &'a [[f64; super::envelope::ENVELOPE_LEN]],
-    /// Arrival keys (see [`arrival_keys`]).
-    pub keys: &'a [f64],
     /// Upper stopping point of each vehicle one cycle on under its proposed command, when
     /// the commands are known: a vehicle its controller keeps able to stop before the
     /// stretch while the other's goes in yields, whatever the arrival keys say (the
@@ -83,16 +81,93 @@ pub struct OrderInputs<'a> {
     pub proposed_stop_m: Option<&'a [f64]>,
 }
 
+/// A pair of scene indices whose bodies can still meet, before it is ordered.
+#[derive(Debug, Clone, Copy)]
+pub struct Candidate {
+    i: usize,
+    j: usize,
+    /// Geometry with `i` following `j`, and with `j` following `i`.
+    gi: &'static PairGeometry,
+    gj: &'static PairGeometry,
+    /// Whether `i` leads, when the states alone decide it (one cannot stop before its
+    /// stretch, or neither can and the order is known).
+    fixed_i_leads: Option<bool>,
+}
+
 /// Orders every pair of `inputs` whose bodies can still meet: appends to `pairs`, records
 /// each order in `next` (cleared first), reading the previous cycle's orders from `prev`.
+/// `keys` (arrival keys) are first lowered so that a vehicle the states make lead another
+/// also comes before it in key order: the free choices then never close a cycle of waits.
 pub fn assign_orders(
     inputs: &OrderInputs<'_>,
+    keys: &mut [f64],
     prev: &PairOrders,
+    candidates: &mut Vec<Candidate>,
     pairs: &mut Vec<OrderedPair>,
     next: &mut PairOrders,
 ) {
+    let vs = inputs.vehicles;
+    collect_candidates(inputs, prev, candidates);
+    for _ in 0..4 {
+        let mut changed = false;
+        for c in candidates.iter() {
+            let (l, f) = match c.fixed_i_leads {
+                Some(true) => (c.i, c.j),
+                Some(false) => (c.j, c.i),
+                None => continue,
+            };
+            if keys[l] > keys[f] - LANE_KEY_STEP_S {
+                keys[l] = keys[f] - LANE_KEY_STEP_S;
+                changed = true;
+            }
+        }
+        for c in candidates.iter() {
+            if vs[c.i].route.entrance() != vs[c.j].route.entrance() {
+                continue;
+            }
+            let (front, behind) = if vs[c.i].s_m >= vs[c.j].s_m { (c.i, c.j) } else { (c.j, c.i) };
+            if keys[behind] < keys[front] + LANE_KEY_STEP_S {
+                keys[behind] = keys[front] + LANE_KEY_STEP_S;
+                changed = true;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
     pairs.clear();
     next.clear();
+    for c in candidates.iter() {
+        let (a, b) = (&vs[c.i], &vs[c.j]);
+        let i_leads = c.fixed_i_leads.unwrap_or_else(|| {
+            let (ki, kj) = (keys[c.i], keys[c.j]);
+            let stays_out = |k: usize, lo: f64| {
+                inputs
+                    .proposed_stop_m
+                    .map(|p| p[k] + FLOOR_SLACK_M <= lo)
+            };
+            match (stays_out(c.i, c.gi.follower_lo_m), stays_out(c.j, c.gj.follower_lo_m)) {
+                (Some(true), Some(false)) => false,
+                (Some(false), Some(true)) => true,
+                // The controller sends both in (or keeps both out): first come, first
+                // served, with no memory, so that waits never form a cycle.
+                _ => ki < kj || (ki == kj && a.key < b.key),
+            }
+        });
+        let (follower, leader, geometry) = if i_leads { (c.j, c.i, c.gj) } else { (c.i, c.j, c.gi) };
+        let id = if a.key < b.key { (a.key, b.key) } else { (b.key, a.key) };
+        next.insert(id, vs[leader].key);
+        pairs.push(OrderedPair {
+            follower,
+            leader,
+            geometry,
+        });
+    }
+}
+
+/// Every pair whose bodies can still meet, with its order where the states fix it.
+fn collect_candidates(inputs: &OrderInputs<'_>, prev: &PairOrders, out: &mut Vec<Candidate>) {
+    out.clear();
     let vs = inputs.vehicles;
     for i in 0..vs.len() {
         if !inputs.valid[i] {
@@ -103,7 +178,6 @@ pub fn assign_orders(
                 continue;
             }
             let (a, b) = (&vs[i], &vs[j]);
-            // With i following j, and with j following i.
             let (Some(gi), Some(gj)) = (pair_geometry(a.route, b.route), pair_geometry(b.route, a.route))
             else {
                 continue;
@@ -116,35 +190,21 @@ pub fn assign_orders(
             let can_j = inputs.upper[j][HORIZON_STEPS] + FLOOR_SLACK_M <= gj.follower_lo_m;
             let id = if a.key < b.key { (a.key, b.key) } else { (b.key, a.key) };
             let previous = prev.get(&id).copied().filter(|&k| k == a.key || k == b.key);
-            let i_leads = match (can_i, can_j) {
-                (true, false) => false,
-                (false, true) => true,
-                (false, false) => match previous {
+            let fixed_i_leads = match (can_i, can_j) {
+                (true, false) => Some(false),
+                (false, true) => Some(true),
+                (false, false) => Some(match previous {
                     Some(k) => k == a.key,
                     None => deeper(a, b, gi, gj),
-                },
-                (true, true) => {
-                    let (ki, kj) = (inputs.keys[i], inputs.keys[j]);
-                    let stays_out = |k: usize, lo: f64| {
-                        inputs
-                            .proposed_stop_m
-                            .map(|p| p[k] + FLOOR_SLACK_M <= lo)
-                    };
-                    match (stays_out(i, gi.follower_lo_m), stays_out(j, gj.follower_lo_m)) {
-                        (Some(true), Some(false)) => false,
-                        (Some(false), Some(true)) => true,
-                        // The controller sends both in (or keeps both out): first come,
-                        // first served, with no memory, so that waits never form a cycle.
-                        _ => ki < kj || (ki == kj && a.key < b.key),
-                    }
-                }
+                }),
+                (true, true) => None,
             };
-            let (follower, leader, geometry) = if i_leads { (j, i, gj) } else { (i, j, gi) };
-            next.insert(id, vs[leader].key);
-            pairs.push(OrderedPair {
-                follower,
-                leader,
-                geometry,
+            out.push(Candidate {
+                i,
+                j,
+                gi,
+                gj,
+                fixed_i_leads,
             });
         }
     }
