@@ -2,6 +2,7 @@
 //! noise c1 = 1/30), one thread: `vics` (the fallback) over the first N episodes and
 //! `vics-paper` (SLSQP) over fewer. Reports median, p99 and max of the decision time on
 //! steps with all eight vehicles in the scene, and over all steps, plus the outcomes.
+//! Percentiles by the crate's one rule (nearest rank, `crossway::stats`).
 //!
 //! `cargo bench --bench vics` (defaults: 100 episodes of `vics`, 3 of `vics-paper`).
 //! Environment: `VICS_EPISODES`, `VICS_PAPER_EPISODES`, `VICS_FIRST_SEED`,
@@ -15,6 +16,7 @@
 use crossway::control::vics::closed_loop::{run_episode, EpisodeRun};
 use crossway::control::vics::{Vics, VicsConfig};
 use crossway::scenario::{EpisodeSpec, Outcome, Simulator, WorldParams};
+use crossway::stats::{nearest_rank, sort};
 
 fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
     std::env::var(name)
@@ -23,22 +25,14 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
         .unwrap_or(default)
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let idx = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
-    sorted[idx.min(sorted.len() - 1)]
-}
-
 fn report(label: &str, mut times: Vec<f64>) {
-    times.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    sort(&mut times);
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
     println!(
         "  {label}: {} steps, median {:.3} ms, p99 {:.3} ms, max {:.3} ms, mean {:.3} ms",
         times.len(),
-        percentile(&times, 50.0) * 1e3,
-        percentile(&times, 99.0) * 1e3,
+        nearest_rank(&times, 0.50) * 1e3,
+        nearest_rank(&times, 0.99) * 1e3,
         times.last().copied().unwrap_or(f64::NAN) * 1e3,
         mean * 1e3
     );
@@ -82,13 +76,13 @@ fn run_controller(
         }
         if verbose {
             let mut t = r.decide_s.clone();
-            t.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+            sort(&mut t);
             println!(
                 "  seed {} {:?} steps {} median {:.2} ms max {:.2} ms exhausted {}",
                 first + k,
                 r.outcome,
                 r.steps,
-                percentile(&t, 50.0) * 1e3,
+                nearest_rank(&t, 0.50) * 1e3,
                 t.last().copied().unwrap_or(0.0) * 1e3,
                 r.budget_exhausted
             );
@@ -272,13 +266,13 @@ fn gap(first: u64, episodes: u64, every: u32) {
     }
     for (idx, name) in ["fallback problem", "paper problem"].iter().enumerate() {
         let g = &mut gaps[idx];
-        g.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        sort(g);
         let worse = g.iter().filter(|&&x| x > 1e-4).count();
         println!(
             "gap ours vs SLSQP on the {name}: {} states, relative gap (ours - slsqp)/|slsqp| median {:.2e}, p99 {:.2e}, max {:.2e}, min {:.2e}; ours worse by > 1e-4 on {worse}; largest violation ours {:.4}, slsqp {:.4}",
             g.len(),
-            percentile(g, 50.0),
-            percentile(g, 99.0),
+            nearest_rank(g, 0.50),
+            nearest_rank(g, 0.99),
             g.last().copied().unwrap_or(f64::NAN),
             g.first().copied().unwrap_or(f64::NAN),
             worst_violation[idx][0],
@@ -359,13 +353,13 @@ fn stats(first: u64, episodes: u64, with_gap: bool) {
         ("max violation (8 vehicles)", &mut viols),
         ("gap to SLSQP", &mut gaps),
     ] {
-        v.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        sort(v);
         println!(
             "{name}: n {} median {:.3e} p90 {:.3e} p99 {:.3e} max {:.3e}",
             v.len(),
-            percentile(v, 50.0),
-            percentile(v, 90.0),
-            percentile(v, 99.0),
+            nearest_rank(v, 0.50),
+            nearest_rank(v, 0.90),
+            nearest_rank(v, 0.99),
             v.last().copied().unwrap_or(f64::NAN)
         );
     }

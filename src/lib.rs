@@ -4,6 +4,7 @@
 //!
 //! Layers, each depending only on those before it: `scenario` (the world) <- `nn` (networks)
 //! <- `control` (controllers) <- `learn`, `eval` <- `ros`, `record`, `report` <- the CLI.
+//! `stats` (the one percentile rule) depends on nothing and serves every layer.
 
 // Numerical code indexes several arrays with one loop variable, and solver and training entry
 // points take many scalar settings: these three style lints are allowed crate-wide; every other
@@ -23,3 +24,4 @@ pub mod record;
 pub mod report;
 pub mod ros;
 pub mod scenario;
+pub mod stats;

@@ -1,5 +1,7 @@
-//! Summary statistics of per-step compute times.
+//! Summary statistics of per-step compute times, by the crate's one rule ([`crate::stats`]).
 
+pub use crate::stats::nearest_rank;
+use crate::stats::Summary;
 use serde::{Deserialize, Serialize};
 
 /// Mean, variance and order statistics of a sample (seconds for compute times).
@@ -20,28 +22,14 @@ pub struct ComputeStats {
 impl ComputeStats {
     /// Statistics of `samples` (all zero for an empty sample). Sorts the slice in place.
     pub fn from_samples(samples: &mut [f64]) -> Self {
-        if samples.is_empty() {
-            return Self::default();
-        }
-        samples.sort_by(f64::total_cmp);
-        let n = samples.len() as f64;
-        let mean = samples.iter().sum::<f64>() / n;
-        let variance = samples.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
-        Self {
-            mean,
-            variance,
-            p50: nearest_rank(samples, 0.50),
-            p99: nearest_rank(samples, 0.99),
-            max: samples[samples.len() - 1],
-        }
+        Summary::of(samples).map_or_else(Self::default, |s| Self {
+            mean: s.mean,
+            variance: s.variance,
+            p50: s.p50,
+            p99: s.p99,
+            max: s.max,
+        })
     }
-}
-
-/// The `q`-quantile of a sorted, non-empty sample by the nearest-rank rule.
-pub fn nearest_rank(sorted: &[f64], q: f64) -> f64 {
-    let n = sorted.len();
-    let rank = (q * n as f64).ceil() as usize;
-    sorted[rank.clamp(1, n) - 1]
 }
 
 #[cfg(test)]

@@ -2,14 +2,12 @@
 //! figures the paper's Table IV and the latency report give.
 //!
 //! - Non-finite samples (NaN = "did not run") are left out before anything is computed.
-//! - The figures are those of the offline evaluation ([`crate::eval::stats`]):
-//!   population variance (divide by `n`) and nearest-rank percentiles (the
-//!   p-th percentile is the smallest sample with at least `p`% of the samples
-//!   at or below it, so it is always one of the samples).
+//! - The figures follow the crate's one rule ([`crate::stats`]): population variance
+//!   (divide by `n`) and nearest-rank percentiles, as in the offline evaluation.
 
 use serde::{Deserialize, Serialize};
 
-use crate::eval::stats::ComputeStats;
+use crate::stats::Summary;
 
 /// Summary of a sample; every figure is NaN (`null` in JSON) when the sample is empty.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -45,21 +43,17 @@ impl Stats {
     };
 
     /// Summarises the finite values of `samples` (NaN and infinities are skipped),
-    /// with the same rules as the offline evaluation ([`ComputeStats`]).
+    /// by the crate's one rule ([`crate::stats`]).
     pub fn of(samples: impl IntoIterator<Item = f64>) -> Stats {
         let mut xs: Vec<f64> = samples.into_iter().filter(|x| x.is_finite()).collect();
-        if xs.is_empty() {
-            return Stats::EMPTY;
-        }
-        let c = ComputeStats::from_samples(&mut xs);
-        Stats {
-            n: xs.len(),
-            mean: c.mean,
-            variance: c.variance,
-            p50: c.p50,
-            p99: c.p99,
-            max: c.max,
-        }
+        Summary::of(&mut xs).map_or(Stats::EMPTY, |s| Stats {
+            n: s.n,
+            mean: s.mean,
+            variance: s.variance,
+            p50: s.p50,
+            p99: s.p99,
+            max: s.max,
+        })
     }
 
     /// Whether the sample was empty.
