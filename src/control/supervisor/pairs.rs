@@ -3,7 +3,7 @@
 //! leader's stops being able to, and, for routes sharing a lane, the gap that rules out any
 //! contact. Derived from the conflict table and the lane gaps (never typed in).
 
-use crate::control::vics::lanes::{follow_gap_m, lane_offset_m, shared_lane};
+use crate::scenario::lanes::{follow_gap_m, lane_offset_m, shared_lane};
 use crate::scenario::{conflict, Route};
 use std::sync::OnceLock;
 
