@@ -52,7 +52,10 @@ fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<f64>, Vec<f64>) {
             simulator_scene(sim.vehicles(), &mut scene);
             accel.clear();
             accel.resize(scene.len(), 0.0);
-            let s = Scene { vehicles: &scene, cycle: u64::from(sim.steps()) };
+            let s = Scene {
+                vehicles: &scene,
+                cycle: u64::from(sim.steps()),
+            };
             let t0 = Instant::now();
             if policy.decide(&s, &mut accel).is_err() {
                 break;

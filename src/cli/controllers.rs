@@ -6,9 +6,9 @@ use crossway::control::brake::Brake;
 use crossway::control::cruise::Cruise;
 use crossway::control::fcfs::Fcfs;
 use crossway::control::shield::{Fallback, Shield, ShieldConfig};
-use crossway::control::vics::{Vics, VicsConfig};
 use crossway::control::supervisor::envelope::NoiseBound;
 use crossway::control::supervisor::{Supervised, SupervisorConfig};
+use crossway::control::vics::{Vics, VicsConfig};
 use crossway::control::Controller;
 use crossway::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
 use std::path::PathBuf;
@@ -126,7 +126,10 @@ pub fn build_controller(
 ) -> anyhow::Result<Box<dyn Controller>> {
     if let Some(inner) = name.strip_prefix(SUPERVISED_PREFIX) {
         let inner = build_controller(inner, options)?;
-        return Ok(Box::new(Supervised::new(inner, options.supervisor_config())?));
+        return Ok(Box::new(Supervised::new(
+            inner,
+            options.supervisor_config(),
+        )?));
     }
     match CONTROLLERS.iter().find(|e| e.name == name) {
         Some(entry) => (entry.build)(options),

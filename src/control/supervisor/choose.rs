@@ -2,7 +2,9 @@
 //! the largest acceleration below it that does (the property is monotone in the command:
 //! a harder brake never moves the upper envelope forward), else full braking.
 
-use super::envelope::{upper_after_command, NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
+use super::envelope::{
+    upper_after_command, NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS,
+};
 use crate::control::SceneVehicle;
 use crate::scenario::params::ACCEL_MAX_MPS2;
 

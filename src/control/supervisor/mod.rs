@@ -162,8 +162,11 @@ impl Supervisor {
         let n = vehicles.len();
         let noise = self.config.noise;
         self.valid.clear();
-        self.valid
-            .extend(vehicles.iter().map(|v| v.s_m.is_finite() && v.speed_mps.is_finite()));
+        self.valid.extend(
+            vehicles
+                .iter()
+                .map(|v| v.s_m.is_finite() && v.speed_mps.is_finite()),
+        );
         self.low.resize(n, [0.0; ENVELOPE_LEN]);
         self.up.resize(n, [0.0; ENVELOPE_LEN]);
         for (i, v) in vehicles.iter().enumerate() {
@@ -209,7 +212,11 @@ impl Supervisor {
         let noise = self.config.noise;
         let mut up = [0.0; envelope::HORIZON_STEPS + 1];
         for (v, &a) in vehicles.iter().zip(accel_mps2.iter()) {
-            let a = if a.is_finite() { a } else { -crate::scenario::params::ACCEL_MAX_MPS2 };
+            let a = if a.is_finite() {
+                a
+            } else {
+                -crate::scenario::params::ACCEL_MAX_MPS2
+            };
             if v.s_m.is_finite() && v.speed_mps.is_finite() {
                 envelope::upper_after_command(v.s_m, v.speed_mps, a, &noise, &mut up);
             }
@@ -221,10 +228,13 @@ impl Supervisor {
         self.first_lo.resize(n, f64::INFINITY);
         for p in &self.pairs {
             let follower_lo = p.geometry.follower_lo_m;
-            let leader_lo = pairs::pair_geometry(vehicles[p.leader].route, vehicles[p.follower].route)
-                .map_or(f64::INFINITY, |g| g.follower_lo_m);
+            let leader_lo =
+                pairs::pair_geometry(vehicles[p.leader].route, vehicles[p.follower].route)
+                    .map_or(f64::INFINITY, |g| g.follower_lo_m);
             for (k, lo) in [(p.follower, follower_lo), (p.leader, leader_lo)] {
-                if lo.is_finite() && self.up[k][envelope::HORIZON_STEPS] + envelope::FLOOR_SLACK_M <= lo {
+                if lo.is_finite()
+                    && self.up[k][envelope::HORIZON_STEPS] + envelope::FLOOR_SLACK_M <= lo
+                {
                     self.first_lo[k] = self.first_lo[k].min(lo);
                 }
             }
@@ -238,7 +248,12 @@ impl Supervisor {
         for p in &self.pairs {
             let low = &self.low[p.leader];
             bound::tighten(&mut self.bound[p.follower], p, low, f64::INFINITY);
-            bound::tighten(&mut self.strict[p.follower], p, low, self.first_lo[p.follower]);
+            bound::tighten(
+                &mut self.strict[p.follower],
+                p,
+                low,
+                self.first_lo[p.follower],
+            );
             self.has_leader[p.follower] = true;
         }
         for (i, v) in vehicles.iter().enumerate() {

@@ -51,7 +51,12 @@ pub fn arrival_key_s(s_m: f64, speed_mps: f64) -> f64 {
 
 /// Fills `keys` with the vehicles' arrival keys, raised so that within one approach lane a
 /// vehicle never comes before the one ahead of it. `by_s` is scratch.
-pub fn arrival_keys(vehicles: &[SceneVehicle], valid: &[bool], keys: &mut Vec<f64>, by_s: &mut Vec<usize>) {
+pub fn arrival_keys(
+    vehicles: &[SceneVehicle],
+    valid: &[bool],
+    keys: &mut Vec<f64>,
+    by_s: &mut Vec<usize>,
+) {
     keys.clear();
     keys.extend(vehicles.iter().map(|v| arrival_key_s(v.s_m, v.speed_mps)));
     by_s.clear();
@@ -125,7 +130,11 @@ pub fn assign_orders(
             if vs[c.i].route.entrance() != vs[c.j].route.entrance() {
                 continue;
             }
-            let (front, behind) = if vs[c.i].s_m >= vs[c.j].s_m { (c.i, c.j) } else { (c.j, c.i) };
+            let (front, behind) = if vs[c.i].s_m >= vs[c.j].s_m {
+                (c.i, c.j)
+            } else {
+                (c.j, c.i)
+            };
             if keys[behind] < keys[front] + LANE_KEY_STEP_S {
                 keys[behind] = keys[front] + LANE_KEY_STEP_S;
                 changed = true;
@@ -141,12 +150,12 @@ pub fn assign_orders(
         let (a, b) = (&vs[c.i], &vs[c.j]);
         let i_leads = c.fixed_i_leads.unwrap_or_else(|| {
             let (ki, kj) = (keys[c.i], keys[c.j]);
-            let stays_out = |k: usize, lo: f64| {
-                inputs
-                    .proposed_stop_m
-                    .map(|p| p[k] + FLOOR_SLACK_M <= lo)
-            };
-            match (stays_out(c.i, c.gi.follower_lo_m), stays_out(c.j, c.gj.follower_lo_m)) {
+            let stays_out =
+                |k: usize, lo: f64| inputs.proposed_stop_m.map(|p| p[k] + FLOOR_SLACK_M <= lo);
+            match (
+                stays_out(c.i, c.gi.follower_lo_m),
+                stays_out(c.j, c.gj.follower_lo_m),
+            ) {
                 (Some(true), Some(false)) => false,
                 (Some(false), Some(true)) => true,
                 // The controller sends both in (or keeps both out): first come, first
@@ -154,8 +163,16 @@ pub fn assign_orders(
                 _ => ki < kj || (ki == kj && a.key < b.key),
             }
         });
-        let (follower, leader, geometry) = if i_leads { (c.j, c.i, c.gj) } else { (c.i, c.j, c.gi) };
-        let id = if a.key < b.key { (a.key, b.key) } else { (b.key, a.key) };
+        let (follower, leader, geometry) = if i_leads {
+            (c.j, c.i, c.gj)
+        } else {
+            (c.i, c.j, c.gi)
+        };
+        let id = if a.key < b.key {
+            (a.key, b.key)
+        } else {
+            (b.key, a.key)
+        };
         next.insert(id, vs[leader].key);
         pairs.push(OrderedPair {
             follower,
@@ -178,8 +195,10 @@ fn collect_candidates(inputs: &OrderInputs<'_>, prev: &PairOrders, out: &mut Vec
                 continue;
             }
             let (a, b) = (&vs[i], &vs[j]);
-            let (Some(gi), Some(gj)) = (pair_geometry(a.route, b.route), pair_geometry(b.route, a.route))
-            else {
+            let (Some(gi), Some(gj)) = (
+                pair_geometry(a.route, b.route),
+                pair_geometry(b.route, a.route),
+            ) else {
                 continue;
             };
             // Past its stretch, a vehicle can never meet the other again.
@@ -188,7 +207,11 @@ fn collect_candidates(inputs: &OrderInputs<'_>, prev: &PairOrders, out: &mut Vec
             }
             let can_i = inputs.upper[i][HORIZON_STEPS] + FLOOR_SLACK_M <= gi.follower_lo_m;
             let can_j = inputs.upper[j][HORIZON_STEPS] + FLOOR_SLACK_M <= gj.follower_lo_m;
-            let id = if a.key < b.key { (a.key, b.key) } else { (b.key, a.key) };
+            let id = if a.key < b.key {
+                (a.key, b.key)
+            } else {
+                (b.key, a.key)
+            };
             let previous = prev.get(&id).copied().filter(|&k| k == a.key || k == b.key);
             let fixed_i_leads = match (can_i, can_j) {
                 (true, false) => Some(false),

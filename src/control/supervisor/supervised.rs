@@ -14,7 +14,10 @@ pub struct Supervised {
 
 impl Supervised {
     /// Wraps `inner`; known as `supervised:` followed by its name.
-    pub fn new(inner: Box<dyn Controller>, config: SupervisorConfig) -> Result<Self, SupervisorError> {
+    pub fn new(
+        inner: Box<dyn Controller>,
+        config: SupervisorConfig,
+    ) -> Result<Self, SupervisorError> {
         let name = format!("supervised:{}", inner.name());
         Ok(Self {
             inner,

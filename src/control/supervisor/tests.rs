@@ -57,17 +57,29 @@ fn noise_bound(c1: f64) -> NoiseBound {
 
 fn dump(vs: &[SceneVehicle]) -> String {
     vs.iter()
-        .map(|v| format!("  #{} {} s={:.4} v={:.4}\n", v.key, v.route, v.s_m, v.speed_mps))
+        .map(|v| {
+            format!(
+                "  #{} {} s={:.4} v={:.4}\n",
+                v.key, v.route, v.s_m, v.speed_mps
+            )
+        })
         .collect()
 }
 
 fn routes_of(arm: Arm) -> Vec<Route> {
-    Route::ALL.into_iter().filter(|r| r.entrance() == arm).collect()
+    Route::ALL
+        .into_iter()
+        .filter(|r| r.entrance() == arm)
+        .collect()
 }
 
 /// A random scene that has the property: vehicles drawn one at a time, kept when the
 /// scene with them still has it.
-fn random_scene(rng: &mut ChaCha8Rng, sup: &mut Supervisor, next_key: &mut usize) -> Vec<SceneVehicle> {
+fn random_scene(
+    rng: &mut ChaCha8Rng,
+    sup: &mut Supervisor,
+    next_key: &mut usize,
+) -> Vec<SceneVehicle> {
     let target = rng.random_range(1..=30);
     let mut scene = Vec::new();
     if rng.random_bool(0.3) {
@@ -75,7 +87,12 @@ fn random_scene(rng: &mut ChaCha8Rng, sup: &mut Supervisor, next_key: &mut usize
         let spec = EpisodeSpec::generate(rng.random());
         for v in spec.vehicles {
             *next_key += rng.random_range(1..5);
-            scene.push(SceneVehicle { key: *next_key, route: v.route, s_m: v.s, speed_mps: v.v });
+            scene.push(SceneVehicle {
+                key: *next_key,
+                route: v.route,
+                s_m: v.s,
+                speed_mps: v.v,
+            });
             if !sup.violations(&scene).is_empty() {
                 scene.pop();
             }
@@ -104,7 +121,13 @@ fn random_scene(rng: &mut ChaCha8Rng, sup: &mut Supervisor, next_key: &mut usize
 /// Open-traffic entry (SCENARIO.md): at most one vehicle per entrance per step, its centre
 /// at s = 0, when the last vehicle of the entrance has its rear at least 2 m + v_in * 1 s
 /// ahead of the new front. Returns whether an entry was attempted and whether it was kept.
-fn try_entry(rng: &mut ChaCha8Rng, scene: &mut Vec<SceneVehicle>, sup: &mut Supervisor, next_key: &mut usize, stats: &mut RunStats) {
+fn try_entry(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Vec<SceneVehicle>,
+    sup: &mut Supervisor,
+    next_key: &mut usize,
+    stats: &mut RunStats,
+) {
     for arm in [Arm::D, Arm::R, Arm::U, Arm::L] {
         if !rng.random_bool(0.08) {
             continue;
@@ -162,7 +185,15 @@ fn command(rng: &mut ChaCha8Rng, mode: Commands, sticky: &mut (f64, u32)) -> f64
 }
 
 /// One property run: `episodes` random scenes of `steps` supervised steps each.
-fn property_run(seed: u64, episodes: usize, steps: usize, c1: f64, mode: Commands, noise: Noise, entries: bool) -> RunStats {
+fn property_run(
+    seed: u64,
+    episodes: usize,
+    steps: usize,
+    c1: f64,
+    mode: Commands,
+    noise: Noise,
+    entries: bool,
+) -> RunStats {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let bound = noise_bound(c1);
     let config = SupervisorConfig { noise: bound };
@@ -245,7 +276,12 @@ fn suite(scale: usize) -> RunStats {
     let mut total = RunStats::default();
     let mut seed = 1;
     for c1 in [1.0 / 30.0, 1.0 / 15.0] {
-        for mode in [Commands::Random, Commands::Full, Commands::Wild, Commands::Sticky] {
+        for mode in [
+            Commands::Random,
+            Commands::Full,
+            Commands::Wild,
+            Commands::Sticky,
+        ] {
             for noise in [Noise::Truncated, Noise::Extreme] {
                 for entries in [false, true] {
                     let s = property_run(seed, scale, 200, c1, mode, noise, entries);
@@ -269,8 +305,14 @@ fn the_property_holds_after_every_supervised_step() {
     let s = suite(16);
     eprintln!("{s:?}");
     assert!(s.steps > 50_000, "{s:?}");
-    assert!(s.passed > 1000, "vehicles must get through, not just stop: {s:?}");
-    assert!(s.replaced > 1000, "the adversaries must have been overruled: {s:?}");
+    assert!(
+        s.passed > 1000,
+        "vehicles must get through, not just stop: {s:?}"
+    );
+    assert!(
+        s.replaced > 1000,
+        "the adversaries must have been overruled: {s:?}"
+    );
     assert!(s.entered > 1000, "{s:?}");
 }
 
@@ -285,7 +327,12 @@ fn the_property_holds_over_millions_of_steps() {
 #[test]
 fn a_lone_vehicle_is_never_overruled_and_non_numbers_brake() {
     let mut sup = Supervisor::new(SupervisorConfig::default()).expect("default is sound");
-    let lone = [SceneVehicle { key: 9, route: Route::DL, s_m: 40.0, speed_mps: 10.0 }];
+    let lone = [SceneVehicle {
+        key: 9,
+        route: Route::DL,
+        s_m: 40.0,
+        speed_mps: 10.0,
+    }];
     let mut a = [5.0];
     sup.supervise(&lone, &mut a);
     assert_eq!(a, [5.0]);
@@ -300,8 +347,18 @@ fn a_lone_vehicle_is_never_overruled_and_non_numbers_brake() {
 fn crossing_vehicles_at_full_speed_one_yields() {
     let mut sup = Supervisor::new(SupervisorConfig::default()).expect("default is sound");
     let mut scene = vec![
-        SceneVehicle { key: 100, route: Route::DU, s_m: 20.0, speed_mps: 10.0 },
-        SceneVehicle { key: 7, route: Route::LR, s_m: 20.5, speed_mps: 10.0 },
+        SceneVehicle {
+            key: 100,
+            route: Route::DU,
+            s_m: 20.0,
+            speed_mps: 10.0,
+        },
+        SceneVehicle {
+            key: 7,
+            route: Route::LR,
+            s_m: 20.5,
+            speed_mps: 10.0,
+        },
     ];
     let mut replaced = [0u64; 2];
     for _ in 0..100 {
@@ -315,13 +372,18 @@ fn crossing_vehicles_at_full_speed_one_yields() {
         scene.retain(|v| v.s_m < v.route.passed_s_m());
     }
     // DU's stretch starts 4 m earlier on its route than LR's on its: DU goes first.
-    assert_eq!(replaced[0], 0, "the one closer to the crossing leads: {replaced:?}");
+    assert_eq!(
+        replaced[0], 0,
+        "the one closer to the crossing leads: {replaced:?}"
+    );
     assert!(replaced[1] > 0, "the other yields: {replaced:?}");
     assert!(scene.is_empty(), "both got through: {scene:?}");
 }
 
 #[test]
 fn an_unsound_bound_is_refused() {
-    let config = SupervisorConfig { noise: noise_bound(1.0 / 6.0) };
+    let config = SupervisorConfig {
+        noise: noise_bound(1.0 / 6.0),
+    };
     assert!(Supervisor::new(config).is_err());
 }
