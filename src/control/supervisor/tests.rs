@@ -387,3 +387,25 @@ fn an_unsound_bound_is_refused() {
     };
     assert!(Supervisor::new(config).is_err());
 }
+
+/// The paper's spawn rule can start a follower outside the property (7 m behind a slower
+/// vehicle in its lane): seed 9199, whose UL starts 7.1 m behind UD at 8.0 against 5.6 m/s,
+/// is the one supervised-policy collision in 10,000 episodes at both noise levels.
+#[test]
+fn some_paper_spawns_are_outside_the_property() {
+    let mut sup = Supervisor::new(SupervisorConfig::default()).expect("default is sound");
+    let scene = crate::control::initial_scene(&EpisodeSpec::generate(9199));
+    let broken = sup.violations(&scene);
+    assert!(
+        broken.iter().any(|v| v.follower.route == Route::UL && v.leader.route == Route::UD),
+        "{broken:?}"
+    );
+    let outside = (0..10_000u64)
+        .filter(|&seed| {
+            let scene = crate::control::initial_scene(&EpisodeSpec::generate(seed));
+            !sup.violations(&scene).is_empty()
+        })
+        .count();
+    eprintln!("paper initial states outside the property, seeds 0..10000: {outside}");
+    assert!(outside < 10_000);
+}
