@@ -131,11 +131,11 @@ fn main() {
     let policy_path =
         std::env::var("SUPERVISOR_BENCH_POLICY").unwrap_or_else(|_| "policies/ma-ppo.json".into());
     // Warm-up.
-    let _ = eight_vehicles(&policy_path, 20);
-    let (t_policy, t_sup8) = eight_vehicles(&policy_path, 500);
+    let _ = eight_vehicles(&policy_path, 5);
+    let (t_policy, t_sup8) = eight_vehicles(&policy_path, 200);
     let (p50_policy, p99_policy) = report("policy decision, 8 vehicles", t_policy);
     let (p50_8, p99_8) = report("supervisor, 8 vehicles (paper episodes)", t_sup8);
-    let (p50_30, p99_30) = report("supervisor, 30 vehicles (dense scenes)", dense(30, 300));
+    let (p50_30, p99_30) = report("supervisor, 30 vehicles (dense scenes)", dense(30, 40));
     println!(
         "supervisor / policy: p50 {:.1}x, p99 {:.1}x at 8 vehicles; 30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
         p50_8 / p50_policy,
