@@ -77,18 +77,22 @@ fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<f64>, Vec<f64>) {
     (t_policy, t_sup)
 }
 
-/// A dense random scene of `n` vehicles that has the property (vehicles drawn one at a
-/// time on random routes within 40 m of the start, kept when the scene keeps it).
+/// A dense random scene of up to `n` vehicles that has the property (vehicles drawn one at
+/// a time on random routes and positions, kept when the scene keeps it).
 fn dense_scene(rng: &mut ChaCha8Rng, checker: &mut Supervisor, n: usize) -> Vec<SceneVehicle> {
     let mut scene = Vec::new();
     let mut key = 0;
-    while scene.len() < n {
+    // Dense scenes with the property are rare: give up after a bounded number of draws.
+    for _ in 0..20_000 {
+        if scene.len() >= n {
+            break;
+        }
         key += rng.random_range(1..9);
         let route = Route::ALL[rng.random_range(0..12)];
         scene.push(SceneVehicle {
             key,
             route,
-            s_m: rng.random_range(0.0..40.0),
+            s_m: rng.random_range(0.0..route.passed_s_m()),
             speed_mps: rng.random_range(0.0..10.0),
         });
         if !checker.violations(&scene).is_empty() {
@@ -98,7 +102,7 @@ fn dense_scene(rng: &mut ChaCha8Rng, checker: &mut Supervisor, n: usize) -> Vec<
     scene
 }
 
-/// Supervisor times over cycles with exactly `n` vehicles, everyone asking for +5 m/s^2.
+/// Supervisor times over cycles with `n - 2` to `n` vehicles, everyone asking for +5 m/s^2.
 fn dense(n: usize, scenes: usize) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let config = SupervisorConfig::default();
@@ -115,7 +119,7 @@ fn dense(n: usize, scenes: usize) -> Vec<f64> {
             let t0 = Instant::now();
             sup.supervise(&scene, &mut accel);
             let dt = t0.elapsed().as_secs_f64();
-            if scene.len() == n {
+            if scene.len() + 2 >= n {
                 samples.push(dt);
             }
             for (v, &a) in scene.iter_mut().zip(&accel) {
@@ -135,7 +139,7 @@ fn main() {
     let (t_policy, t_sup8) = eight_vehicles(&policy_path, 200);
     let (p50_policy, p99_policy) = report("policy decision, 8 vehicles", t_policy);
     let (p50_8, p99_8) = report("supervisor, 8 vehicles (paper episodes)", t_sup8);
-    let (p50_30, p99_30) = report("supervisor, 30 vehicles (dense scenes)", dense(30, 40));
+    let (p50_30, p99_30) = report("supervisor, 28-30 vehicles (dense scenes)", dense(30, 40));
     println!(
         "supervisor / policy: p50 {:.1}x, p99 {:.1}x at 8 vehicles; 30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
         p50_8 / p50_policy,
