@@ -397,7 +397,9 @@ fn some_paper_spawns_are_outside_the_property() {
     let scene = crate::control::initial_scene(&EpisodeSpec::generate(9199));
     let broken = sup.violations(&scene);
     assert!(
-        broken.iter().any(|v| v.follower.route == Route::UL && v.leader.route == Route::UD),
+        broken
+            .iter()
+            .any(|v| v.follower.route == Route::UL && v.leader.route == Route::UD),
         "{broken:?}"
     );
     let outside = (0..10_000u64)
