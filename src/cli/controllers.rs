@@ -9,8 +9,11 @@ use crossway::control::overpass::Overpass;
 use crossway::control::shield::{Fallback, Shield, ShieldConfig};
 use crossway::control::signal::{Signal, SignalTiming};
 use crossway::control::stop::AllWayStop;
+use crossway::control::supervisor::envelope::NoiseBound;
+use crossway::control::supervisor::{Supervised, SupervisorConfig};
 use crossway::control::vics::{Vics, VicsConfig};
 use crossway::control::Controller;
+use crossway::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
 use std::path::PathBuf;
 
 /// Options some controllers need, shared by every subcommand that builds controllers.
@@ -22,6 +25,13 @@ pub struct ControllerOptions {
     /// Wall-clock budget per VICS solve (ms).
     #[arg(long, value_name = "MS", default_value_t = 50.0)]
     pub vics_budget_ms: f64,
+    /// Noise bound of `supervised:NAME` controllers, in standard deviations of one step's
+    /// position noise (k * c1 must stay below 1/2).
+    #[arg(long, value_name = "K", default_value_t = crossway::control::supervisor::K_SIGMA_DEFAULT)]
+    pub supervisor_k: f64,
+    /// Noise gain c1 the supervisor protects against [default: the run's --noise, else 1/30].
+    #[arg(long, value_name = "C1")]
+    pub supervisor_noise: Option<f64>,
 }
 
 /// What a builder is given: the command-line options and, under open traffic, the run's demand.
@@ -56,6 +66,22 @@ impl OpenTrafficNeeds {
         note: |_| Ok(None),
     };
 }
+
+impl ControllerOptions {
+    /// The supervisor settings these options ask for.
+    pub fn supervisor_config(&self) -> SupervisorConfig {
+        SupervisorConfig {
+            noise: NoiseBound {
+                k_sigma: self.supervisor_k,
+                noise_c1: self.supervisor_noise.unwrap_or(NOISE_C1_DEFAULT),
+                noise_c2_m: NOISE_C2_M,
+            },
+        }
+    }
+}
+
+/// Prefix of a supervised controller's name: `supervised:NAME` is NAME behind the supervisor.
+pub const SUPERVISED_PREFIX: &str = "supervised:";
 
 /// One registered controller.
 pub struct ControllerEntry {
@@ -174,11 +200,13 @@ fn signal_timing(inputs: &BuildInputs<'_>) -> anyhow::Result<SignalTiming> {
     )?)
 }
 
-/// The registry entry of `name`, or an error listing the known names.
+/// The registry entry of `name`, or an error listing the known names. For
+/// `supervised:NAME` it is NAME's entry (the supervisor changes no simulator setting).
 pub fn controller_entry(name: &str) -> anyhow::Result<&'static ControllerEntry> {
+    let name = name.strip_prefix(SUPERVISED_PREFIX).unwrap_or(name);
     CONTROLLERS.iter().find(|e| e.name == name).ok_or_else(|| {
         anyhow::anyhow!(
-            "unknown controller {name:?}; known: {}",
+            "unknown controller {name:?}; known: {}, and {SUPERVISED_PREFIX}NAME for any of them",
             CONTROLLERS
                 .iter()
                 .map(|e| e.name)
@@ -188,22 +216,44 @@ pub fn controller_entry(name: &str) -> anyhow::Result<&'static ControllerEntry> 
     })
 }
 
+/// Builds the controller registered as `name` for `inputs`, or `supervised:NAME`: NAME
+/// behind the safety supervisor (`control::supervisor`).
+pub fn build_with_inputs(
+    name: &str,
+    inputs: &BuildInputs<'_>,
+) -> anyhow::Result<Box<dyn Controller>> {
+    if let Some(inner) = name.strip_prefix(SUPERVISED_PREFIX) {
+        let inner = build_with_inputs(inner, inputs)?;
+        return Ok(Box::new(Supervised::new(
+            inner,
+            inputs.options.supervisor_config(),
+        )?));
+    }
+    (controller_entry(name)?.build)(inputs)
+}
+
 /// Builds the controller registered as `name` (no open-traffic demand).
 pub fn build_controller(
     name: &str,
     options: &ControllerOptions,
 ) -> anyhow::Result<Box<dyn Controller>> {
-    (controller_entry(name)?.build)(&BuildInputs {
-        options,
-        entrance_flows_vph: None,
-    })
+    build_with_inputs(
+        name,
+        &BuildInputs {
+            options,
+            entrance_flows_vph: None,
+        },
+    )
 }
 
 /// `NAME  help` lines for `--help` texts and error messages.
 pub fn controller_list() -> String {
-    CONTROLLERS
+    let mut lines: Vec<String> = CONTROLLERS
         .iter()
         .map(|e| format!("  {:<12} {}", e.name, e.help))
-        .collect::<Vec<_>>()
-        .join("\n")
+        .collect();
+    lines.push(format!(
+        "  {SUPERVISED_PREFIX}NAME  any of the above behind the safety supervisor (--supervisor-k, --supervisor-noise)"
+    ));
+    lines.join("\n")
 }

@@ -2,7 +2,9 @@
 //! at every flow of a sweep, prints per flow one column per controller, then each capacity;
 //! optionally JSON figures, replayable traces and the throughput-delay and time-space figures.
 
-use super::controllers::{controller_entry, BuildInputs, ControllerEntry, ControllerOptions};
+use super::controllers::{
+    build_with_inputs, controller_entry, BuildInputs, ControllerEntry, ControllerOptions,
+};
 use anyhow::Context;
 use crossway::control::ControlError;
 use crossway::eval::traffic::{
@@ -77,6 +79,8 @@ mod traffic_defaults {
 /// What every job of the command shares.
 struct Plan<'a> {
     args: &'a TrafficArgs,
+    /// Controller names as given (`supervised:NAME` included), one per entry.
+    names: Vec<String>,
     entries: Vec<&'static ControllerEntry>,
     diagram: Option<(usize, f64)>,
 }
@@ -109,7 +113,7 @@ impl Plan<'_> {
         let trace = a
             .trace
             .as_ref()
-            .map(|p| trace_path(p, entry.name, flow_vph));
+            .map(|p| trace_path(p, &self.names[controller], flow_vph));
         let keep = (self.diagram == Some((controller, flow_vph))).then(|| {
             let start = config.window_start_step();
             TrajectoryWindow {
@@ -165,13 +169,14 @@ pub fn run(args: TrafficArgs) -> anyhow::Result<()> {
         .transpose()?;
     let plan = Plan {
         args: &args,
+        names: names.clone(),
         entries,
         diagram,
     };
     // Every controller must build (options such as --policy) before anything runs.
-    for (k, entry) in plan.entries.iter().enumerate() {
+    for (k, name) in plan.names.iter().enumerate() {
         let job = plan.job(k, flows[0])?;
-        (entry.build)(&plan.inputs(&job.config))?;
+        build_with_inputs(name, &plan.inputs(&job.config))?;
     }
     let mut jobs = Vec::new();
     for &q in &flows {
@@ -230,7 +235,7 @@ fn execute(
     bar: &ProgressBar,
 ) -> anyhow::Result<Vec<TrafficRun>> {
     let factory = |k: usize, config: &TrafficConfig| {
-        (plan.entries[k].build)(&plan.inputs(config))
+        build_with_inputs(&plan.names[k], &plan.inputs(config))
             .map_err(|e| ControlError::Failed(format!("{e:#}")))
     };
     let done = |run: &TrafficRun| {

@@ -12,6 +12,7 @@ pub mod policy;
 pub mod shield;
 pub mod signal;
 pub mod stop;
+pub mod supervisor;
 pub mod vics;
 
 use crate::scenario::Route;
