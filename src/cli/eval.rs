@@ -48,6 +48,9 @@ pub struct EvalArgs {
     /// Options of the controllers.
     #[command(flatten)]
     pub options: ControllerOptions,
+    /// Faults of the vehicles' radio link (the offline twin; none by default).
+    #[command(flatten, next_help_heading = "Link faults (docs/faults.md)")]
+    pub faults: super::faults::FaultArgs,
 }
 
 /// Default evaluation set size (the test set's).
@@ -91,6 +94,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     for name in &args.controllers {
         build_controller(name, &args.options)?;
     }
+    let link = args.faults.link()?;
     let options = EvalOptions {
         params,
         threads: args.threads.max(1),
@@ -115,13 +119,15 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             build_controller(name, &args.options)
                 .map_err(|e| ControlError::Failed(format!("{e:#}")))
         };
-        let report = eval::evaluate(
-            &factory,
-            &specs,
-            &options,
-            trace.as_mut().map(|(w, _)| w),
-            &|| bar.inc(1),
-        )?;
+        let trace_writer = trace.as_mut().map(|(w, _)| w);
+        let report = match &link {
+            None => eval::evaluate(&factory, &specs, &options, trace_writer, &|| bar.inc(1))?,
+            Some(l) => {
+                eval::evaluate_under_faults(&factory, &specs, &options, l, trace_writer, &|| {
+                    bar.inc(1)
+                })?
+            }
+        };
         bar.finish_and_clear();
         if let Some((_, path)) = &trace {
             eprintln!("{name}: trace written to {}", path.display());
@@ -132,6 +138,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         "evaluation set: {set_name}, noise c1 = {:.6}",
         params.noise_c1
     );
+    if let Some(l) = &link {
+        println!("{}", super::faults::describe(l));
+    }
     print!("{}", comparison_table(&reports));
     if args.by_lane_order {
         println!();

@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod controllers;
 mod demo;
 mod eval;
+mod faults;
 mod plot;
 mod report;
 mod serve;

@@ -5,6 +5,7 @@
 pub mod brake;
 pub mod cruise;
 pub mod fcfs;
+pub mod link;
 pub mod policy;
 pub mod shield;
 pub mod vics;

@@ -1,5 +1,6 @@
 //! Driving one controller through one episode of the noisy simulator, timing every decision.
 
+use super::faulty::FaultyLink;
 use super::trace::{TraceLine, TraceWriter};
 use super::EvalError;
 use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
@@ -33,6 +34,7 @@ pub struct EpisodeRunner {
     scene: Vec<SceneVehicle>,
     commands: Vec<f64>,
     full_commands: Vec<f64>,
+    link: Option<FaultyLink>,
 }
 
 impl EpisodeRunner {
@@ -43,14 +45,29 @@ impl EpisodeRunner {
             scene: Vec::with_capacity(MAX_VEHICLES),
             commands: Vec::with_capacity(MAX_VEHICLES),
             full_commands: Vec::with_capacity(MAX_VEHICLES),
+            link: None,
         }
+    }
+
+    /// The same runner with the vehicles' states passing through `link` (the offline twin
+    /// of a faulty radio link, [`super::faulty`]); `None` keeps the perfect link.
+    pub fn with_link(mut self, link: Option<FaultyLink>) -> Self {
+        self.link = link;
+        self
+    }
+
+    /// The faulty link, if any (its counts cover the last episode run).
+    pub fn link(&self) -> Option<&FaultyLink> {
+        self.link.as_ref()
     }
 
     /// Runs `spec` to its end with `controller` (reset first), writing a trace if asked.
     ///
     /// Each step the controller sees the vehicles still in the scene, in simulator order,
     /// with `key` = simulator index and `cycle` = steps taken so far; its commands go to the
-    /// simulator unchanged (the vehicles clip them).
+    /// simulator unchanged (the vehicles clip them). With a faulty link the controller sees
+    /// instead what arrived by the decision instant, carried forward, and braked or gone
+    /// vehicles brake ([`FaultyLink`]).
     pub fn run(
         &mut self,
         controller: &mut dyn Controller,
@@ -63,6 +80,9 @@ impl EpisodeRunner {
         })?;
         controller.reset();
         self.sim.reset(spec);
+        if let Some(link) = &mut self.link {
+            link.reset(spec.seed, self.sim.vehicles());
+        }
         let n = self.sim.vehicles().len();
         if let Some(w) = trace.as_deref_mut() {
             w.write_line(&TraceLine::Episode {
@@ -74,12 +94,16 @@ impl EpisodeRunner {
         let mut reward = 0.0;
         let mut budget_exhausted_steps = 0;
         let outcome = loop {
-            simulator_scene(self.sim.vehicles(), &mut self.scene);
+            let cycle = u64::from(self.sim.steps());
+            match &mut self.link {
+                Some(link) => link.scene(cycle, self.sim.vehicles(), &mut self.scene),
+                None => simulator_scene(self.sim.vehicles(), &mut self.scene),
+            }
             self.commands.clear();
             self.commands.resize(self.scene.len(), 0.0);
             let scene = Scene {
                 vehicles: &self.scene,
-                cycle: u64::from(self.sim.steps()),
+                cycle,
             };
             let started = Instant::now();
             let decided = controller.decide(&scene, &mut self.commands);
@@ -97,6 +121,9 @@ impl EpisodeRunner {
             self.full_commands.resize(n, 0.0);
             for (sv, a) in self.scene.iter().zip(&self.commands) {
                 self.full_commands[sv.key] = *a;
+            }
+            if let Some(link) = &mut self.link {
+                link.apply(cycle, &mut self.full_commands);
             }
             let report = self.sim.step(&self.full_commands);
             reward += report.reward;

@@ -3,10 +3,12 @@
 //! figures (success, collisions, timeouts, episode length against the free-flow bound,
 //! per-step compute time). Also writes and reads replayable traces. Used by
 //! `crossway eval`, by the trainer's evaluation, by VICS and by the ROS 2 closed-loop test.
+//! [`faulty`] is the offline twin of a lossy, late, unsynchronised radio link.
 //! [`sets`] defines the validation set (what training looks at) and the test set (what is
 //! reported).
 
 pub mod episode;
+pub mod faulty;
 pub mod lane_order;
 pub mod report;
 pub mod sets;
@@ -15,6 +17,7 @@ pub mod table;
 pub mod trace;
 
 pub use episode::{run_episode, EpisodeResult, EpisodeRunner};
+pub use faulty::{evaluate_episodes_under_faults, evaluate_under_faults, FaultyLink, LinkCounts};
 pub use lane_order::{lane_order_key, lane_order_rows, lane_order_table, LaneOrderRow};
 pub use report::{
     evaluate, evaluate_episodes, evaluate_serial, ControllerFactory, ControllerReport, EvalOptions,

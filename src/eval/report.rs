@@ -3,6 +3,7 @@
 //! aggregated into the paper's Table IV figures.
 
 use super::episode::{EpisodeResult, EpisodeRunner};
+use super::faulty::FaultyLink;
 use super::stats::ComputeStats;
 use super::trace::TraceWriter;
 use super::EvalError;
@@ -169,6 +170,19 @@ pub fn evaluate_episodes(
     factory: &ControllerFactory<'_>,
     specs: &[EpisodeSpec],
     options: &EvalOptions,
+    trace: Option<&mut TraceWriter>,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Vec<EpisodeResult>, EvalError> {
+    evaluate_episodes_on(factory, specs, options, None, trace, progress)
+}
+
+/// [`evaluate_episodes`], the vehicles' states passing through `link` when given (the
+/// offline twin of a faulty radio link, [`super::faulty`]).
+pub(crate) fn evaluate_episodes_on(
+    factory: &ControllerFactory<'_>,
+    specs: &[EpisodeSpec],
+    options: &EvalOptions,
+    link: Option<&FaultyLink>,
     mut trace: Option<&mut TraceWriter>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<Vec<EpisodeResult>, EvalError> {
@@ -181,7 +195,7 @@ pub fn evaluate_episodes(
             let controller = factory().map_err(EvalError::Build)?;
             Ok((
                 controller,
-                EpisodeRunner::new(options.params),
+                EpisodeRunner::new(options.params).with_link(link.cloned()),
                 TraceWriter::in_memory(),
             ))
         },
