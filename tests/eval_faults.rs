@@ -160,7 +160,7 @@ fn lost_states_are_carried_forward_from_the_newest_one_received() {
         let faulty = seen(seed, Some(link(faults(0.4, 20.0, 10.0, true))));
         let at = |c: u64, k: usize| truth.iter().find(|t| t.0 == c && t.1 == k).copied();
         for &(c, k, s, v) in faulty.iter().filter(|t| t.0 > 0) {
-            let age = (1..=c.min(10)).find(|&j| {
+            let age = (1..=c.min(20)).find(|&j| {
                 at(c - j, k)
                     .is_some_and(|t| carry_forward(t.2, t.3, vec![1.0; j as usize]) == (s, v))
             });
@@ -172,9 +172,12 @@ fn lost_states_are_carried_forward_from_the_newest_one_received() {
     // Age 1 needs the state of the cycle before (kept with probability 0.6) to arrive in
     // time (phase + delay <= 100 ms: about 0.8 for phases U[0, 100) and delays U[10, 30]).
     let share_1 = ages.iter().filter(|&&a| a == 1).count() as f64 / ages.len() as f64;
-    assert!((0.38..0.58).contains(&share_1), "share of age 1: {share_1}");
+    assert!((0.43..0.53).contains(&share_1), "share of age 1: {share_1}");
     let mean = ages.iter().sum::<u64>() as f64 / ages.len() as f64;
-    eprintln!("share of age 1 {share_1:.3}, mean age {mean:.3} over {} states", ages.len());
+    eprintln!(
+        "share of age 1 {share_1:.3}, mean age {mean:.3} over {} states",
+        ages.len()
+    );
     assert!((1.5..2.5).contains(&mean), "mean age {mean}");
 }
 

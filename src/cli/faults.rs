@@ -88,18 +88,22 @@ impl FaultArgs {
 pub fn describe(link: &FaultyLink) -> String {
     let c = link.config();
     let r = link.rule();
+    let phases = if c.unsynchronised {
+        "unsynchronised phases"
+    } else {
+        "synchronised"
+    };
+    let braked = if r.serve_max_age_cycles < r.gone_after_cycles {
+        format!(", braked up to {}", r.gone_after_cycles)
+    } else {
+        String::new()
+    };
     format!(
-        "link: {}% of states lost, delay {} +- {} ms, {}; states served up to {} cycles old, braked up to {}, then gone",
+        "link: {}% of states lost, delay {} +- {} ms, {phases}; states served up to {} cycles old{braked}, then the vehicle is gone",
         c.drop_probability * 100.0,
         c.delay_mean_ms,
         c.delay_jitter_ms,
-        if c.unsynchronised {
-            "unsynchronised phases"
-        } else {
-            "synchronised"
-        },
         r.serve_max_age_cycles,
-        r.gone_after_cycles
     )
 }
 

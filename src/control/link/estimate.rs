@@ -9,19 +9,19 @@
 //! DDS vehicle's state measured at its own tick within cycle `k`).
 
 use crate::scenario::dynamics::step_prior;
-use crate::scenario::params::ACCEL_MAX_MPS2;
+use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
 use std::collections::VecDeque;
 
-/// States up to this many cycles old (1 s) are served as usual, carried forward with their
-/// commands: over 10 cycles the prior model's error is the position noise alone, about
-/// 0.1 m (1 sigma at 10 m/s), while braking a vehicle on an old state was measured to cause
+/// States up to this many cycles old (2 s) are served as usual, carried forward with their
+/// commands: over 20 cycles the prior model's error is the position noise alone, about
+/// 0.15 m (1 sigma at 10 m/s), while braking a vehicle on an old state was measured to cause
 /// collisions (docs/faults.md).
-pub const SERVE_MAX_AGE_CYCLES: u32 = 10;
+pub const SERVE_MAX_AGE_CYCLES: u32 = 20;
 
-/// States up to this many cycles old (1 s) keep their vehicle in the scene; beyond, it
-/// counts as gone (a vehicle silent for 1 s has left or failed; dropping one that is still
-/// there after only 0.3 s was measured to cause collisions).
-pub const GONE_AFTER_CYCLES: u32 = 10;
+/// States up to this many cycles old (2 s) keep their vehicle in the scene; beyond, it
+/// counts as gone (dropping a vehicle that is still there after 0.3 s or 1 s of silence was
+/// measured to cause collisions; at 40% loss a 2 s silence practically never happens).
+pub const GONE_AFTER_CYCLES: u32 = 20;
 
 /// Commands kept per vehicle since its newest state: enough to carry a state up to this
 /// many cycles (an [`AgeRule`] keeps vehicles at most this long; older ones are gone).
@@ -97,6 +97,16 @@ pub struct Estimate {
 
 /// The acceleration a braked vehicle is commanded (m/s^2).
 pub const BRAKE_MPS2: f64 = -ACCEL_MAX_MPS2;
+
+/// The cycle of an instant `elapsed_s` seconds after the clock's origin (the instant of
+/// cycle 0's decision): the cycle whose decision instant is the latest at or before it
+/// (1 µs of tolerance for rounding); `None` before the origin or for a non-finite instant.
+/// A state measured at a vehicle's tick belongs to this cycle: it is the state from which the
+/// vehicle applies that cycle's command.
+pub fn cycle_at(elapsed_s: f64) -> Option<u64> {
+    let cycles = elapsed_s / DT_S + 1e-5;
+    (cycles.is_finite() && cycles >= 0.0).then(|| cycles.floor() as u64)
+}
 
 /// Carries `(s, v)` forward one prior-model step per command: the state after applying
 /// `commands_mps2` in order (each clipped as the vehicles clip it).
@@ -251,6 +261,18 @@ mod tests {
     }
 
     #[test]
+    fn instants_fall_in_the_cycle_whose_decision_precedes_them() {
+        assert_eq!(cycle_at(0.0), Some(0));
+        assert_eq!(cycle_at(0.0999), Some(0));
+        assert_eq!(cycle_at(0.3), Some(3));
+        assert_eq!(cycle_at(0.1 + 0.2), Some(3));
+        assert_eq!(cycle_at(0.35), Some(3));
+        assert_eq!(cycle_at(-0.01), None);
+        assert_eq!(cycle_at(f64::NAN), None);
+        assert_eq!(cycle_at(f64::INFINITY), None);
+    }
+
+    #[test]
     fn the_current_state_is_taken_as_it_is() {
         let mut track = VehicleTrack::new();
         assert!(track.estimate(0, &AgeRule::default()).is_none());
@@ -270,10 +292,10 @@ mod tests {
     }
 
     #[test]
-    fn the_default_rule_serves_up_to_one_second_then_counts_the_vehicle_gone() {
+    fn the_default_rule_serves_up_to_two_seconds_then_counts_the_vehicle_gone() {
         let rule = AgeRule::default();
-        assert!((0..=10).all(|age| rule.treatment(age) == Treatment::Served));
-        assert!([11, 12, 100, u32::MAX]
+        assert!((0..=20).all(|age| rule.treatment(age) == Treatment::Served));
+        assert!([21, 22, 100, u32::MAX]
             .iter()
             .all(|&age| rule.treatment(age) == Treatment::Gone));
     }

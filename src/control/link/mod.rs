@@ -9,7 +9,7 @@ pub mod estimate;
 pub mod faults;
 
 pub use estimate::{
-    carry_forward, AgeRule, Estimate, ReceivedState, Treatment, VehicleTrack, BRAKE_MPS2,
+    carry_forward, cycle_at, AgeRule, Estimate, ReceivedState, Treatment, VehicleTrack, BRAKE_MPS2,
     GONE_AFTER_CYCLES, MAX_CARRY_CYCLES, SERVE_MAX_AGE_CYCLES,
 };
 pub use faults::{
