@@ -6,6 +6,7 @@ pub mod brake;
 pub mod cruise;
 pub mod fcfs;
 pub mod following;
+pub mod link;
 pub mod open_traffic;
 pub mod overpass;
 pub mod policy;
