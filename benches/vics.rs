@@ -13,8 +13,9 @@
 //! `VICS_STATS=1` (solver statistics in closed loop) and `VICS_GAP=1` (our solver against
 //! SLSQP on closed-loop states, `VICS_MAX_IT` iterations).
 
-use crossway::control::vics::closed_loop::{run_episode, EpisodeRun};
 use crossway::control::vics::{Vics, VicsConfig};
+use crossway::control::{ControlError, Controller, DecisionInfo, Scene};
+use crossway::eval::EpisodeRunner;
 use crossway::scenario::{EpisodeSpec, Outcome, Simulator, WorldParams};
 use crossway::stats::{nearest_rank, sort};
 
@@ -44,52 +45,90 @@ fn run(name: &str, config: VicsConfig, first: u64, episodes: u64, verbose: bool)
     run_controller(name, Box::new(controller), budget, first, episodes, verbose);
 }
 
+/// A controller that notes how many vehicles each decision saw (for the 8-vehicle figure).
+struct CountingVehicles<'a> {
+    inner: &'a mut dyn Controller,
+    vehicles: Vec<usize>,
+}
+
+impl Controller for CountingVehicles<'_> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn reset(&mut self) {
+        self.vehicles.clear();
+        self.inner.reset();
+    }
+
+    fn decide(
+        &mut self,
+        scene: &Scene<'_>,
+        accel_mps2: &mut [f64],
+    ) -> Result<DecisionInfo, ControlError> {
+        self.vehicles.push(scene.vehicles.len());
+        self.inner.decide(scene, accel_mps2)
+    }
+}
+
 fn run_controller(
     name: &str,
-    mut controller: Box<dyn crossway::control::Controller>,
+    mut controller: Box<dyn Controller>,
     budget: f64,
     first: u64,
     episodes: u64,
     verbose: bool,
 ) {
-    let mut sim = Simulator::new(WorldParams::default());
+    let mut runner = EpisodeRunner::new(WorldParams::default());
+    let mut counting = CountingVehicles {
+        inner: controller.as_mut(),
+        vehicles: Vec::new(),
+    };
     let mut eight = Vec::new();
     let mut all = Vec::new();
     let (mut ok, mut coll, mut tout, mut len_sum, mut exhausted) = (0u32, 0u32, 0u32, 0u64, 0u32);
+    let mut failed = 0u32;
     for k in 0..episodes {
         let spec = EpisodeSpec::generate(first + k);
-        let r: EpisodeRun = run_episode(controller.as_mut(), &mut sim, &spec);
-        for (t, n) in r.decide_s.iter().zip(&r.vehicles) {
+        let r = match runner.run(&mut counting, &spec, None) {
+            Ok(r) => r,
+            Err(e) => {
+                println!("  seed {}: {e}", first + k);
+                failed += 1;
+                continue;
+            }
+        };
+        for (t, n) in r.compute_s.iter().zip(&counting.vehicles) {
             all.push(*t);
             if *n == 8 {
                 eight.push(*t);
             }
         }
-        exhausted += r.budget_exhausted;
+        exhausted += r.budget_exhausted_steps;
         match r.outcome {
             Outcome::Success => {
                 ok += 1;
-                len_sum += r.steps as u64;
+                len_sum += u64::from(r.length_steps);
             }
             Outcome::Collision => coll += 1,
             Outcome::Timeout => tout += 1,
         }
         if verbose {
-            let mut t = r.decide_s.clone();
+            let mut t = r.compute_s.clone();
             sort(&mut t);
             println!(
                 "  seed {} {:?} steps {} median {:.2} ms max {:.2} ms exhausted {}",
                 first + k,
                 r.outcome,
-                r.steps,
+                r.length_steps,
                 nearest_rank(&t, 0.50) * 1e3,
                 t.last().copied().unwrap_or(0.0) * 1e3,
-                r.budget_exhausted
+                r.budget_exhausted_steps
             );
         }
     }
     println!(
-        "{name} ({} episodes from seed {first}, budget {} ms): success {ok}, collisions {coll}, timeouts {tout}, mean length over successes {:.2} steps, budget exhausted on {exhausted} steps",
+        "{name} ({} episodes from seed {first}, budget {} ms): success {ok}, collisions {coll}, timeouts {tout}, controller errors {failed}, mean length over successes {:.2} steps, budget exhausted on {exhausted} steps",
         episodes,
         budget,
         len_sum as f64 / ok.max(1) as f64
@@ -100,7 +139,7 @@ fn run_controller(
 
 /// Prints the scene every `every` steps of one episode (diagnostics).
 fn trace(config: VicsConfig, seed: u64, every: u32) {
-    use crossway::control::{simulator_scene, Controller, Scene};
+    use crossway::control::simulator_scene;
     let mut c = Vics::new(config);
     let mut fcfs = crossway::control::fcfs::Fcfs::default();
     let use_fcfs = env_or("VICS_TRACE_FCFS", 0u32) == 1;
@@ -221,9 +260,9 @@ fn fallback_with_overrides() -> VicsConfig {
 /// Our solver against SLSQP on closed-loop states of `vics` (every `every`-th step of
 /// the first `episodes` episodes), on the fallback's problem and on the paper's.
 fn gap(first: u64, episodes: u64, every: u32) {
+    use crossway::control::simulator_scene;
     use crossway::control::vics::compare::compare_with_slsqp;
     use crossway::control::vics::problem::Problem;
-    use crossway::control::{simulator_scene, Controller, Scene};
     let config = VicsConfig::fallback();
     let paper = VicsConfig::paper();
     let mut c = Vics::new(config);
@@ -284,8 +323,8 @@ fn gap(first: u64, episodes: u64, every: u32) {
 /// Closed-loop statistics of the fallback's solves: iterations, violations, objective gap
 /// to SLSQP with the controller's own warm multipliers.
 fn stats(first: u64, episodes: u64, with_gap: bool) {
+    use crossway::control::simulator_scene;
     use crossway::control::vics::compare::compare_with_slsqp;
-    use crossway::control::{simulator_scene, Controller, Scene};
     let config = fallback_with_overrides();
     let mut c = Vics::new(config);
     let mut sim = Simulator::new(WorldParams::default());

@@ -25,7 +25,6 @@
 
 pub mod auglag;
 pub mod clock;
-pub mod closed_loop;
 pub mod compare;
 pub mod config;
 pub mod lbfgs;

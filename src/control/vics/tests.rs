@@ -1,12 +1,11 @@
-//! Behaviour of VICS: exact gradients, solver agreement with SLSQP, budget, warm starts and
-//! the closed loop.
+//! Behaviour of VICS: exact gradients, solver agreement with SLSQP, budget and warm starts
+//! (the closed loop through `eval` is in `tests/vics_closed_loop.rs`).
 
-use super::closed_loop::run_episode;
 use super::problem::{Problem, Row, Scratch, StartState};
 use super::*;
 use crate::control::{initial_scene, simulator_scene, Controller, Scene, SceneVehicle};
-use crate::scenario::params::{WorldParams, APPROACH_M};
-use crate::scenario::{EpisodeSpec, InitialVehicle, Outcome, Route, Simulator};
+use crate::scenario::params::WorldParams;
+use crate::scenario::{EpisodeSpec, Route, Simulator};
 use rand::{Rng, SeedableRng};
 
 /// The paper's eight vehicles plus two more on the same route as others (DL behind DL, UD
@@ -148,27 +147,10 @@ fn constraint_gradients_match_finite_differences() {
     );
 }
 
-/// Runs `controller` on `spec` in the noisy simulator.
-fn run(controller: &mut Vics, spec: &EpisodeSpec) -> super::closed_loop::EpisodeRun {
-    let mut sim = Simulator::new(WorldParams::default());
-    run_episode(controller, &mut sim, spec)
-}
-
 /// The fallback with a budget far beyond what it needs, so that tests do not depend on
 /// the machine's speed (the iteration caps bound the work).
 fn fallback_unhurried() -> VicsConfig {
     VicsConfig::fallback().with_budget_ms(10_000.0)
-}
-
-fn spec_of(vehicles: &[(Route, f64, f64)]) -> EpisodeSpec {
-    EpisodeSpec {
-        seed: 77,
-        vehicles: vehicles
-            .iter()
-            .enumerate()
-            .map(|(slot, &(route, s, v))| InitialVehicle { slot, route, s, v })
-            .collect(),
-    }
 }
 
 #[test]
@@ -279,66 +261,6 @@ fn warm_starts_follow_the_vehicle_key_and_reset_clears_them() {
     assert!(warm.iter().any(|a| *a != 0.0));
     c.reset();
     assert!(c.warm_start_for(&vehicles).iter().all(|a| *a == 0.0));
-}
-
-#[test]
-fn fallback_gets_the_default_episodes_through_without_collision() {
-    let mut c = Vics::new(fallback_unhurried());
-    for seed in 1_000_000..1_000_006 {
-        let r = run(&mut c, &EpisodeSpec::generate(seed));
-        assert_eq!(
-            r.outcome,
-            Outcome::Success,
-            "seed {seed} after {} steps",
-            r.steps
-        );
-        assert!(r.steps < 120, "seed {seed}: {} steps", r.steps);
-    }
-}
-
-#[test]
-fn fallback_serves_any_routes_and_shared_routes() {
-    let a = APPROACH_M;
-    let cases: Vec<Vec<(Route, f64, f64)>> = vec![
-        // Two, then three vehicles on one route, close behind each other.
-        vec![
-            (Route::DL, a - 6.0, 7.0),
-            (Route::DL, a - 14.0, 8.0),
-            (Route::RL, a - 10.0, 6.0),
-        ],
-        vec![
-            (Route::UD, a - 2.0, 5.0),
-            (Route::UD, a - 9.0, 7.0),
-            (Route::UD, a - 17.0, 8.0),
-        ],
-        // Routes outside the eight slots, opposing left turns that only touch.
-        vec![
-            (Route::DL, a - 8.0, 7.0),
-            (Route::UR, a - 8.0, 7.0),
-            (Route::RD, a - 9.0, 6.0),
-            (Route::LU, a - 9.0, 6.0),
-            (Route::DU, a - 20.0, 8.0),
-            (Route::LR, a - 15.0, 8.0),
-        ],
-        // All twelve routes at once, three vehicles per approach.
-        Route::ALL
-            .iter()
-            .enumerate()
-            .map(|(k, &r)| (r, a - 6.0 - 8.0 * (k % 3) as f64, 6.0))
-            .collect(),
-    ];
-    for vehicles in cases {
-        let spec = spec_of(&vehicles);
-        assert!(spec.validate().is_ok());
-        let mut c = Vics::new(fallback_unhurried());
-        let r = run(&mut c, &spec);
-        assert_eq!(
-            r.outcome,
-            Outcome::Success,
-            "{vehicles:?} after {} steps",
-            r.steps
-        );
-    }
 }
 
 #[test]
