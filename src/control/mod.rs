@@ -3,6 +3,7 @@
 //! evaluation and the ROS 2 coordinator all drive controllers through [`Controller`].
 
 pub mod brake;
+pub mod clock;
 pub mod cruise;
 pub mod fcfs;
 pub mod policy;

@@ -199,7 +199,7 @@ impl AugLag {
         initial_rho: Option<f64>,
         tolerance: f64,
         max_iterations: u32,
-        deadline: &Deadline,
+        deadline: &Deadline<'_>,
     ) -> SolveOutcome {
         let n = problem.dim();
         problem.prepare(&mut self.scratch);

@@ -8,6 +8,7 @@ use super::config::SolverKind;
 use super::newton::BlockNewton;
 use super::problem::Problem;
 use super::slsqp_solver::SlsqpSolver;
+use crate::control::clock::WallClock;
 
 /// Both solvers' results on one problem.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,7 +44,9 @@ pub fn compare_with_slsqp(
     tolerance: f64,
     max_iterations: u32,
 ) -> SolverComparison {
-    let unbounded = Deadline::after_ms(3_600_000.0);
+    // An hour: no deadline in practice, on the wall clock SLSQP's time model needs.
+    let wall = WallClock::new();
+    let unbounded = Deadline::after_ms(&wall, 3_600_000.0);
     let mut x_ours = warm.to_vec();
     let ours = match solver {
         SolverKind::BlockNewton => BlockNewton::default().solve(

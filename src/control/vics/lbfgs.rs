@@ -143,7 +143,7 @@ impl Lbfgs {
         lb: &[f64],
         ub: &[f64],
         settings: BoxSettings,
-        deadline: &Deadline,
+        deadline: &Deadline<'_>,
     ) -> BoxResult {
         let n = x.len();
         self.resize(n);

@@ -19,7 +19,8 @@
 //!
 //! Both work for any set of vehicles on any of the twelve routes, keep per-vehicle warm
 //! starts (plans and multipliers) keyed by [`SceneVehicle::key`], and stop within their
-//! wall-clock budget (`vics` checks the clock before every Newton iteration and line-search
+//! budget, measured on the controller's [`Clock`] (the wall clock unless the caller sets
+//! another with [`Vics::set_clock`], e.g. a recorded clock in a replay; `vics` checks the clock before every Newton iteration and line-search
 //! step; `vics-paper` runs SLSQP in chunks sized from its measured iteration time, since an
 //! SLSQP iteration cannot be interrupted).
 
@@ -42,6 +43,7 @@ pub use config::{
     VicsConfig, DEFAULT_BUDGET_MS,
 };
 
+use super::clock::{Clock, WallClock};
 use super::{ControlError, Controller, DecisionInfo, Scene, SceneVehicle};
 use auglag::{AugLag, FEASIBILITY_TOL};
 use clock::Deadline;
@@ -49,8 +51,9 @@ use order::PriorityOrder;
 use problem::{Commitments, Problem, RowId, StartState};
 use slsqp_solver::SlsqpSolver;
 use std::collections::HashMap;
+use std::sync::Arc;
 
-/// Share of the wall-clock budget given to the solver.
+/// Share of the budget given to the solver.
 const SOLVER_SHARE_OF_BUDGET: f64 = 0.9;
 
 /// Most re-decisions of the either-or conditions within one cycle.
@@ -78,6 +81,8 @@ pub struct Vics {
     commitments: Commitments,
     mu: Vec<f64>,
     last: SolveOutcome,
+    /// The clock budgets are measured on (the wall clock unless set).
+    clock: Arc<dyn Clock>,
 }
 
 impl Vics {
@@ -90,6 +95,7 @@ impl Vics {
             crate::scenario::Route::DR,
             crate::scenario::Route::DL,
         );
+        let clock = WallClock::shared();
         let mut slsqp = SlsqpSolver::default();
         if config.solver == SolverKind::Slsqp {
             // Time one SLSQP iteration on the paper's eight-vehicle scene, so that even the
@@ -106,7 +112,10 @@ impl Vics {
                 })
                 .collect();
             let ranks: Vec<f64> = (0..start.len()).map(|i| i as f64).collect();
-            slsqp.calibrate(&Problem::build(&config, &start, &ranks, &[], 0));
+            slsqp.calibrate(
+                &Problem::build(&config, &start, &ranks, &[], 0),
+                clock.as_ref(),
+            );
         }
         Self {
             config,
@@ -127,7 +136,21 @@ impl Vics {
             commitments: Commitments::new(),
             mu: Vec::new(),
             last: SolveOutcome::default(),
+            clock,
         }
+    }
+
+    /// Measures every solve's budget on `clock` from now on instead of the wall clock
+    /// (a coordinator replaying a recording gives its recorded clock). A clock that does
+    /// not move while a solve runs never cuts it short: the solve then ends on its
+    /// iteration limits, as an uncut solve does.
+    pub fn set_clock(&mut self, clock: Arc<dyn Clock>) {
+        self.clock = clock;
+    }
+
+    /// The clock budgets are measured on.
+    pub fn clock(&self) -> &Arc<dyn Clock> {
+        &self.clock
     }
 
     /// The settings.
@@ -201,7 +224,12 @@ impl Vics {
 
     /// Solves `problem` from `x` with the configured solver within the budget (our solver
     /// starts from the multipliers kept from the last solve).
-    pub fn solve(&mut self, problem: &Problem, x: &mut [f64], deadline: &Deadline) -> SolveOutcome {
+    pub fn solve(
+        &mut self,
+        problem: &Problem,
+        x: &mut [f64],
+        deadline: &Deadline<'_>,
+    ) -> SolveOutcome {
         match self.config.solver {
             SolverKind::AugLagLbfgs | SolverKind::BlockNewton => {
                 self.mu.clear();
@@ -295,7 +323,11 @@ impl Controller for Vics {
         }
         // The solver gets 90% of the budget: the rest covers the iteration under way when
         // the clock runs out, the final choice of plan and the bookkeeping below.
-        let deadline = Deadline::after_ms(SOLVER_SHARE_OF_BUDGET * self.config.budget_ms);
+        let clock = Arc::clone(&self.clock);
+        let deadline = Deadline::after_ms(
+            clock.as_ref(),
+            SOLVER_SHARE_OF_BUDGET * self.config.budget_ms,
+        );
         let fresh = scene
             .vehicles
             .iter()

@@ -228,7 +228,7 @@ impl BlockNewton {
         order: &[usize],
         tolerance: f64,
         max_iterations: u32,
-        deadline: &Deadline,
+        deadline: &Deadline<'_>,
     ) -> SolveOutcome {
         let n = problem.start.len();
         let t_n = problem.horizon;
@@ -339,7 +339,7 @@ impl BlockNewton {
         x: &mut [f64],
         g: usize,
         tolerance: f64,
-        deadline: &Deadline,
+        deadline: &Deadline<'_>,
     ) -> (f64, u32) {
         let t_n = self.t_n;
         let m = self.groups[g].len();

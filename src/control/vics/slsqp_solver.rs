@@ -15,9 +15,9 @@
 use super::auglag::SolveOutcome;
 use super::clock::Deadline;
 use super::problem::{Prediction, Problem, Scratch};
+use crate::control::clock::Clock;
 use crate::scenario::params::ACCEL_MAX_MPS2;
 use std::cell::{Cell, RefCell};
-use std::time::Instant;
 
 /// Persistent state: the measured time per iteration.
 #[derive(Debug, Clone, Default)]
@@ -51,11 +51,11 @@ impl Cached {
 }
 
 impl SlsqpSolver {
-    /// Measures the time per iteration on `problem` (two evaluations: one iteration) so
-    /// that the first real solve can be sized.
-    pub fn calibrate(&mut self, problem: &Problem) {
+    /// Measures the time per iteration on `problem` (two evaluations: one iteration) on
+    /// `clock`, so that the first real solve can be sized.
+    pub fn calibrate(&mut self, problem: &Problem, clock: &dyn Clock) {
         let mut x = vec![0.0; problem.dim()];
-        let far = Deadline::after_ms(60_000.0);
+        let far = Deadline::after_ms(clock, 60_000.0);
         self.iteration_s_per_unit = None;
         self.run_chunks(problem, &mut x, 0.0, 2, &far, Some(2));
     }
@@ -68,7 +68,7 @@ impl SlsqpSolver {
         x: &mut [f64],
         tolerance: f64,
         max_evaluations: u32,
-        deadline: &Deadline,
+        deadline: &Deadline<'_>,
     ) -> SolveOutcome {
         self.run_chunks(problem, x, tolerance, max_evaluations, deadline, None)
     }
@@ -79,7 +79,7 @@ impl SlsqpSolver {
         x: &mut [f64],
         tolerance: f64,
         max_evaluations: u32,
-        deadline: &Deadline,
+        deadline: &Deadline<'_>,
         forced_chunk: Option<u32>,
     ) -> SolveOutcome {
         let n = problem.dim();
@@ -152,7 +152,10 @@ impl SlsqpSolver {
             // iteration times); a chunk of k evaluations makes k - 1 iterations.
             let chunk = match (forced_chunk, self.iteration_s_per_unit) {
                 (Some(k), _) => k,
-                (None, Some(per)) => 1 + ((0.7 * remaining) / (per * units)).floor() as u32,
+                // (`as` saturates; a clock that stood still gives an unbounded chunk.)
+                (None, Some(per)) => {
+                    (((0.7 * remaining) / (per * units)).floor() as u32).saturating_add(1)
+                }
                 // Never calibrated: one iteration.
                 (None, None) => 2,
             };
@@ -161,7 +164,7 @@ impl SlsqpSolver {
                 exhausted = true;
                 break;
             }
-            let t0 = Instant::now();
+            let t0_s = deadline.elapsed_s();
             let before = evals.get();
             let stop = slsqp::StopTols {
                 ftol_abs: tolerance,
@@ -171,7 +174,7 @@ impl SlsqpSolver {
                 slsqp::minimize(objective, x, &bounds, &cons, (), chunk as usize, Some(stop));
             let iterations = evals.get().saturating_sub(before).saturating_sub(1);
             if iterations > 0 {
-                let per = t0.elapsed().as_secs_f64() / iterations as f64 / units;
+                let per = (deadline.elapsed_s() - t0_s) / iterations as f64 / units;
                 // A slowly decaying maximum: slower iterations count at once.
                 self.iteration_s_per_unit = Some(match self.iteration_s_per_unit {
                     Some(old) => per.max(0.98 * old),

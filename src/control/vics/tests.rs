@@ -308,3 +308,51 @@ fn the_paper_variant_is_the_paper_formulation() {
         }
     }
 }
+
+/// A clock that jumps `step` forward at every reading.
+#[derive(Debug)]
+struct Ticking {
+    nanos: std::sync::atomic::AtomicU64,
+    step: u64,
+}
+
+impl crate::control::clock::Clock for Ticking {
+    fn now(&self) -> std::time::Duration {
+        let n = self
+            .nanos
+            .fetch_add(self.step, std::sync::atomic::Ordering::Relaxed);
+        std::time::Duration::from_nanos(n)
+    }
+}
+
+#[test]
+fn the_budget_is_measured_on_the_clock_the_caller_gives() {
+    use crate::control::clock::ManualClock;
+    use std::sync::Arc;
+    let vehicles = initial_scene(&EpisodeSpec::generate(1_000_002));
+    let scene = Scene {
+        vehicles: &vehicles,
+        cycle: 0,
+    };
+    let mut out = vec![0.0; vehicles.len()];
+    // A clock that stands still never cuts a solve, however small the budget ...
+    let mut frozen = Vics::new(VicsConfig::fallback().with_budget_ms(1e-6));
+    frozen.set_clock(Arc::new(ManualClock::new()));
+    assert!(!frozen.decide(&scene, &mut out).unwrap().budget_exhausted);
+    // ... and gives the same commands as an unhurried solve on the wall clock.
+    let mut wall = Vics::new(fallback_unhurried());
+    let mut reference = vec![0.0; vehicles.len()];
+    wall.decide(&scene, &mut reference).unwrap();
+    assert_eq!(out, reference);
+    // A clock that runs a second per reading exhausts a generous budget at once.
+    let mut fast = Vics::new(fallback_unhurried());
+    fast.set_clock(Arc::new(Ticking {
+        nanos: Default::default(),
+        step: 1_000_000_000,
+    }));
+    assert!(fast.decide(&scene, &mut out).unwrap().budget_exhausted);
+    assert!(
+        out.iter().all(|a| a.is_finite() && a.abs() <= 5.0),
+        "{out:?}"
+    );
+}
