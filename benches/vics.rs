@@ -12,6 +12,14 @@
 //! `fallback_with_overrides`), and the modes `VICS_TRACE=SEED` (print an episode),
 //! `VICS_STATS=1` (solver statistics in closed loop) and `VICS_GAP=1` (our solver against
 //! SLSQP on closed-loop states, `VICS_MAX_IT` iterations).
+//!
+//! `VICS_SCALE=1`: decision time against the number of vehicles in the scene, `vics`
+//! beside `fcfs`, on random scenes of `VICS_SCALE_SIZES` vehicles (default
+//! 2,4,8,12,16,20; 30 needs eight in some lane, which these gaps rarely allow) spread along the four approach lanes (entrances in turn, routes at
+//! random: several per lane and per route), each at least
+//! the geometric gap, the standstill gap and a headway behind its leader (`VICS_SCALE_SCENES`
+//! scenes per size, default 20, seeded); each scene is driven for 10 cycles with the prior
+//! model, warm-started from cycle to cycle; p50/p99/max per size over all of them.
 
 use crossway::control::vics::{Vics, VicsConfig};
 use crossway::control::{ControlError, Controller, DecisionInfo, Scene};
@@ -404,7 +412,145 @@ fn stats(first: u64, episodes: u64, with_gap: bool) {
     }
 }
 
+/// A random scene of `n` vehicles on the approaches: entrances in turn, routes drawn within
+/// them, each lane's
+/// front vehicle 2 to 14 m before the box, the others behind it at least the geometric gap
+/// plus 0.5 m plus 0.1 s of their speed, the lane's remaining room shared out at random.
+fn spread_scene(
+    n: usize,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Vec<crossway::control::SceneVehicle> {
+    use crossway::scenario::lanes::follow_gap_m;
+    use crossway::scenario::params::APPROACH_M;
+    use crossway::scenario::{Arm, Route};
+    use rand::Rng;
+    loop {
+        let mut out = Vec::with_capacity(n);
+        let mut ok = true;
+        let routes: Vec<Route> = (0..n)
+            .map(|_| Route::ALL[rng.random_range(0..12)])
+            .collect();
+        for arm in Arm::ALL {
+            let lane: Vec<Route> = routes
+                .iter()
+                .copied()
+                .filter(|r| r.entrance() == arm)
+                .collect();
+            if lane.is_empty() {
+                continue;
+            }
+            let speeds: Vec<f64> = lane.iter().map(|_| rng.random_range(2.0..8.0)).collect();
+            let front_m = APPROACH_M - rng.random_range(2.0..14.0);
+            let least: Vec<f64> = (1..lane.len())
+                .map(|k| follow_gap_m(lane[k - 1], lane[k]) + 0.5 + 0.1 * speeds[k])
+                .collect();
+            let room = front_m - least.iter().sum::<f64>();
+            if room < 0.0 {
+                ok = false;
+                break;
+            }
+            let weights: Vec<f64> = (0..lane.len())
+                .map(|_| rng.random_range(0.0..1.0))
+                .collect();
+            let total: f64 = weights.iter().sum::<f64>().max(1e-9);
+            let mut s = front_m;
+            for k in 0..lane.len() {
+                if k > 0 {
+                    s -= least[k - 1] + room * weights[k] / total;
+                }
+                out.push(crossway::control::SceneVehicle {
+                    key: out.len(),
+                    route: lane[k],
+                    s_m: s.max(0.0),
+                    speed_mps: speeds[k],
+                });
+            }
+        }
+        if ok {
+            return out;
+        }
+    }
+}
+
+/// Times `controller` over `cycles` cycles from `scene`, moving the vehicles with the prior
+/// model; pushes each decision's time (s) and returns how many ran out of budget.
+fn time_cycles(
+    controller: &mut dyn Controller,
+    mut vehicles: Vec<crossway::control::SceneVehicle>,
+    cycles: u64,
+    times: &mut Vec<f64>,
+) -> u32 {
+    use crossway::scenario::dynamics::step_prior;
+    controller.reset();
+    let mut out = vec![0.0; vehicles.len()];
+    let mut exhausted = 0;
+    for cycle in 0..cycles {
+        let scene = Scene {
+            vehicles: &vehicles,
+            cycle,
+        };
+        let t0 = std::time::Instant::now();
+        let info = controller.decide(&scene, &mut out);
+        times.push(t0.elapsed().as_secs_f64());
+        match info {
+            Ok(i) => exhausted += u32::from(i.budget_exhausted),
+            Err(e) => {
+                println!("  {}: {e}", controller.name());
+                break;
+            }
+        }
+        for (v, a) in vehicles.iter_mut().zip(&out) {
+            (v.s_m, v.speed_mps) = step_prior(v.s_m, v.speed_mps, *a);
+        }
+    }
+    exhausted
+}
+
+/// Decision time by scene size, `vics` beside `fcfs` (see the module doc).
+fn scale() {
+    use rand::SeedableRng;
+    let sizes: Vec<usize> = std::env::var("VICS_SCALE_SIZES")
+        .unwrap_or_else(|_| "2,4,8,12,16,20".into())
+        .split(',')
+        .filter_map(|x| x.trim().parse().ok())
+        .collect();
+    let scenes: u64 = env_or("VICS_SCALE_SCENES", 20);
+    let cycles = 10;
+    let mut vics = Vics::new(VicsConfig::fallback());
+    let mut fcfs = crossway::control::fcfs::Fcfs::default();
+    println!(
+        "vehicles  scenes  decisions | vics p50 ms  p99 ms  max ms  budget cut | fcfs p50 ms  p99 ms  max ms"
+    );
+    for &n in &sizes {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
+        let (mut tv, mut tf, mut cut) = (Vec::new(), Vec::new(), 0);
+        for _ in 0..scenes {
+            let scene = spread_scene(n, &mut rng);
+            cut += time_cycles(&mut vics, scene.clone(), cycles, &mut tv);
+            time_cycles(&mut fcfs, scene, cycles, &mut tf);
+        }
+        sort(&mut tv);
+        sort(&mut tf);
+        let ms = |t: &[f64], q: f64| nearest_rank(t, q) * 1e3;
+        println!(
+            "{n:>8}  {scenes:>6}  {:>9} | {:>11.3} {:>7.3} {:>7.3} {:>11} | {:>11.4} {:>7.4} {:>7.4}",
+            tv.len(),
+            ms(&tv, 0.5),
+            ms(&tv, 0.99),
+            ms(&tv, 1.0),
+            cut,
+            ms(&tf, 0.5),
+            ms(&tf, 0.99),
+            ms(&tf, 1.0),
+        );
+    }
+}
+
 fn main() {
+    if env_or("VICS_SCALE", 0u32) == 1 {
+        scale();
+        return;
+    }
     if env_or("VICS_STATS", 0u32) == 1 {
         stats(
             env_or("VICS_FIRST_SEED", 1_000_000),

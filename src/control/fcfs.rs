@@ -27,7 +27,7 @@ pub mod search;
 use super::{ControlError, Controller, DecisionInfo, Scene};
 use crate::scenario::lanes::follow_gap_m;
 use crate::scenario::params::{ACCEL_MAX_MPS2, APPROACH_M, DT_S, SPEED_MAX_MPS, VEHICLE_LENGTH_M};
-use crate::scenario::{conflict, share_approach, share_exit, Route};
+use crate::scenario::{conflict, share_approach, share_exit, Arm, Route};
 use profile::{stopping_distance_m, Bounds, PlanBuffers};
 use search::{earliest_plan, kept, Booking, Kept, Search};
 
@@ -90,6 +90,10 @@ pub struct Fcfs {
     new_keys: Vec<(f64, usize)>,
     promotions: Vec<(usize, usize)>,
     sneaks: Vec<(usize, usize)>,
+    /// Places in the order held by one entrance's vehicles (scratch of `update_order`).
+    lane_slots: Vec<usize>,
+    /// Those vehicles as (scene index, key) (scratch of `update_order`).
+    lane_members: Vec<(usize, usize)>,
     handovers: u64,
 }
 
@@ -122,6 +126,8 @@ impl Fcfs {
             new_keys: Vec::new(),
             promotions: Vec::new(),
             sneaks: Vec::new(),
+            lane_slots: Vec::new(),
+            lane_members: Vec::new(),
             handovers: 0,
         }
     }
@@ -154,22 +160,29 @@ impl Fcfs {
                 self.order.push(i);
             }
         }
-        // Lane order: within one entrance, the vehicle further along goes first. Swap
-        // neighbours out of lane order until none is left (a few vehicles per lane).
-        let n = self.order.len();
-        let mut changed = true;
-        while changed {
-            changed = false;
-            for a in 0..n {
-                for b in a + 1..n {
-                    let (i, j) = (self.order[a], self.order[b]);
-                    let (vi, vj) = (&vehicles[i], &vehicles[j]);
-                    if share_approach(vi.route, vj.route) && vj.s_m > vi.s_m {
-                        self.order.swap(a, b);
-                        self.order_keys.swap(a, b);
-                        changed = true;
-                    }
-                }
+        // Lane order: within one entrance, the vehicle further along goes first. Each
+        // entrance keeps the places it holds in the order, and its vehicles are sorted
+        // into them by position (stable; O(n log n) for any number per lane).
+        debug_assert_eq!(self.order.len(), self.order_keys.len());
+        for arm in Arm::ALL {
+            self.lane_slots.clear();
+            self.lane_slots.extend(
+                (0..self.order.len()).filter(|&a| vehicles[self.order[a]].route.entrance() == arm),
+            );
+            if self.lane_slots.len() < 2 {
+                continue;
+            }
+            self.lane_members.clear();
+            self.lane_members.extend(
+                self.lane_slots
+                    .iter()
+                    .map(|&a| (self.order[a], self.order_keys[a])),
+            );
+            self.lane_members
+                .sort_by(|x, y| vehicles[y.0].s_m.total_cmp(&vehicles[x.0].s_m));
+            for (&a, &(i, k)) in self.lane_slots.iter().zip(&self.lane_members) {
+                self.order[a] = i;
+                self.order_keys[a] = k;
             }
         }
     }

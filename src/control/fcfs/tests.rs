@@ -102,3 +102,38 @@ fn noisy_evaluation_episodes_end_without_collision_or_timeout() {
         f.handovers()
     );
 }
+
+/// `per_lane` vehicles on every approach, routes cycling through the entrance's three
+/// (so several per route), 5.5 m apart (more than every geometric gap) from 2 m before the
+/// box back, slowly rolling: a saturated approach.
+fn queued_spec(per_lane: usize) -> EpisodeSpec {
+    let mut vehicles = Vec::new();
+    for (e, arm) in crate::scenario::Arm::ALL.iter().enumerate() {
+        let routes: Vec<Route> = Route::ALL
+            .iter()
+            .copied()
+            .filter(|r| r.entrance() == *arm)
+            .collect();
+        for k in 0..per_lane {
+            vehicles.push(InitialVehicle {
+                slot: vehicles.len(),
+                route: routes[(k + e) % 3],
+                s: crate::scenario::params::APPROACH_M - 2.0 - 5.5 * k as f64,
+                v: 1.0,
+            });
+        }
+    }
+    EpisodeSpec { seed: 5, vehicles }
+}
+
+#[test]
+fn thirty_two_queued_vehicles_get_through_without_collision() {
+    // Eight per approach lane fill its 44 m (the most a lane holds), two or three per
+    // route.
+    let spec = queued_spec(8);
+    assert_eq!(spec.vehicles.len(), 32);
+    assert!(spec.vehicles.iter().all(|v| v.s >= 0.0));
+    let mut f = Fcfs::default();
+    let (o, steps) = run(&spec, WorldParams::default(), &mut f);
+    assert_eq!(o, Outcome::Success, "after {steps} steps");
+}
