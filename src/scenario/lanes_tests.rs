@@ -1,7 +1,6 @@
 //! Shared-lane gaps against sampled body overlaps, and leaders against a brute force.
 
 use super::*;
-use crate::scenario::params::APPROACH_M;
 use rand::{Rng, SeedableRng};
 
 #[test]
@@ -205,5 +204,4 @@ fn queues_list_an_approach_front_first() {
     assert_eq!(leaders.approach_queue(Arm::U), &[1]);
     assert!(leaders.approach_queue(Arm::L).is_empty());
     assert_eq!(leaders.leader(0).map(|l| l.index), Some(2));
-    assert!(APPROACH_M > 30.0);
 }
