@@ -164,12 +164,48 @@ pub enum Row {
     },
 }
 
+/// Kind and role of a row, part of its identity across cycles ([`RowId`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RowTag {
+    /// [`Row::SpeedMax`].
+    SpeedMax,
+    /// [`Row::SpeedMin`].
+    SpeedMin,
+    /// [`Row::Follow`] on a shared approach.
+    ApproachFollow,
+    /// [`Row::Past`]: a leader past the point where it can no longer touch its follower.
+    ApproachRelease,
+    /// [`Row::Past`]: the vehicle with priority past its stretch (or merge release).
+    Past,
+    /// [`Row::Before`]: the yielding vehicle still before its stretch.
+    Before,
+    /// [`Row::StopBefore`]: the yielding vehicle can stop before its stretch.
+    StopBefore,
+    /// [`Row::Follow`] after a merge, in exit-lane coordinates.
+    MergeFollow,
+    /// [`Row::FollowStop`] on a shared approach.
+    ApproachFollowStop,
+    /// [`Row::FollowStop`] after a merge.
+    MergeFollowStop,
+}
+
+/// The either-or conditions whose switching step is committed ([`Commitments`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Either {
+    /// Car following on an approach until the leader has left the shared stretch.
+    ApproachRelease,
+    /// Stretch exclusion between vehicles of different lanes.
+    Exclusion,
+    /// A merge into a shared exit lane.
+    Merge,
+}
+
 /// Identity of a row across cycles (for warm-starting its multiplier): kind, the keys of
 /// the vehicles it concerns and its absolute step (cycle + t).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct RowId {
     /// Kind of row and role.
-    pub tag: u8,
+    pub tag: RowTag,
     /// Key of the vehicle constrained.
     pub key: usize,
     /// Key of the other vehicle of the pair (`usize::MAX` for single-vehicle rows).
@@ -265,7 +301,7 @@ pub struct Problem {
 /// Committed switching steps of either-or conditions, by (kind, key with priority, key
 /// yielding): the absolute step at which the vehicle with priority is to be past its
 /// release point. Kept from cycle to cycle so that noise cannot push a commitment later.
-pub type Commitments = std::collections::HashMap<(u8, usize, usize), u64>;
+pub type Commitments = std::collections::HashMap<(Either, usize, usize), u64>;
 
 /// Margin (m) beyond a release point that the warm start must reach for a new
 /// commitment: a commitment made with no slack could slip by a step under noise.
@@ -359,7 +395,7 @@ impl Problem {
         self.start.len() * self.horizon
     }
 
-    fn push_row(&mut self, row: Row, tag: u8, key: usize, other: usize, cycle: u64, t: usize) {
+    fn push_row(&mut self, row: Row, tag: RowTag, key: usize, other: usize, cycle: u64, t: usize) {
         self.rows.push(row);
         self.row_ids.push(RowId {
             tag,
@@ -378,10 +414,24 @@ impl Problem {
             for t in 1..=self.horizon {
                 let reach = ACCEL_MAX_MPS2 * DT_S * t as f64;
                 if v.speed_mps + reach > SPEED_MAX_MPS + 1e-12 {
-                    self.push_row(Row::SpeedMax { i, t }, 0, v.key, usize::MAX, cycle, t);
+                    self.push_row(
+                        Row::SpeedMax { i, t },
+                        RowTag::SpeedMax,
+                        v.key,
+                        usize::MAX,
+                        cycle,
+                        t,
+                    );
                 }
                 if v.speed_mps - reach < -1e-12 {
-                    self.push_row(Row::SpeedMin { i, t }, 1, v.key, usize::MAX, cycle, t);
+                    self.push_row(
+                        Row::SpeedMin { i, t },
+                        RowTag::SpeedMin,
+                        v.key,
+                        usize::MAX,
+                        cycle,
+                        t,
+                    );
                 }
             }
         }
@@ -521,7 +571,7 @@ impl Problem {
     /// `entry_m` by then at full braking: otherwise the commitment stands. Records it.
     fn commit(
         &mut self,
-        tag: u8,
+        tag: Either,
         first: usize,
         second: usize,
         release_m: f64,
@@ -596,7 +646,7 @@ impl Problem {
                 if l0.s_m >= release {
                     continue;
                 }
-                let t_r = self.commit(1, lead, follow, release, None, warm);
+                let t_r = self.commit(Either::ApproachRelease, lead, follow, release, None, warm);
                 let base = follow_gap_m(rl, rf) + cf.standstill_gap_m;
                 // A gap already shorter than required (spawned vehicles, noise) is restored
                 // over the horizon rather than at once: the requirement starts at the
@@ -614,7 +664,7 @@ impl Problem {
                             lead_offset_m: 0.0,
                             follow_offset_m: 0.0,
                         },
-                        2,
+                        RowTag::ApproachFollow,
                         f0.key,
                         l0.key,
                         cycle,
@@ -622,7 +672,15 @@ impl Problem {
                     );
                 }
                 if t_r > self.horizon {
-                    self.push_follow_stop(lead, follow, base, (0.0, 0.0), warm, 8, cycle);
+                    self.push_follow_stop(
+                        lead,
+                        follow,
+                        base,
+                        (0.0, 0.0),
+                        warm,
+                        RowTag::ApproachFollowStop,
+                        cycle,
+                    );
                 } else {
                     self.push_row(
                         Row::Past {
@@ -630,7 +688,7 @@ impl Problem {
                             t: t_r,
                             s_m: release,
                         },
-                        3,
+                        RowTag::ApproachRelease,
                         l0.key,
                         f0.key,
                         cycle,
@@ -691,7 +749,7 @@ impl Problem {
                         continue;
                     }
                 }
-                let t_c = self.commit(2, first, second, fc, Some(se), warm);
+                let t_c = self.commit(Either::Exclusion, first, second, fc, Some(se), warm);
                 if t_c <= self.horizon {
                     self.push_row(
                         Row::Past {
@@ -699,7 +757,7 @@ impl Problem {
                             t: t_c,
                             s_m: fc,
                         },
-                        4,
+                        RowTag::Past,
                         kf,
                         ks,
                         cycle,
@@ -712,7 +770,7 @@ impl Problem {
                                 t: t_c - 1,
                                 s_m: se,
                             },
-                            5,
+                            RowTag::Before,
                             ks,
                             kf,
                             cycle,
@@ -727,7 +785,7 @@ impl Problem {
                             s_m: se,
                             decel_mps2: ex.stop_decel_mps2,
                         },
-                        6,
+                        RowTag::StopBefore,
                         ks,
                         kf,
                         cycle,
@@ -761,7 +819,7 @@ impl Problem {
         );
         let base = follow_gap_m(rf, rs) + cf.standstill_gap_m;
         let release = of + (entry_s_m - os) + base;
-        let t_c = self.commit(3, first, second, release, Some(entry_s_m), warm);
+        let t_c = self.commit(Either::Merge, first, second, release, Some(entry_s_m), warm);
         if t_c > self.horizon {
             self.push_row(
                 Row::StopBefore {
@@ -770,7 +828,7 @@ impl Problem {
                     s_m: entry_s_m,
                     decel_mps2: self.stop_decel_mps2,
                 },
-                6,
+                RowTag::StopBefore,
                 ks,
                 kf,
                 cycle,
@@ -784,7 +842,7 @@ impl Problem {
                 t: t_c,
                 s_m: release,
             },
-            4,
+            RowTag::Past,
             kf,
             ks,
             cycle,
@@ -797,7 +855,7 @@ impl Problem {
                     t: t_c - 1,
                     s_m: entry_s_m,
                 },
-                5,
+                RowTag::Before,
                 ks,
                 kf,
                 cycle,
@@ -815,14 +873,22 @@ impl Problem {
                     lead_offset_m: of,
                     follow_offset_m: os,
                 },
-                7,
+                RowTag::MergeFollow,
                 ks,
                 kf,
                 cycle,
                 t,
             );
         }
-        self.push_follow_stop(first, second, base, (of, os), warm, 9, cycle);
+        self.push_follow_stop(
+            first,
+            second,
+            base,
+            (of, os),
+            warm,
+            RowTag::MergeFollowStop,
+            cycle,
+        );
     }
 
     /// The terminal following row of a pair whose gap rows reach `T`.
@@ -834,7 +900,7 @@ impl Problem {
         base_gap_m: f64,
         offsets: (f64, f64),
         warm: &Prediction,
-        tag: u8,
+        tag: RowTag,
         cycle: u64,
     ) {
         let t = self.horizon;
