@@ -7,9 +7,13 @@ use std::time::Duration;
 use anyhow::Context;
 use crossway::ros::dds::{DdsConfig, DdsContext, DiscoveryRange};
 use crossway::ros::signals::ShutdownSignal;
-use crossway::ros::vehicles::{run_episodes, VehiclesConfig};
+use crossway::ros::vehicles::{
+    run_episodes, run_traffic_vehicles, TrafficVehiclesConfig, VehiclesConfig,
+};
 use crossway::scenario::params::NOISE_C1_DEFAULT;
+use crossway::scenario::traffic::{Demand, RoadVehicle, TrafficConfig};
 use crossway::scenario::WorldParams;
+use indicatif::{ProgressBar, ProgressStyle};
 
 /// Arguments of `crossway vehicles`.
 #[derive(Debug, clap::Args)]
@@ -44,6 +48,27 @@ pub struct VehiclesArgs {
     /// Test aid: vehicle SLOT stops publishing from step STEP of every episode ("SLOT:STEP").
     #[arg(long, value_name = "SLOT:STEP", hide = true)]
     pub silence: Option<String>,
+    /// Open traffic instead of episodes: the arrivals of `crossway traffic` for --flow and
+    /// --seed, one DDS vehicle per arrival (see docs/traffic-ros.md).
+    #[arg(long)]
+    pub traffic: bool,
+    /// With --traffic: total flow Q (veh/h, all entrances together).
+    #[arg(
+        long,
+        value_name = "VEH_PER_H",
+        default_value_t = 900.0,
+        requires = "traffic"
+    )]
+    pub flow: f64,
+    /// With --traffic: measured window (s); arrivals stop after it, then the road drains.
+    #[arg(long, value_name = "S", default_value_t = 120.0, requires = "traffic")]
+    pub duration: f64,
+    /// With --traffic: warm-up before the window (s; its vehicles are not measured).
+    #[arg(long, value_name = "S", default_value_t = 0.0, requires = "traffic")]
+    pub warmup_s: f64,
+    /// With --traffic: run seed (arrivals and each vehicle's noise, as `crossway traffic`).
+    #[arg(long, default_value_t = 1, requires = "traffic")]
+    pub seed: u64,
 }
 
 fn parse_silence(s: &str) -> anyhow::Result<(usize, u32)> {
@@ -63,6 +88,9 @@ pub fn run(args: VehiclesArgs) -> anyhow::Result<()> {
         anyhow::bail!("--match-timeout-s must be > 0");
     }
     let shutdown = ShutdownSignal::install().context("installing signal handling")?;
+    if args.traffic {
+        return run_traffic(&args, &shutdown);
+    }
     let config = VehiclesConfig {
         first_seed: args.first_seed,
         episodes: args.episodes,
@@ -130,5 +158,69 @@ pub fn run(args: VehiclesArgs) -> anyhow::Result<()> {
         return Err(e).context("writing --trace");
     }
     tracing::info!(episodes = results.len(), "all episodes ran");
+    Ok(())
+}
+
+/// `crossway vehicles --traffic`: the open traffic of `crossway traffic` over DDS.
+fn run_traffic(args: &VehiclesArgs, shutdown: &ShutdownSignal) -> anyhow::Result<()> {
+    for (name, v) in [("--duration", args.duration), ("--warmup-s", args.warmup_s)] {
+        if !(v.is_finite() && v >= 0.0) {
+            anyhow::bail!("{name} must be a finite number >= 0, got {v}");
+        }
+    }
+    if args.duration <= 0.0 {
+        anyhow::bail!("--duration must be > 0");
+    }
+    let demand = Demand::new(args.flow).context("--flow")?;
+    let mut traffic = TrafficConfig::new(demand, args.seed);
+    traffic.world.noise_c1 = args.noise;
+    traffic.warmup_s = args.warmup_s;
+    traffic.window_s = args.duration;
+    let mut config = TrafficVehiclesConfig::new(traffic);
+    config.period = Duration::from_millis(args.period_ms);
+    config.match_timeout = Duration::from_secs_f64(args.match_timeout_s);
+    let ctx = DdsContext::create(DdsConfig::from_env(args.discovery)?)?;
+    let end_step = traffic.window_end_step();
+    let bar = ProgressBar::new(end_step);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} steps of arrivals, {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut on_step = |step: u64, road: &[RoadVehicle]| {
+        if step.is_multiple_of(10) {
+            bar.set_position(step.min(end_step));
+            bar.set_message(format!("{} on the road", road.len()));
+        }
+    };
+    let result = run_traffic_vehicles(&ctx, &config, shutdown, &mut on_step)?;
+    bar.finish_and_clear();
+    let f = &result.figures;
+    let d = &result.discovery;
+    let opt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2}"));
+    println!(
+        "open traffic over DDS: {} veh/h, seed {}, warm-up {} s, window {} s",
+        args.flow, args.seed, args.warmup_s, args.duration
+    );
+    println!(
+        "measured arrivals {}, served {}, unserved {}, collided {}, collisions (whole run) {}, deadlocks {}",
+        f.arrivals, f.served, f.unserved, f.collided, f.collisions, f.deadlocks
+    );
+    println!(
+        "delay (s): mean {} p50 {} p95 {} max {}; stops/vehicle {}",
+        opt(f.delay_mean_s),
+        opt(f.delay_p50_s),
+        opt(f.delay_p95_s),
+        opt(f.delay_max_s),
+        opt(f.stops_per_vehicle)
+    );
+    println!(
+        "discovery: ticks before the first command mean {:.2} p50 {} p95 {} max {} over {} vehicles; never commanded {}, braked unheard {}; deadline misses {}; most DDS vehicles at once {}",
+        d.mean, d.p50, d.p95, d.max, d.vehicles, d.never_commanded, d.braked_unheard,
+        result.deadline_misses, result.most_vehicles_alive
+    );
+    if let Some(p) = &args.json {
+        let text = serde_json::to_string_pretty(&result).context("encoding --json")?;
+        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+    }
     Ok(())
 }

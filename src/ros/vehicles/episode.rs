@@ -120,29 +120,31 @@ pub struct StepTrace {
     pub missed: bool,
 }
 
-fn create_err(what: impl Into<String>, e: impl std::fmt::Debug) -> VehiclesError {
+pub(super) fn create_err(what: impl Into<String>, e: impl std::fmt::Debug) -> VehiclesError {
     VehiclesError::Create {
         what: what.into(),
         reason: format!("{e:?}"),
     }
 }
 
-fn msg_type<M: RosMessage>() -> MessageTypeName {
+pub(super) fn msg_type<M: RosMessage>() -> MessageTypeName {
     MessageTypeName::new(M::PACKAGE, M::NAME)
 }
 
-struct SimVehicle {
-    id: String,
+/// One simulated vehicle's DDS endpoints and what it last heard.
+pub(super) struct SimVehicle {
+    pub(super) id: String,
     state_topic_dds: String,
     cmd_topic_dds: String,
-    state_pub: Publisher<VehicleState>,
-    cmd_sub: Subscription<AccelerationCommand>,
-    last_cmd_mps2: f64,
-    last_heard: Instant,
-    passed_left: u32,
+    pub(super) state_pub: Publisher<VehicleState>,
+    pub(super) cmd_sub: Subscription<AccelerationCommand>,
+    pub(super) last_cmd_mps2: f64,
+    pub(super) last_heard: Instant,
+    pub(super) passed_left: u32,
 }
 
-fn make_vehicle(node: &mut Node, id: String) -> Result<SimVehicle, VehiclesError> {
+/// Creates a vehicle's state publisher and command subscription.
+pub(super) fn make_vehicle(node: &mut Node, id: String) -> Result<SimVehicle, VehiclesError> {
     let state_topic = topics::vehicle_state_topic(&id).map_err(|e| create_err("state topic", e))?;
     let cmd_topic = topics::accel_cmd_topic(&id).map_err(|e| create_err("command topic", e))?;
     let cname = topics::ros_name(&cmd_topic).map_err(|e| create_err(&cmd_topic, e))?;
@@ -194,7 +196,7 @@ fn all_matched(ctx: &DdsContext, vehicles: &[SimVehicle]) -> bool {
     })
 }
 
-fn check_signal(shutdown: &ShutdownSignal) -> Result<(), VehiclesError> {
+pub(super) fn check_signal(shutdown: &ShutdownSignal) -> Result<(), VehiclesError> {
     match shutdown.received() {
         Some(sig) => Err(VehiclesError::Interrupted(sig)),
         None => Ok(()),

@@ -16,7 +16,14 @@
 //! Vehicles that passed publish their final state for a few ticks, which tells the
 //! coordinator they left; after an episode the node waits `gap` so the coordinator drops
 //! the remaining vehicles before the next one starts.
+//!
+//! With `--traffic`, [`traffic`] runs the open traffic of `crossway traffic` instead: one
+//! DDS vehicle per arrival, created when it enters the road and deleted once it has passed.
 
 pub mod episode;
+pub mod traffic;
 
 pub use episode::{run_episodes, EpisodeResult, StepTrace, VehiclesConfig, VehiclesError};
+pub use traffic::{
+    run_traffic_vehicles, DiscoveryCycles, TrafficVehiclesConfig, TrafficVehiclesResult,
+};
