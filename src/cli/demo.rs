@@ -3,7 +3,9 @@
 //! (`crossway vehicles`) as two separate processes talking over real DDS on
 //! this host, waits for the vehicles to run their episodes, stops the
 //! coordinator cleanly with SIGINT (so the recording is finished), and prints
-//! the latency report of the recording.
+//! the latency report of the recording. With `--traffic Q` the vehicles run open traffic
+//! (`crossway vehicles --traffic`) for `--duration` seconds instead of episodes, and the
+//! report adds the served vehicles and their delays.
 //!
 //! DDS stays on this host: the children get `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`
 //! whatever the caller's environment says (the nodes' default is localhost already).
@@ -49,6 +51,52 @@ pub struct DemoArgs {
     /// Also write the latency report as JSON to this file.
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
+    /// Open traffic at Q veh/h instead of episodes (`crossway vehicles --traffic`).
+    #[arg(long, value_name = "VEH_PER_H")]
+    pub traffic: Option<f64>,
+    /// With --traffic: seconds of arrivals (the road then drains).
+    #[arg(long, value_name = "S", default_value_t = 120.0, requires = "traffic")]
+    pub duration: f64,
+    /// With --traffic: run seed (the arrivals of `crossway traffic --seed`).
+    #[arg(long, default_value_t = 1, requires = "traffic")]
+    pub seed: u64,
+}
+
+/// Upper bound on the drain after open traffic's last arrival (the simulator's own bound).
+const TRAFFIC_DRAIN_BOUND: Duration = Duration::from_secs(660);
+
+/// The vehicles' arguments and the wall-time bound of their run.
+fn vehicles_args(args: &DemoArgs) -> anyhow::Result<(Vec<String>, Duration)> {
+    let mut out: Vec<String> = ["vehicles", "--discovery", "localhost"]
+        .map(String::from)
+        .to_vec();
+    let bound = match args.traffic {
+        Some(flow) => {
+            if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 86_400.0) {
+                bail!("--duration must be in (0, 86400] s, got {}", args.duration);
+            }
+            out.extend([
+                "--traffic".to_string(),
+                "--flow".to_string(),
+                flow.to_string(),
+                "--duration".to_string(),
+                args.duration.to_string(),
+                "--seed".to_string(),
+                args.seed.to_string(),
+            ]);
+            Duration::from_secs_f64(args.duration) + TRAFFIC_DRAIN_BOUND
+        }
+        None => {
+            out.extend([
+                "--first-seed".to_string(),
+                args.first_seed.to_string(),
+                "--episodes".to_string(),
+                args.episodes.to_string(),
+            ]);
+            EPISODE_WALL_BOUND * args.episodes
+        }
+    };
+    Ok((out, bound))
 }
 
 /// Runs `crossway demo`.
@@ -56,6 +104,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
+    let (vehicle_args, wall_bound) = vehicles_args(&args)?;
     let record = match args.record {
         Some(p) => p,
         None => PathBuf::from(format!(
@@ -78,12 +127,20 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             .context("cannot install the signal handler")?;
     }
 
-    println!(
-        "crossway demo: {} episodes from seed {}, coordinator with --shadow-vics, recording to {}",
-        args.episodes,
-        args.first_seed,
-        record.display()
-    );
+    match args.traffic {
+        Some(flow) => println!(
+            "crossway demo: open traffic at {flow} veh/h for {} s (seed {}), coordinator with --shadow-vics, recording to {}",
+            args.duration,
+            args.seed,
+            record.display()
+        ),
+        None => println!(
+            "crossway demo: {} episodes from seed {}, coordinator with --shadow-vics, recording to {}",
+            args.episodes,
+            args.first_seed,
+            record.display()
+        ),
+    }
     if policy.exists() {
         println!("  policy: {}", policy.display());
     } else {
@@ -107,19 +164,8 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         Stdio::null(),
     )
     .context("cannot start the coordinator (crossway serve)")?;
-    let vehicles = spawn(
-        &exe,
-        &[
-            "vehicles".as_ref(),
-            "--discovery".as_ref(),
-            "localhost".as_ref(),
-            "--first-seed".as_ref(),
-            args.first_seed.to_string().as_ref(),
-            "--episodes".as_ref(),
-            args.episodes.to_string().as_ref(),
-        ],
-        Stdio::inherit(),
-    );
+    let vehicle_args: Vec<&std::ffi::OsStr> = vehicle_args.iter().map(|a| a.as_ref()).collect();
+    let vehicles = spawn(&exe, &vehicle_args, Stdio::inherit());
     let mut vehicles = match vehicles {
         Ok(v) => v,
         Err(e) => {
@@ -128,7 +174,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         }
     };
 
-    let deadline = Instant::now() + EPISODE_WALL_BOUND * args.episodes + Duration::from_secs(30);
+    let deadline = Instant::now() + wall_bound + Duration::from_secs(30);
     let outcome = supervise(&mut serve, &mut vehicles, deadline, &interrupted);
     if outcome.is_err() || interrupted.load(Ordering::SeqCst) {
         stop(&mut vehicles, "vehicles");

@@ -17,6 +17,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use serde::{Deserialize, Serialize};
 
 use super::decoded::Decoded;
+use super::served::ServedVehicles;
 use super::stats::{Stats, StatsRatio};
 use crate::record::read::Recording;
 use crate::ros::coordinator::output::ACCEL_LIMIT_MPS2;
@@ -67,6 +68,10 @@ pub struct LatencyReport {
     pub commands: usize,
     /// `VehicleState` messages in the recording.
     pub vehicle_states: usize,
+    /// Open traffic (a recording without episode events): vehicles seen, served and their
+    /// road delays, from the vehicle states; `None` otherwise.
+    #[serde(default)]
+    pub served: Option<ServedVehicles>,
 }
 
 /// What was read from the file.
@@ -215,6 +220,9 @@ impl LatencyReport {
         report.recording.truncated = recording.truncated.clone();
         report.recording.has_summary = recording.has_summary;
         report.recording.messages = recording.messages.len();
+        if decoded.episodes.is_empty() {
+            report.served = ServedVehicles::of_recording(recording);
+        }
         report
     }
 
@@ -329,6 +337,7 @@ impl LatencyReport {
             },
             commands: d.commands.len(),
             vehicle_states: d.vehicle_states,
+            served: None,
         }
     }
 }

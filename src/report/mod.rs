@@ -8,10 +8,12 @@
 //! - [`latency`]: the report itself ([`LatencyReport`], serialised for `--json`).
 //! - [`text`]: the report for a terminal.
 //! - [`plot`]: its figures (latency distribution, compute time per cycle).
+//! - [`served`]: open traffic's served vehicles and their delays, from the vehicle states.
 
 pub mod decoded;
 pub mod latency;
 pub mod plot;
+pub mod served;
 pub mod stats;
 pub mod text;
 
@@ -20,6 +22,7 @@ use crate::record::read::Recording;
 pub use decoded::Decoded;
 pub use latency::LatencyReport;
 pub use plot::plot_report;
+pub use served::ServedVehicles;
 pub use stats::{Stats, StatsRatio};
 
 /// Why a recording could not be reported on at all.

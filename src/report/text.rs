@@ -194,6 +194,14 @@ pub fn render(r: &LatencyReport) -> String {
         r.state_age_basis,
         spread(&r.state_age_s)
     );
+    if let Some(sv) = &r.served {
+        let d = &sv.road_delay_s;
+        let _ = writeln!(
+            out,
+            "Open traffic: {} vehicles seen, {} served; road delay (first state to passing, minus free flow) mean {:.2} s, p50 {:.2} s, p99 {:.2} s, max {:.2} s",
+            sv.seen, sv.served, d.mean, d.p50, d.p99, d.max
+        );
+    }
     let _ = writeln!(out, "Cycles decided by: {}", counts(&r.controllers));
     let cl = &r.clamp;
     let _ = writeln!(
