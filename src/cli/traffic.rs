@@ -1,4 +1,4 @@
-//! `crossway traffic`: open traffic (SCENARIO.md "Open traffic"). Runs every named controller
+//! `crossway traffic`: open traffic (docs/scenario.md "Open traffic"). Runs every named controller
 //! at every flow of a sweep, prints per flow one column per controller, then each capacity;
 //! optionally JSON figures, replayable traces and the throughput-delay and time-space figures.
 

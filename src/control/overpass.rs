@@ -1,4 +1,4 @@
-//! `overpass`: the physical limit (Dresner and Stone's "overpass"; SCENARIO.md, "Reference
+//! `overpass`: the physical limit (Dresner and Stone's "overpass"; docs/scenario.md, "Reference
 //! controllers for open traffic"). Vehicles of different entrances ignore each other, as if
 //! each entrance had its own level; vehicles of one entrance follow each other in their
 //! approach lane by the reference rule with a one-cycle reaction (`t_r = 0.1 s`), heading

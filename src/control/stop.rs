@@ -1,4 +1,4 @@
-//! `stop`: the all-way stop (SCENARIO.md, "Reference controllers for open traffic"), what
+//! `stop`: the all-way stop (docs/scenario.md, "Reference controllers for open traffic"), what
 //! such an intersection usually has today. Every vehicle stops before the box entry (the
 //! stop line), then goes in the order of arrival at the stop line once no vehicle of another
 //! entrance whose body can overlap its own (a conflict of the geometry's table, touching

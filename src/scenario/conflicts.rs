@@ -12,7 +12,7 @@ pub const STRETCH_SAMPLE_M: f64 = 0.1;
 /// entrances (bodies on distinct approach lanes cannot touch further out).
 const SEARCH_BEFORE_BOX_M: f64 = 2.0 * BOX_HALF_M;
 
-/// What kind of conflict two routes have (SCENARIO.md).
+/// What kind of conflict two routes have (docs/scenario.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConflictKind {

@@ -1,4 +1,4 @@
-//! The world of SCENARIO.md: routes, bodies, conflicts, dynamics, episodes, reward and the
+//! The world of docs/scenario.md: routes, bodies, conflicts, dynamics, episodes, reward and the
 //! simulator. Knows nothing of controllers, learning or ROS 2.
 
 pub mod body;

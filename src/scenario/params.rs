@@ -1,4 +1,4 @@
-//! The fixed numbers of the world (SCENARIO.md). Every module reads them from here.
+//! The fixed numbers of the world (docs/scenario.md). Every module reads them from here.
 
 /// Lane width `w` (m), one lane per direction (authors' code).
 pub const LANE_WIDTH_M: f64 = 4.0;

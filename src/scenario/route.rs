@@ -1,5 +1,5 @@
 //! The twelve routes: entrance and exit lanes, the path through the box, and the arc-length
-//! parametrisation `s -> (x, y, heading)` in the `intersection` frame (SCENARIO.md).
+//! parametrisation `s -> (x, y, heading)` in the `intersection` frame (docs/scenario.md).
 
 use super::params::{APPROACH_M, BOX_HALF_M, EXIT_LEG_M, LANE_WIDTH_M, VEHICLE_LENGTH_M};
 use std::f64::consts::{FRAC_PI_2, PI};

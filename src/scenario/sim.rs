@@ -1,5 +1,5 @@
 //! The noisy simulator of the eight-vehicle (or any explicit) episode: dynamics, events,
-//! reward and termination (SCENARIO.md). Many instances run side by side in training; after
+//! reward and termination (docs/scenario.md). Many instances run side by side in training; after
 //! `reset`, `step` does not allocate.
 
 use super::body::bodies_overlap;

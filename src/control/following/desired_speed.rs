@@ -1,5 +1,5 @@
 //! Each driver's desired entry speed `v0`, which the signal's and the all-way stop's
-//! drivers head for before the box (SCENARIO.md). A [`Scene`](crate::control::Scene) carries
+//! drivers head for before the box (docs/scenario.md). A [`Scene`](crate::control::Scene) carries
 //! no `v0`, so the controller infers it from what it sees when a vehicle first appears
 //! (*ours*):
 //! - open traffic inserts a vehicle at `v_in = min(v0, speed of the vehicle ahead)` (that

@@ -1,4 +1,4 @@
-//! The reference driver's following rule (SCENARIO.md, "Reference controllers for open
+//! The reference driver's following rule (docs/scenario.md, "Reference controllers for open
 //! traffic"): keep a gap that lets the driver hold its speed for a reaction time `t_r`, then
 //! brake at 5 m/s^2, and still stop 2 m behind where its leader would stop braking at
 //! 5 m/s^2; otherwise accelerate at up to 5 m/s^2 towards a target speed. The same

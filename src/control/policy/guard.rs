@@ -3,7 +3,7 @@
 //! [`check_trained_envelope`] refuses the scene with [`ControlError::CannotServe`] and the
 //! chain falls back.
 //!
-//! Training (SCENARIO.md, the paper's eight-vehicle episode) spawns every vehicle `r` in
+//! Training (docs/scenario.md, the paper's eight-vehicle episode) spawns every vehicle `r` in
 //! [15, 30] m from the centre along its approach, i.e. at `s` in [20, 35] m, at 20-30 km/h,
 //! one per slot route; from there the vehicles drive on (any speed in [0, 10] m/s) until they
 //! pass. The envelope (*ours*, the tightest simple box around those states):

@@ -1,4 +1,4 @@
-//! The signal's all-red (SCENARIO.md): the longest time, after amber ends, that a vehicle
+//! The signal's all-red (docs/scenario.md): the longest time, after amber ends, that a vehicle
 //! which could not stop at 3 m/s^2 at amber onset needs to leave the box at up to 5 m/s^2,
 //! rounded up to a step, plus one step. Computed from the geometry, never typed in.
 //!

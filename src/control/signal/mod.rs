@@ -1,4 +1,4 @@
-//! `signal`: the fixed-time traffic signal a traffic engineer would install (SCENARIO.md,
+//! `signal`: the fixed-time traffic signal a traffic engineer would install (docs/scenario.md,
 //! "Reference controllers for open traffic"). Four phases, one entrance green at a time,
 //! 3 s amber, the computed all-red ([`allred`]); cycle and greens by Webster's method
 //! ([`webster`]) from the run's per-entrance flows with the saturation flow and lost time

@@ -118,7 +118,7 @@ fn random_scene(
     scene
 }
 
-/// Open-traffic entry (SCENARIO.md): at most one vehicle per entrance per step, its centre
+/// Open-traffic entry (docs/scenario.md): at most one vehicle per entrance per step, its centre
 /// at s = 0, when the last vehicle of the entrance has its rear at least 2 m + v_in * 1 s
 /// ahead of the new front. Returns whether an entry was attempted and whether it was kept.
 fn try_entry(

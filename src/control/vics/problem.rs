@@ -2,7 +2,7 @@
 //! and their exact gradients.
 //!
 //! Decision vector `x[i * T + k] = a_i(k)`, `k = 0..T`. Prediction with the prior model of
-//! SCENARIO.md, `s(k+1) = s(k) + tau v(k) + tau^2 a(k) / 2`, `v(k+1) = v(k) + tau a(k)`.
+//! docs/scenario.md, `s(k+1) = s(k) + tau v(k) + tau^2 a(k) / 2`, `v(k+1) = v(k) + tau a(k)`.
 //! The prior model also clips speeds to [0, 10]; the problem instead constrains the
 //! predicted speeds to [0, 10] (the paper's constraint), and on that feasible set the two
 //! coincide. Hence positions and speeds are affine in `x`, and every gradient is computed

@@ -1,4 +1,4 @@
-//! The figures of one open-traffic run (SCENARIO.md "Figures of a run") and the capacity
+//! The figures of one open-traffic run (docs/scenario.md "Figures of a run") and the capacity
 //! criterion each flow is judged by.
 
 use super::runner::TrafficRun;
@@ -145,7 +145,7 @@ impl TrafficFigures {
     }
 
     /// This flow is served: every measured vehicle passed, mean delay at most 50 s, no
-    /// collision and no deadlock (the capacity criterion of SCENARIO.md).
+    /// collision and no deadlock (the capacity criterion of docs/scenario.md).
     pub fn served_within_capacity(&self) -> bool {
         self.unserved == 0
             && self.collided == 0

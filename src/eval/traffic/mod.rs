@@ -1,4 +1,4 @@
-//! Open-traffic evaluation (SCENARIO.md "Open traffic"): one run = one controller at one flow
+//! Open-traffic evaluation (docs/scenario.md "Open traffic"): one run = one controller at one flow
 //! on [`crate::scenario::traffic::TrafficSim`]; its figures (arrivals, served, throughput,
 //! delay, stops, queues, collisions, deadlocks, compute time); capacity over a flow sweep;
 //! runs on worker threads; replayable traces. Used by `crossway traffic`.

@@ -37,7 +37,7 @@ pub struct TrafficConfig {
 }
 
 impl TrafficConfig {
-    /// SCENARIO.md defaults (300 s warm-up, 3600 s window, 600 s drain, paper noise) for a
+    /// docs/scenario.md defaults (300 s warm-up, 3600 s window, 600 s drain, paper noise) for a
     /// demand and seed.
     pub fn new(demand: Demand, seed: u64) -> Self {
         Self {

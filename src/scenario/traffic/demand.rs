@@ -1,4 +1,4 @@
-//! Open-traffic demand (SCENARIO.md "Open traffic"): Poisson arrivals at each entrance from a
+//! Open-traffic demand (docs/scenario.md "Open traffic"): Poisson arrivals at each entrance from a
 //! total flow, entrance shares and movement shares, drawn from a random stream of their own.
 //!
 //! Generator (fixed, documented): `ChaCha8Rng::seed_from_u64(seed)` on stream
@@ -21,7 +21,7 @@ use rand::{Rng, SeedableRng};
 /// [`super::VEHICLE_NOISE_STREAM_BASE`] on).
 pub const ARRIVAL_STREAM: u64 = 0;
 
-/// Default movement shares per entrance: left, straight, right (SCENARIO.md).
+/// Default movement shares per entrance: left, straight, right (docs/scenario.md).
 pub const MOVEMENT_SHARES_DEFAULT: [f64; 3] = [0.25, 0.5, 0.25];
 
 /// Entrances in the order every per-entrance array of open traffic uses: D, U, L, R
@@ -98,7 +98,7 @@ pub struct Demand {
 }
 
 impl Demand {
-    /// SCENARIO.md defaults: `Q / 4` per entrance, left 0.25, straight 0.5, right 0.25.
+    /// docs/scenario.md defaults: `Q / 4` per entrance, left 0.25, straight 0.5, right 0.25.
     pub fn new(total_flow_vph: f64) -> Result<Self, DemandError> {
         Self::with_shares(total_flow_vph, [0.25; 4], MOVEMENT_SHARES_DEFAULT)
     }

@@ -1,4 +1,4 @@
-//! Open traffic (SCENARIO.md "Open traffic"): vehicles arriving all the time on all twelve
+//! Open traffic (docs/scenario.md "Open traffic"): vehicles arriving all the time on all twelve
 //! movements, entry queues, collisions counted and removed, deadlock detection, warm-up,
 //! measured window and drain. The same dynamics, noise, passing and collision code as the
 //! episode simulator ([`crate::scenario::sim`]); no cap on the number of vehicles.

@@ -1,4 +1,4 @@
-//! Entry queues and the insertion rule (SCENARIO.md "Insertion"): one FIFO queue per entrance,
+//! Entry queues and the insertion rule (docs/scenario.md "Insertion"): one FIFO queue per entrance,
 //! off the modelled road and unbounded; at most one vehicle per entrance per step enters, its
 //! centre at `s = 0`, when the entrance's last vehicle leaves room for it.
 
