@@ -13,13 +13,13 @@ use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// The crate's one percentile rule (nearest rank).
 fn percentile(sorted: &[f64], p: f64) -> f64 {
-    let idx = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[idx]
+    crossway::stats::nearest_rank(sorted, p)
 }
 
 fn report(name: &str, unit: &str, mut samples: Vec<f64>) {
-    samples.sort_by(f64::total_cmp);
+    crossway::stats::sort(&mut samples);
     println!(
         "{name:<58} median {:>10.3} {unit}   p99 {:>10.3} {unit}   min {:>10.3} {unit}   (n = {})",
         percentile(&samples, 0.5),

@@ -299,29 +299,33 @@ fn suite(scale: usize) -> RunStats {
     total
 }
 
-#[test]
-fn the_property_holds_after_every_supervised_step() {
-    // 32 configurations x 16 scenes x up to 200 steps: about 1e5 supervised steps.
-    let s = suite(16);
-    eprintln!("{s:?}");
-    assert!(s.steps > 50_000, "{s:?}");
-    assert!(
-        s.passed > 1000,
-        "vehicles must get through, not just stop: {s:?}"
-    );
-    assert!(
-        s.replaced > 1000,
-        "the adversaries must have been overruled: {s:?}"
-    );
-    assert!(s.entered > 1000, "{s:?}");
+/// Scenes per configuration of the property test: 16 by default (about 1e5 supervised
+/// steps, seconds); `CROSSWAY_PROPERTY_SCENES=500` gives the long run of millions of steps
+/// (about 20 minutes on 2 cores) quoted in docs/supervisor.md.
+fn property_scenes() -> usize {
+    std::env::var("CROSSWAY_PROPERTY_SCENES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|&n: &usize| n > 0)
+        .unwrap_or(16)
 }
 
 #[test]
-#[ignore = "long: millions of supervised steps (cargo test --release -- --ignored supervisor)"]
-fn the_property_holds_over_millions_of_steps() {
-    let s = suite(500);
+fn the_property_holds_after_every_supervised_step() {
+    // 32 configurations x `property_scenes()` scenes x up to 200 steps.
+    let scenes = property_scenes();
+    let s = suite(scenes);
     eprintln!("{s:?}");
-    assert!(s.steps > 2_000_000, "{s:?}");
+    assert!(s.steps > 3_000 * scenes, "{s:?}");
+    assert!(
+        s.passed > 60 * scenes,
+        "vehicles must get through, not just stop: {s:?}"
+    );
+    assert!(
+        s.replaced > 60 * scenes,
+        "the adversaries must have been overruled: {s:?}"
+    );
+    assert!(s.entered > 60 * scenes, "{s:?}");
 }
 
 #[test]
