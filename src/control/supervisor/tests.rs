@@ -316,6 +316,7 @@ fn the_property_holds_after_every_supervised_step() {
     let scenes = property_scenes();
     let s = suite(scenes);
     eprintln!("{s:?}");
+    let scenes = scenes as u64;
     assert!(s.steps > 3_000 * scenes, "{s:?}");
     assert!(
         s.passed > 60 * scenes,
