@@ -57,19 +57,8 @@ fn closed_loop_equals_offline_evaluation() {
             trace.to_str().unwrap(),
         ],
     );
-    let st = vehicles.wait_timeout(Duration::from_secs(180));
-    assert!(
-        st.is_some_and(|s| s.success()),
-        "vehicles did not finish: {st:?}\n{}",
-        vehicles.stderr()
-    );
-    serve.signal(libc::SIGINT);
-    let st = serve.wait_timeout(Duration::from_secs(20));
-    assert!(
-        st.is_some_and(|s| s.success()),
-        "serve did not stop cleanly on SIGINT: {st:?}\n{}",
-        serve.stderr()
-    );
+    vehicles.expect_success(Duration::from_secs(180), "vehicles did not finish");
+    serve.interrupt_and_expect_clean_stop();
 
     // Outcomes and lengths from the closed loop.
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(&json)

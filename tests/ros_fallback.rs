@@ -90,10 +90,7 @@ fn statuses(
         "serve died:\n{}",
         serve.stderr()
     );
-    serve.signal(libc::SIGINT);
-    assert!(serve
-        .wait_timeout(Duration::from_secs(20))
-        .is_some_and(|s| s.success()));
+    serve.interrupt_and_expect_clean_stop();
     assert!(
         got.len() >= 10,
         "too few statuses ({})\n{}",

@@ -155,13 +155,7 @@ fn vehicles_are_discovered_at_run_time_and_dropped_when_silent_or_gone() {
             .then_some(())
     });
     eprintln!("discovery: new vehicle commanded after {discovery_s:?} s (publisher created -> first command)");
-    serve.signal(libc::SIGINT);
-    let st = serve.wait_timeout(Duration::from_secs(20));
-    assert!(
-        st.is_some_and(|s| s.success()),
-        "serve: {st:?}\n{}",
-        serve.stderr()
-    );
+    serve.interrupt_and_expect_clean_stop();
 }
 
 /// A payload that is not a VehicleState, sent under its type name.

@@ -85,10 +85,7 @@ fn an_idle_coordinator_sends_heartbeats_and_is_in_the_ros_graph() {
         "serve died:\n{}",
         serve.stderr()
     );
-    serve.signal(libc::SIGINT);
-    assert!(serve
-        .wait_timeout(Duration::from_secs(20))
-        .is_some_and(|s| s.success()));
+    serve.interrupt_and_expect_clean_stop();
     // One every 0.15 s: about 13 in two seconds; discovery may eat the first ones.
     assert!(got.len() >= 8, "{} statuses in 2 s: {got:?}", got.len());
     for s in &got {

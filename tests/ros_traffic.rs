@@ -44,19 +44,8 @@ fn open_traffic_over_dds_matches_offline() {
             json.to_str().unwrap(),
         ],
     );
-    let st = vehicles.wait_timeout(Duration::from_secs(400));
-    assert!(
-        st.is_some_and(|s| s.success()),
-        "vehicles did not finish: {st:?}\n{}",
-        vehicles.stderr()
-    );
-    serve.signal(libc::SIGINT);
-    let st = serve.wait_timeout(Duration::from_secs(20));
-    assert!(
-        st.is_some_and(|s| s.success()),
-        "serve did not stop cleanly on SIGINT: {st:?}\n{}",
-        serve.stderr()
-    );
+    vehicles.expect_success(Duration::from_secs(400), "vehicles did not finish");
+    serve.interrupt_and_expect_clean_stop();
     let online: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let fig = &online["figures"];

@@ -98,6 +98,27 @@ impl Proc {
         }
     }
 
+    /// Waits up to `timeout` for the process to exit, and fails the test unless it exited
+    /// successfully (`what` names it in the message, with its stderr).
+    pub fn expect_success(&mut self, timeout: Duration, what: &str) {
+        let st = self.wait_timeout(timeout);
+        assert!(
+            st.is_some_and(|s| s.success()),
+            "{what}: {st:?}\n{}",
+            self.stderr()
+        );
+    }
+
+    /// Sends SIGINT and fails the test unless the process then exits successfully within
+    /// 20 s (how `crossway serve` must stop).
+    pub fn interrupt_and_expect_clean_stop(&mut self) {
+        self.signal(libc::SIGINT);
+        self.expect_success(
+            Duration::from_secs(20),
+            "serve did not stop cleanly on SIGINT",
+        );
+    }
+
     /// Everything written to stderr so far.
     pub fn stderr(&self) -> String {
         std::fs::read_to_string(&self.stderr_path).unwrap_or_default()
