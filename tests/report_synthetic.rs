@@ -117,6 +117,8 @@ fn write_cycle(rec: &Recorder, ch: &Channels, i: u32) {
                 .unwrap();
         }
     }
+    // The supervisor replaces v1's command every tenth cycle.
+    let replaced = active && i % 10 == 0;
     let status = CoordinatorStatus {
         header: Header::intersection(stamp(t + 5_000_000)),
         cycle: u64::from(i),
@@ -129,6 +131,15 @@ fn write_cycle(rec: &Recorder, ch: &Channels, i: u32) {
         deadline_misses: i.min(90) / 30,
         rejected_inputs: if i >= 50 { 7 } else { 0 },
         clamped_commands: 0,
+        supervised_vehicles: if active { 2 } else { 0 },
+        supervisor_replaced: u32::from(replaced),
+        supervisor_unsafe: 0,
+        supervisor_compute_s: if active {
+            f64::from(i) * 1e-6
+        } else {
+            f64::NAN
+        },
+        supervisor_replaced_ids: if replaced { "v1".into() } else { String::new() },
     };
     rec.record_message(ch.status, (t + 5_000_000) as u64, t as u64, &status)
         .unwrap();
@@ -297,7 +308,15 @@ fn known_recording_gives_known_statistics() {
     assert_close("mean length of successes", e.mean_length, 60.0);
     assert_close("mean length of all", e.mean_length_all, 185.0);
 
+    let sup = &r.supervisor;
+    assert_eq!((sup.cycles, sup.unsupervised_cycles), (90, 0));
+    assert_eq!((sup.replaced, sup.cycles_with_intervention), (9, 9));
+    assert_eq!(sup.top_vehicles, vec![("v1".to_string(), 9)]);
+    assert_close("supervisor p50", sup.compute_s.p50, 45e-6); // rank 45 of 90
+    assert_close("supervisor max", sup.compute_s.max, 90e-6);
+
     let t = text::render(&r);
+    assert!(t.contains("9 commands replaced in 9 cycles"), "{t}");
     assert!(t.contains("complete recording"), "{t}");
     assert!(t.contains("100x"), "ratio column missing:\n{t}");
     assert!(

@@ -23,3 +23,17 @@ uint32 rejected_inputs
 # Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (0 in cycles without
 # vehicles). Appended last: the fields above keep their layout.
 uint32 clamped_commands
+# The safety supervisor (docs/supervisor.md). Appended after clamped_commands: a status
+# written before them decodes with the counts 0, the time NaN and no ids.
+# Vehicles the supervisor checked this cycle: `vehicles` while it runs, 0 when the
+# coordinator runs with --no-supervisor (and in cycles without vehicles).
+uint32 supervised_vehicles
+# Commands of this cycle the supervisor replaced (before the output clamp).
+uint32 supervisor_replaced
+# Of those, vehicles already outside the supervisor's safe set (told to brake).
+uint32 supervisor_unsafe
+# Supervisor compute time this cycle [s]; NaN when it did not run.
+float64 supervisor_compute_s
+# Ids of the vehicles whose commands the supervisor replaced this cycle, comma-separated
+# (ids are ROS 2 name tokens, without commas); empty when none.
+string supervisor_replaced_ids

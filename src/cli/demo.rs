@@ -60,6 +60,10 @@ pub struct DemoArgs {
     /// With --traffic: run seed (the arrivals of `crossway traffic --seed`).
     #[arg(long, default_value_t = 1, requires = "traffic")]
     pub seed: u64,
+    /// Run the coordinator without its safety supervisor (`crossway serve
+    /// --no-supervisor`), only to measure what the supervisor costs or prevents.
+    #[arg(long)]
+    pub no_supervisor: bool,
 }
 
 /// Upper bound on the drain after open traffic's last arrival (the simulator's own bound).
@@ -149,21 +153,21 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             policy.display()
         );
     }
-    let mut serve = spawn(
-        &exe,
-        &[
-            "serve".as_ref(),
-            "--discovery".as_ref(),
-            "localhost".as_ref(),
-            "--shadow-vics".as_ref(),
-            "--policy".as_ref(),
-            policy.as_os_str(),
-            "--record".as_ref(),
-            record.as_os_str(),
-        ],
-        Stdio::null(),
-    )
-    .context("cannot start the coordinator (crossway serve)")?;
+    let mut serve_args: Vec<&std::ffi::OsStr> = vec![
+        "serve".as_ref(),
+        "--discovery".as_ref(),
+        "localhost".as_ref(),
+        "--shadow-vics".as_ref(),
+        "--policy".as_ref(),
+        policy.as_os_str(),
+        "--record".as_ref(),
+        record.as_os_str(),
+    ];
+    if args.no_supervisor {
+        serve_args.push("--no-supervisor".as_ref());
+    }
+    let mut serve = spawn(&exe, &serve_args, Stdio::null())
+        .context("cannot start the coordinator (crossway serve)")?;
     let vehicle_args: Vec<&std::ffi::OsStr> = vehicle_args.iter().map(|a| a.as_ref()).collect();
     let vehicles = spawn(&exe, &vehicle_args, Stdio::inherit());
     let mut vehicles = match vehicles {

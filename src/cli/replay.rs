@@ -4,80 +4,75 @@
 //! reproduced (budget-cut cycles excepted), so every field recording is a regression test.
 
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Context;
-use crossway::record::replay::{replay, Difference, Mismatch, DEFAULT_TOLERANCE_MPS2};
+use crossway::record::replay::{
+    recorded_with_supervisor, replay, Difference, Mismatch, DEFAULT_TOLERANCE_MPS2,
+};
 use crossway::ros::coordinator::CoordinatorConfig;
 
-use super::controllers::ControllerOptions;
-use super::serve::build_chain;
+use super::serve::ChainArgs;
+
+/// VICS budget of a replay by default (ms): every solve converges, whatever this host's
+/// speed (a recording's budget-cut solves are excepted).
+const REPLAY_VICS_BUDGET_MS: &str = "1000000";
 
 /// Arguments of `crossway replay`.
 #[derive(Debug, clap::Args)]
 #[command(
     after_help = "The chain and controller options must be those the recording was \
-    made with (serve's defaults unless you gave others). See docs/replay.md."
+    made with (serve's defaults unless you gave others); whether the safety supervisor ran \
+    is read from the recording's statuses. See docs/replay.md.",
+    mut_arg("vics_budget_ms", |a| a
+        .default_value(REPLAY_VICS_BUDGET_MS)
+        .help("Wall-clock budget of a VICS solve in the replay (ms). The default, 1000 s, \
+               lets every solve converge, so the replay does not depend on this host's \
+               speed; the recording's budget-cut solves are then excepted. (The chain's \
+               link budget never trips on a recording's clock.)"))
 )]
 pub struct ReplayArgs {
     /// The recording (MCAP, as written by `crossway serve --record` or `crossway demo`).
     #[arg(value_name = "REC.mcap")]
     pub recording: PathBuf,
-    /// Fallback chain the recording was made with (as `crossway serve --chain`).
-    #[arg(
-        long,
-        value_name = "LIST",
-        default_value = "policy,vics,fcfs,brake",
-        value_delimiter = ','
-    )]
-    pub chain: Vec<String>,
-    /// Wall-clock budget of a VICS solve in the replay (ms). The default, 1000 s, lets every
-    /// solve converge, so the replay does not depend on this host's speed; the recording's
-    /// budget-cut solves are then excepted. (The chain's link budget never trips on a
-    /// recording's clock.)
-    #[arg(long, value_name = "MS", default_value_t = 1e6)]
-    pub vics_budget_ms: f64,
-    /// Gather window the recording was made with (ms; as `crossway serve`).
-    #[arg(long, value_name = "MS", default_value_t = 25.0)]
-    pub gather_ms: f64,
-    /// The recording was made with `--no-shield`.
-    #[arg(long)]
-    pub no_shield: bool,
+    /// The chain, gather window and controller options the recording was made with (as
+    /// `crossway serve`).
+    #[command(flatten)]
+    pub decision: ChainArgs,
     /// Largest acceleration difference that still counts as the same command (m/s^2).
     #[arg(long, value_name = "MPS2", default_value_t = DEFAULT_TOLERANCE_MPS2)]
     pub tolerance_mps2: f64,
     /// Differences listed at most (all are counted).
     #[arg(long, value_name = "N", default_value_t = 20)]
     pub list: usize,
-    /// Policy file of the chain's `policy` link (default policies/ma-ppo.json).
-    #[arg(long, value_name = "FILE")]
-    pub policy: Option<PathBuf>,
 }
 
 /// Runs `crossway replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
-    if !(args.gather_ms.is_finite() && args.gather_ms >= 0.0) {
-        anyhow::bail!("--gather-ms must be a finite number >= 0");
-    }
+    let gather = args.decision.gather()?;
     if !(args.tolerance_mps2.is_finite() && args.tolerance_mps2 >= 0.0) {
         anyhow::bail!("--tolerance-mps2 must be a finite number >= 0");
     }
     let recording = crossway::report::read_file(&args.recording)?;
-    let options = ControllerOptions {
-        policy: args.policy.clone(),
-        vics_budget_ms: args.vics_budget_ms,
-        supervisor_k: crossway::control::supervisor::K_SIGMA_DEFAULT,
-        supervisor_noise: None,
-    };
-    let chain = build_chain(&args.chain, args.no_shield, &options, args.vics_budget_ms)?;
+    let supervised = recorded_with_supervisor(&recording);
+    let chain = args
+        .decision
+        .build(args.decision.options.vics_budget_ms, supervised)?;
     let mut config = CoordinatorConfig::default();
-    config.trigger.gather = Duration::from_secs_f64(args.gather_ms / 1e3);
+    config.trigger.gather = gather;
     let report = replay(&recording, chain, &config, args.tolerance_mps2)
         .with_context(|| format!("replaying {}", args.recording.display()))?;
     println!("Replay of {}", args.recording.display());
     if let Some(why) = &recording.truncated {
         println!("  recording incomplete ({why}): replayed what was read");
     }
+    println!(
+        "  safety supervisor: {}",
+        if supervised {
+            "on (as the recorded statuses say)"
+        } else {
+            "off (the recorded statuses say it did not run)"
+        }
+    );
     println!(
         "  {} vehicle states ({} rejected again), {} cycles with vehicles",
         report.vehicle_states, report.rejected_states, report.commanded_cycles

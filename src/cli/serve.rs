@@ -10,25 +10,23 @@ use crossway::ros::coordinator::{self, ChainLink, CoordinatorConfig, FallbackCha
 use crossway::ros::dds::{DdsConfig, DdsContext, DiscoveryRange};
 use crossway::ros::signals::ShutdownSignal;
 
-use crossway::control::policy::PolicyController;
-use crossway::control::shield::{Shield, ShieldConfig};
-use crossway::control::Controller;
-use crossway::scenario::WorldParams;
+use crossway::control::supervisor::SupervisorConfig;
+use crossway::ros::coordinator::supervision::CycleSupervisor;
 
 use super::controllers::{build_controller, ControllerOptions};
 
 /// Default policy file of the chain's `policy` link.
 const DEFAULT_POLICY: &str = "policies/ma-ppo.json";
 
-/// Arguments of `crossway serve`.
-#[derive(Debug, clap::Args)]
-#[command(after_help = format!("Controllers:\n{}", super::controllers::controller_list()))]
-pub struct ServeArgs {
+/// How the coordinator decides a cycle: shared by `serve` and `replay` (a replay is given
+/// what its recording was made with).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ChainArgs {
     /// Fallback chain, tried in order every cycle (comma-separated controller names). The
     /// default is the paper's policy, VICS when the policy cannot serve, the reservation
     /// controller when VICS overruns its budget, and brake as the last resort. The chain
     /// must end in `brake` (the chain's built-in last resort, which always serves) and name
-    /// it only there.
+    /// it only there. Whoever decides, the safety supervisor checks the commands.
     #[arg(
         long,
         value_name = "LIST",
@@ -36,12 +34,50 @@ pub struct ServeArgs {
         value_delimiter = ','
     )]
     pub chain: Vec<String>,
+    /// Longest wait for the rest of a cycle's states after the first one arrived (ms). A
+    /// cycle runs as soon as every expected vehicle has sent its state, so this only costs
+    /// time when a vehicle's state is late or lost; a vehicle that missed a cycle is not
+    /// waited for again until it sends.
+    #[arg(long, value_name = "MS", default_value_t = 25.0)]
+    pub gather_ms: f64,
+    /// Options of the controllers and of the supervisor (`--policy`, default
+    /// policies/ma-ppo.json; `--vics-budget-ms`; `--supervisor-k`, `--supervisor-noise`).
+    #[command(flatten)]
+    pub options: ControllerOptions,
+}
+
+impl ChainArgs {
+    /// The gather window.
+    pub fn gather(&self) -> anyhow::Result<Duration> {
+        ms(self.gather_ms, "gather-ms")
+    }
+
+    /// The chain's links with their controllers, and the supervisor behind them unless
+    /// `supervised` is false.
+    pub fn build(&self, link_budget_ms: f64, supervised: bool) -> anyhow::Result<FallbackChain> {
+        let supervisor = supervised.then(|| self.options.supervisor_config());
+        build_chain(&self.chain, &self.options, link_budget_ms, supervisor)
+    }
+}
+
+/// Arguments of `crossway serve`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = format!("Controllers:\n{}", super::controllers::controller_list()))]
+pub struct ServeArgs {
+    /// The chain, the gather window and the controllers' options.
+    #[command(flatten)]
+    pub decision: ChainArgs,
     /// Largest compute time accepted from a chain link (ms); beyond it
     /// the link's commands are discarded and the next link decides.
     /// 6 ms keeps a cycle's commands within 10 ms of its newest state even when VICS
     /// decides.
     #[arg(long, value_name = "MS", default_value_t = 6.0)]
     pub link_budget_ms: f64,
+    /// Run without the safety supervisor (docs/supervisor.md), only to measure what it
+    /// costs or prevents: the deciding link's commands then go out as they are (clamped
+    /// into [-5, 5] m/s^2).
+    #[arg(long)]
+    pub no_supervisor: bool,
     /// Also run VICS on every cycle's states on another thread, for timing.
     #[arg(long)]
     pub shadow_vics: bool,
@@ -57,38 +93,9 @@ pub struct ServeArgs {
     /// Cycle latency beyond which a cycle counts as a deadline miss (ms).
     #[arg(long, value_name = "MS", default_value_t = 100.0)]
     pub deadline_ms: f64,
-    /// Longest wait for the rest of a cycle's states after the first one arrived (ms). A
-    /// cycle runs as soon as every expected vehicle has sent its state, so this only costs
-    /// time when a vehicle's state is late or lost; a vehicle that missed a cycle is not
-    /// waited for again until it sends.
-    #[arg(long, value_name = "MS", default_value_t = 25.0)]
-    pub gather_ms: f64,
-    /// Run the `policy` link bare, without the predictive safety shield that hands an episode
-    /// to the next link when the policy's own prediction collides (see `control::shield`).
-    #[arg(long)]
-    pub no_shield: bool,
     /// Stop after this many cycles (for tests).
     #[arg(long, hide = true)]
     pub max_cycles: Option<u64>,
-    /// Options of the controllers (`--policy`, `--vics-budget-ms`).
-    #[command(flatten)]
-    pub options: ControllerOptions,
-}
-
-/// The policy behind the predictive safety shield: when the policy's prediction collides,
-/// it refuses the scene and the chain's next link serves the rest of the episode.
-fn build_shielded_policy(options: &ControllerOptions) -> anyhow::Result<Box<dyn Controller>> {
-    let path = options
-        .policy
-        .as_ref()
-        .ok_or_else(|| anyhow::anyhow!("the policy link needs --policy FILE"))?;
-    let world = WorldParams::default();
-    let policy = PolicyController::load(path, &world)?;
-    Ok(Box::new(Shield::new(
-        policy,
-        &world,
-        ShieldConfig::default(),
-    )))
 }
 
 fn ms(value: f64, name: &str) -> anyhow::Result<Duration> {
@@ -116,14 +123,15 @@ pub fn check_chain(chain: &[String]) -> anyhow::Result<()> {
     }
 }
 
-/// The chain's links before the last resort; a controller that cannot be built becomes an
-/// unavailable link whose reason is published every cycle (a missing policy file is a
-/// fallback, not a crash).
+/// The chain's links before the last resort, behind the supervisor when `supervisor` is
+/// given; a controller that cannot be built becomes an unavailable link whose reason is
+/// published every cycle (a missing policy file is a fallback, not a crash). An unsound
+/// supervisor setting is an error: the coordinator does not start unsupervised by mistake.
 pub fn build_chain(
     chain: &[String],
-    no_shield: bool,
     options: &ControllerOptions,
     link_budget_ms: f64,
+    supervisor: Option<SupervisorConfig>,
 ) -> anyhow::Result<FallbackChain> {
     check_chain(chain)?;
     let budget = ms(link_budget_ms, "link-budget-ms")?;
@@ -134,11 +142,7 @@ pub fn build_chain(
     options.vics_budget_ms = options.vics_budget_ms.min(link_budget_ms);
     let mut links: Vec<ChainLink> = Vec::new();
     for name in &chain[..chain.len() - 1] {
-        let built = if name == "policy" && !no_shield {
-            build_shielded_policy(&options)
-        } else {
-            build_controller(name, &options)
-        };
+        let built = build_controller(name, &options);
         if let Err(e) = &built {
             if format!("{e:#}").starts_with("unknown controller") {
                 return Err(built
@@ -160,20 +164,28 @@ pub fn build_chain(
             budget: Some(budget),
         });
     }
-    Ok(FallbackChain::new(links))
+    let chain = FallbackChain::new(links);
+    Ok(match supervisor {
+        Some(config) => {
+            chain.supervised(CycleSupervisor::new(config).context(
+                "cannot start the safety supervisor (--supervisor-k, --supervisor-noise)",
+            )?)
+        }
+        None => chain,
+    })
 }
 
 /// Runs `crossway serve` until SIGINT/SIGTERM.
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let shutdown = ShutdownSignal::install().context("installing signal handling")?;
-    let chain = build_chain(
-        &args.chain,
-        args.no_shield,
-        &args.options,
-        args.link_budget_ms,
-    )?;
+    let chain = args
+        .decision
+        .build(args.link_budget_ms, !args.no_supervisor)?;
+    if args.no_supervisor {
+        tracing::warn!("--no-supervisor: the deciding link's commands go out unchecked");
+    }
     let shadow = if args.shadow_vics {
-        let mut options = args.options.clone();
+        let mut options = args.decision.options.clone();
         options
             .policy
             .get_or_insert_with(|| PathBuf::from(DEFAULT_POLICY));
@@ -190,7 +202,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         deadline: ms(args.deadline_ms, "deadline-ms")?,
         trigger: coordinator::registry::TriggerConfig {
-            gather: ms(args.gather_ms, "gather-ms")?,
+            gather: args.decision.gather()?,
             ..Default::default()
         },
         max_cycles: args.max_cycles,
@@ -240,6 +252,18 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
             max_ms = lat.max_s() * 1e3,
             clamped_commands = summary.clamped_commands,
             "cycle latency (p50, p99 from a histogram, within 12%; max exact)"
+        );
+    }
+    let sup = &summary.supervisor;
+    if let (Some(p50), Some(p99)) = (sup.compute.quantile_s(0.5), sup.compute.quantile_s(0.99)) {
+        tracing::info!(
+            cycles = sup.cycles,
+            cycles_with_intervention = sup.cycles_with_intervention,
+            replaced = sup.replaced,
+            unsafe_vehicle_cycles = sup.unsafe_vehicle_cycles,
+            compute_p50_us = p50 * 1e6,
+            compute_p99_us = p99 * 1e6,
+            "safety supervisor (compute p50, p99 from a histogram, within 12%)"
         );
     }
     Ok(())

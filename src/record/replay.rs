@@ -311,6 +311,18 @@ fn run_due_until(
     }
 }
 
+/// Whether the recording was made with the safety supervisor on: some recorded status of a
+/// cycle with vehicles says it supervised them (statuses written before the supervisor
+/// existed read as unsupervised).
+pub fn recorded_with_supervisor(recording: &Recording) -> bool {
+    recording
+        .messages
+        .iter()
+        .filter(|m| m.schema_name == CoordinatorStatus::type_name())
+        .filter_map(|m| CoordinatorStatus::decode_compatible(&m.data).ok())
+        .any(|s| s.supervised_vehicles > 0)
+}
+
 /// Whether a recorded status says its decision hung on a time budget.
 fn status_budget_cut(s: &CoordinatorStatus) -> bool {
     s.fallback_reason.contains("time budget exhausted")

@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::decoded::Decoded;
 use super::served::ServedVehicles;
 use super::stats::{Stats, StatsRatio};
+use super::supervision::Supervision;
 use crate::record::read::Recording;
 use crate::ros::coordinator::output::ACCEL_LIMIT_MPS2;
 use crate::ros::msgs::AccelerationCommand;
@@ -64,6 +65,9 @@ pub struct LatencyReport {
     pub episodes: Episodes,
     /// The coordinator's output clamp into [-5, 5] m/s^2.
     pub clamp: Clamp,
+    /// The coordinator's safety supervisor (absent from reports written before it).
+    #[serde(default)]
+    pub supervisor: Supervision,
     /// `AccelerationCommand` messages in the recording.
     pub commands: usize,
     /// `VehicleState` messages in the recording.
@@ -335,6 +339,7 @@ impl LatencyReport {
                     })
                     .count(),
             },
+            supervisor: Supervision::of(active.iter().copied()),
             commands: d.commands.len(),
             vehicle_states: d.vehicle_states,
             served: None,

@@ -1,7 +1,7 @@
 //! The latency report, computed from a recording alone: compute time of the
 //! policy and of VICS per cycle side by side (the paper's Table IV), cycle
-//! latency, state age at decision, deadline misses, fallbacks, rejected
-//! inputs and the episodes seen.
+//! latency, state age at decision, deadline misses, fallbacks, the safety
+//! supervisor's interventions, rejected inputs and the episodes seen.
 //!
 //! - [`stats`]: mean, variance, p50, p99, max of a sample.
 //! - [`decoded`]: a recording's messages decoded by type.
@@ -9,12 +9,14 @@
 //! - [`text`]: the report for a terminal.
 //! - [`plot`]: its figures (latency distribution, compute time per cycle).
 //! - [`served`]: open traffic's served vehicles and their delays, from the vehicle states.
+//! - [`supervision`]: what the safety supervisor did (replaced commands, compute time).
 
 pub mod decoded;
 pub mod latency;
 pub mod plot;
 pub mod served;
 pub mod stats;
+pub mod supervision;
 pub mod text;
 
 use crate::record::read::Recording;
@@ -24,6 +26,7 @@ pub use latency::LatencyReport;
 pub use plot::plot_report;
 pub use served::ServedVehicles;
 pub use stats::{Stats, StatsRatio};
+pub use supervision::Supervision;
 
 /// Why a recording could not be reported on at all.
 #[derive(Debug, thiserror::Error)]

@@ -6,6 +6,7 @@ use std::fmt::Write;
 
 use super::latency::LatencyReport;
 use super::stats::Stats;
+use super::supervision::Supervision;
 use crate::scenario::params::DT_S;
 
 /// Seconds with three significant figures, in ms (µs below 0.1 ms); "-" when missing.
@@ -86,6 +87,42 @@ fn spread(s: &Stats) -> String {
         ms(s.mean),
         s.n
     )
+}
+
+/// What the safety supervisor did (one line when it never ran).
+fn supervision_lines(out: &mut String, s: &Supervision) {
+    if s.cycles == 0 {
+        let _ = writeln!(
+            out,
+            "Safety supervisor: did not run ({} cycles with vehicles unsupervised)",
+            s.unsupervised_cycles
+        );
+        return;
+    }
+    let unsupervised = if s.unsupervised_cycles > 0 {
+        format!(", {} cycles unsupervised", s.unsupervised_cycles)
+    } else {
+        String::new()
+    };
+    let _ = writeln!(
+        out,
+        "Safety supervisor: {} cycles{unsupervised}; {} commands replaced in {} cycles, {} vehicle-cycles outside the safe set (braked)",
+        s.cycles, s.replaced, s.cycles_with_intervention, s.unsafe_vehicle_cycles
+    );
+    let top: Vec<String> = s
+        .top_vehicles
+        .iter()
+        .map(|(id, n)| format!("{id} {n}"))
+        .collect();
+    if !top.is_empty() {
+        let _ = writeln!(
+            out,
+            "  vehicles replaced: {}; most: {}",
+            s.vehicles_replaced,
+            top.join(", ")
+        );
+    }
+    let _ = writeln!(out, "  compute per cycle: {}", spread(&s.compute_s));
 }
 
 /// Table IV: one column per controller, the ratio in the last.
@@ -209,6 +246,7 @@ pub fn render(r: &LatencyReport) -> String {
         "Output clamp into [-5, 5] m/s^2: {} commands clamped in {} cycles; recorded commands outside the range: {}",
         cl.clamped_commands, cl.cycles, cl.commands_outside_limit
     );
+    supervision_lines(&mut out, &r.supervisor);
 
     let dm = &r.deadline_misses;
     let per_episode: Vec<String> = dm

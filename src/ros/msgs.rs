@@ -242,9 +242,20 @@ pub struct CoordinatorStatus {
     pub deadline_misses: u32,
     /// Cumulative rejected input messages.
     pub rejected_inputs: u32,
-    /// Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (appended last,
-    /// so the fields before keep their layout).
+    /// Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (appended, so
+    /// the fields before keep their layout).
     pub clamped_commands: u32,
+    /// Vehicles the safety supervisor checked this cycle (0 when it did not run).
+    pub supervised_vehicles: u32,
+    /// Commands of this cycle the supervisor replaced.
+    pub supervisor_replaced: u32,
+    /// Of those, vehicles already outside the supervisor's safe set (told to brake).
+    pub supervisor_unsafe: u32,
+    /// Supervisor compute time this cycle [s]; NaN when it did not run.
+    pub supervisor_compute_s: f64,
+    /// Ids of the vehicles whose commands the supervisor replaced, comma-separated (see
+    /// [`CoordinatorStatus::replaced_ids`]).
+    pub supervisor_replaced_ids: String,
 }
 
 impl RosMessage for CoordinatorStatus {
@@ -263,46 +274,55 @@ impl RosMessage for CoordinatorStatus {
         ("deadline_misses", FieldType::Uint32),
         ("rejected_inputs", FieldType::Uint32),
         ("clamped_commands", FieldType::Uint32),
+        ("supervised_vehicles", FieldType::Uint32),
+        ("supervisor_replaced", FieldType::Uint32),
+        ("supervisor_unsafe", FieldType::Uint32),
+        ("supervisor_compute_s", FieldType::Float64),
+        ("supervisor_replaced_ids", FieldType::String),
     ];
 }
 
+/// Largest number of bytes the fields appended to `CoordinatorStatus` since its first
+/// layout take on the wire (five counts and padding, a `float64`, an empty string).
+const STATUS_APPENDED_MAX_BYTES: usize = 32;
+
 impl CoordinatorStatus {
-    /// Decodes a status in CDR, also one written before `clamped_commands` was appended
-    /// (read as 0): recordings made before the output clamp stay readable.
+    /// Decodes a status in CDR, also one written before the fields after
+    /// `rejected_inputs` were appended: recordings made before the output clamp or the
+    /// supervisor stay readable. A status that ends early (the only malformation tried
+    /// again) is read with its missing trailing fields zero or empty, as an older
+    /// coordinator meant them; `supervisor_compute_s` is then NaN (the supervisor did not
+    /// run).
     pub fn decode_compatible(bytes: &[u8]) -> Result<CoordinatorStatus, crate::ros::cdr::CdrError> {
-        /// The layout before `clamped_commands`.
-        #[derive(Deserialize)]
-        struct Legacy {
-            header: Header,
-            cycle: u64,
-            vehicles: u32,
-            controller: String,
-            fallback_reason: String,
-            policy_compute_s: f64,
-            vics_compute_s: f64,
-            cycle_latency_s: f64,
-            deadline_misses: u32,
-            rejected_inputs: u32,
+        use crate::ros::cdr::{decode, CdrError};
+        let ended_early = |e: &CdrError| matches!(e, CdrError::Malformed(cdr_encoding::Error::Eof));
+        let first = match decode::<CoordinatorStatus>(bytes) {
+            Ok(s) => return Ok(s),
+            Err(e) if ended_early(&e) => e,
+            Err(e) => return Err(e),
+        };
+        let mut padded = bytes.to_vec();
+        for _ in 0..STATUS_APPENDED_MAX_BYTES / 4 {
+            padded.extend_from_slice(&[0; 4]);
+            match decode::<CoordinatorStatus>(&padded) {
+                Ok(mut s) => {
+                    if s.supervised_vehicles == 0 {
+                        s.supervisor_compute_s = f64::NAN;
+                    }
+                    return Ok(s);
+                }
+                Err(e) if ended_early(&e) => {}
+                Err(_) => break,
+            }
         }
-        match crate::ros::cdr::decode::<CoordinatorStatus>(bytes) {
-            Ok(s) => Ok(s),
-            Err(current) => match crate::ros::cdr::decode::<Legacy>(bytes) {
-                Ok(l) => Ok(CoordinatorStatus {
-                    header: l.header,
-                    cycle: l.cycle,
-                    vehicles: l.vehicles,
-                    controller: l.controller,
-                    fallback_reason: l.fallback_reason,
-                    policy_compute_s: l.policy_compute_s,
-                    vics_compute_s: l.vics_compute_s,
-                    cycle_latency_s: l.cycle_latency_s,
-                    deadline_misses: l.deadline_misses,
-                    rejected_inputs: l.rejected_inputs,
-                    clamped_commands: 0,
-                }),
-                Err(_) => Err(current),
-            },
-        }
+        Err(first)
+    }
+
+    /// Ids of the vehicles whose commands the supervisor replaced this cycle.
+    pub fn replaced_ids(&self) -> impl Iterator<Item = &str> {
+        self.supervisor_replaced_ids
+            .split(',')
+            .filter(|id| !id.is_empty())
     }
 }
 

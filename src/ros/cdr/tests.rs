@@ -48,6 +48,11 @@ fn every_type_round_trips() {
         deadline_misses: 1,
         rejected_inputs: 9,
         clamped_commands: 2,
+        supervised_vehicles: 4,
+        supervisor_replaced: 2,
+        supervisor_unsafe: 1,
+        supervisor_compute_s: 2.5e-5,
+        supervisor_replaced_ids: "v1,v7".into(),
     });
     round_trip(&EpisodeEvent {
         header: Header::intersection(Time { sec: 5, nanosec: 6 }),

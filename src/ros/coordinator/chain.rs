@@ -11,11 +11,16 @@
 //! chain never hands out "keep your speed". Compute times of the links named `policy` and
 //! `vics*` are reported separately, as the status message wants; they are read on the
 //! [`Clock`] passed in.
+//!
+//! A chain may be supervised ([`FallbackChain::supervised`]): the safety supervisor
+//! ([`super::supervision`]) then checks whatever the deciding link (or the last resort)
+//! commanded, every cycle, and is reset with the links between episodes.
 
 use std::fmt;
 use std::time::Duration;
 
 use super::clock::Clock;
+use super::supervision::{CycleSupervisor, SupervisedCycle};
 use crate::control::brake::Brake;
 use crate::control::{ControlError, Controller, Scene};
 use crate::scenario::params::ACCEL_MAX_MPS2;
@@ -149,6 +154,7 @@ pub struct FallbackChain {
     links: Vec<ChainLink>,
     last_resort: Brake,
     scratch: Vec<f64>,
+    supervisor: Option<CycleSupervisor>,
 }
 
 impl FallbackChain {
@@ -158,7 +164,32 @@ impl FallbackChain {
             links,
             last_resort: Brake,
             scratch: Vec::new(),
+            supervisor: None,
         }
+    }
+
+    /// This chain behind `supervisor`: see [`FallbackChain::supervise`].
+    pub fn supervised(mut self, supervisor: CycleSupervisor) -> Self {
+        self.supervisor = Some(supervisor);
+        self
+    }
+
+    /// Whether a supervisor checks this chain's commands.
+    pub fn is_supervised(&self) -> bool {
+        self.supervisor.is_some()
+    }
+
+    /// The supervisor's pass over the commands just decided for `scene` (replaced in
+    /// place), timed on `clock`; `None` when the chain is not supervised.
+    pub fn supervise(
+        &mut self,
+        scene: &Scene<'_>,
+        accel_mps2: &mut [f64],
+        clock: &dyn Clock,
+    ) -> Option<SupervisedCycle> {
+        self.supervisor
+            .as_mut()
+            .map(|s| s.supervise(scene, accel_mps2, clock))
     }
 
     /// Names in order, the last resort last.
@@ -170,12 +201,15 @@ impl FallbackChain {
             .collect()
     }
 
-    /// Forgets every controller's per-episode state.
+    /// Forgets every controller's per-episode state, and the supervisor's.
     pub fn reset(&mut self) {
         for link in &mut self.links {
             if let Ok(c) = link.controller.as_mut() {
                 c.reset();
             }
+        }
+        if let Some(s) = self.supervisor.as_mut() {
+            s.reset();
         }
     }
 

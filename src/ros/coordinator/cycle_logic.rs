@@ -3,9 +3,10 @@
 //! it returns over DDS ([`super::cycle`]); `crossway replay` runs the same code on a
 //! recording's clock and compares. Time comes from the [`Clock`] passed in.
 //!
-//! The post-decision path, in [`CycleLogic::decide`]: the chain decides, then (the place
-//! for a safety supervisor) the output clamp, then the commands are built. Nothing else
-//! touches the accelerations between the decision and the wire.
+//! The post-decision path, in [`CycleLogic::decide`]: the chain decides, then its safety
+//! supervisor (when the chain is supervised, as `serve`'s is by default) replaces what it
+//! must, then the output clamp, then the commands are built. Nothing else touches the
+//! accelerations between the decision and the wire.
 
 use std::time::{Duration, Instant};
 
@@ -17,6 +18,7 @@ use super::registry::{
     cycle_due, earliest, heartbeat_due, next_due, next_heartbeat, Registry, SceneEntry,
     TriggerConfig,
 };
+use super::supervision::SupervisedCycle;
 use crate::control::{Scene, SceneVehicle};
 use crate::ros::msgs::{AccelerationCommand, CoordinatorStatus, Header};
 
@@ -32,6 +34,8 @@ pub struct Decided {
     pub commands: Vec<AccelerationCommand>,
     /// Commands the output clamp changed this cycle.
     pub clamped: u32,
+    /// What the supervisor did (`None`: the chain is not supervised).
+    pub supervised: Option<SupervisedCycle>,
     /// Arrival of the newest state used (the latency's start).
     pub newest: Instant,
 }
@@ -173,7 +177,7 @@ impl CycleLogic {
         }
     }
 
-    /// The decision and its commands: chain -> [safety supervisor goes here] -> clamp.
+    /// The decision and its commands: chain -> supervisor -> clamp.
     fn decide(&mut self, clock: &dyn Clock) -> Decided {
         self.vehicles.clear();
         self.vehicles.extend(self.scene.iter().map(|e| e.vehicle));
@@ -184,8 +188,9 @@ impl CycleLogic {
             cycle: self.scene_cycle,
         };
         let decision = self.chain.decide(&scene, &mut self.accel, clock);
-        // A safety supervisor replaces commands here, on `self.accel` and `scene`, before
-        // the clamp: whatever it or the chain asks, only clamped values leave.
+        // The supervisor replaces commands on `self.accel` before the clamp: whatever it
+        // or the chain asks, only clamped values leave.
+        let supervised = self.chain.supervise(&scene, &mut self.accel, clock);
         let clamped = clamp_commands(&mut self.accel);
         let stamp = clock.wall();
         let controller = decision.controller().to_string();
@@ -213,6 +218,7 @@ impl CycleLogic {
             decision,
             commands,
             clamped,
+            supervised,
             newest,
         }
     }
@@ -231,6 +237,9 @@ impl CycleLogic {
         }
         summary.latency.add(latency.as_secs_f64());
         summary.clamped_commands += u64::from(decided.clamped);
+        if let Some(sup) = &decided.supervised {
+            summary.supervisor.add(sup);
+        }
         let d = &decided.decision;
         *summary
             .decided_by
@@ -252,6 +261,18 @@ impl CycleLogic {
             deadline_misses: u32::try_from(summary.deadline_misses).unwrap_or(u32::MAX),
             rejected_inputs: u32::try_from(rejected_total).unwrap_or(u32::MAX),
             clamped_commands: decided.clamped,
+            supervised_vehicles: decided.supervised.as_ref().map_or(0, |s| s.vehicles),
+            supervisor_replaced: decided.supervised.as_ref().map_or(0, |s| s.replaced),
+            supervisor_unsafe: decided.supervised.as_ref().map_or(0, |s| s.unsafe_vehicles),
+            supervisor_compute_s: decided
+                .supervised
+                .as_ref()
+                .map_or(f64::NAN, |s| s.compute_s),
+            supervisor_replaced_ids: decided
+                .supervised
+                .as_ref()
+                .map(|s| self.replaced_ids(&s.replaced_keys))
+                .unwrap_or_default(),
         };
         self.next_cycle(summary);
         status
@@ -275,10 +296,26 @@ impl CycleLogic {
             deadline_misses: u32::try_from(summary.deadline_misses).unwrap_or(u32::MAX),
             rejected_inputs: u32::try_from(rejected_total).unwrap_or(u32::MAX),
             clamped_commands: 0,
+            supervised_vehicles: 0,
+            supervisor_replaced: 0,
+            supervisor_unsafe: 0,
+            supervisor_compute_s: f64::NAN,
+            supervisor_replaced_ids: String::new(),
         };
         summary.empty_cycles += 1;
         self.next_cycle(summary);
         status
+    }
+
+    /// The published ids of the vehicles with these keys, comma-separated, in key order.
+    fn replaced_ids(&self, keys: &[usize]) -> String {
+        let ids: Vec<&str> = self
+            .scene
+            .iter()
+            .filter(|e| keys.contains(&e.vehicle.key))
+            .map(|e| e.id.as_str())
+            .collect();
+        ids.join(",")
     }
 
     fn next_cycle(&mut self, summary: &mut CoordinatorSummary) {
@@ -400,6 +437,74 @@ mod tests {
         registry.accept("a", &state(Route::DL, 1), clock.now());
         let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
         assert_eq!((cmds[0].acceleration, status.clamped_commands), (4.5, 0));
+    }
+
+    #[test]
+    fn the_supervisor_replaces_unsafe_commands_before_the_clamp_and_says_so() {
+        use crate::control::supervisor::SupervisorConfig;
+        use crate::ros::coordinator::supervision::CycleSupervisor;
+        // A follower at 8 m/s 12 m behind a stopped vehicle in its lane, both asked for
+        // 30 m/s^2: the follower's command must be replaced (braking), the leader's is
+        // only clamped.
+        for supervised in [true, false] {
+            let clock = ManualClock::new(1_000_000_000_000);
+            let mut chain = FallbackChain::new(vec![ChainLink {
+                name: "policy".into(),
+                controller: Ok(Box::new(Asks(30.0))),
+                budget: None,
+            }]);
+            if supervised {
+                chain =
+                    chain.supervised(CycleSupervisor::new(SupervisorConfig::default()).unwrap());
+            }
+            let mut logic = CycleLogic::new(
+                chain,
+                TriggerConfig::default(),
+                Duration::from_millis(100),
+                &clock,
+            );
+            let mut registry = Registry::new(Duration::from_millis(300));
+            let mut summary = CoordinatorSummary::default();
+            let mut state_at = |s_m: f64, speed_mps: f64, ns: i64| ValidState {
+                s_m,
+                speed_mps,
+                ..state(Route::DL, ns)
+            };
+            for (id, s_m, v) in [("lead", 18.0, 0.0), ("follow", 6.0, 8.0)] {
+                registry.add(id, clock.now());
+                registry.accept(id, &state_at(s_m, v, 1), clock.now());
+            }
+            let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
+            let accel = |id: &str| {
+                cmds.iter()
+                    .find(|c| c.vehicle_id == id)
+                    .map(|c| c.acceleration)
+                    .unwrap()
+            };
+            assert!(cmds.iter().all(|c| c.acceleration.abs() <= 5.0), "{cmds:?}");
+            if supervised {
+                assert!(accel("follow") < 0.0, "{cmds:?}");
+                assert_eq!(accel("lead"), 5.0, "{cmds:?}");
+                assert_eq!(
+                    (status.supervised_vehicles, status.supervisor_replaced),
+                    (2, 1),
+                    "{status:?}"
+                );
+                assert_eq!(status.supervisor_replaced_ids, "follow");
+                assert_eq!(status.supervisor_compute_s, 0.0, "a manual clock");
+                assert_eq!(status.clamped_commands, 1, "only the leader's 30 m/s^2");
+                assert_eq!(
+                    (summary.supervisor.cycles, summary.supervisor.replaced),
+                    (1, 1)
+                );
+            } else {
+                assert_eq!((accel("follow"), accel("lead")), (5.0, 5.0));
+                assert_eq!(status.supervised_vehicles, 0);
+                assert!(status.supervisor_compute_s.is_nan());
+                assert_eq!(status.clamped_commands, 2);
+                assert_eq!(summary.supervisor.cycles, 0);
+            }
+        }
     }
 
     #[test]

@@ -10,8 +10,10 @@
 //! - [`admission`]: one state taken in (validation, registry, reject counters), no I/O.
 //! - [`chain`]: the fallback chain (policy -> VICS -> fcfs by default), braking built in as
 //!   its last resort.
+//! - [`supervision`]: the safety supervisor behind the chain (on by default in `serve`),
+//!   timed on the cycle's clock.
 //! - [`output`]: the output clamp into [-5, 5] m/s^2, the last step before publishing.
-//! - [`cycle_logic`]: one cycle without I/O (trigger, scene, decision, clamp, commands,
+//! - [`cycle_logic`]: one cycle without I/O (trigger, scene, decision, supervisor, clamp, commands,
 //!   status): the code `serve` and `crossway replay` share.
 //! - [`latency`]: the bounded cycle-latency summary.
 //! - [`shadow`]: `--shadow-vics`, VICS timed on every cycle's states on its own thread.
@@ -43,6 +45,7 @@ pub mod raw;
 pub mod registry;
 pub mod rejects;
 pub mod shadow;
+pub mod supervision;
 pub mod validate;
 
 pub use chain::{ChainDecision, ChainLink, Decider, FallbackChain, Skip, SkippedLink};

@@ -37,6 +37,7 @@ use super::intake::Intake;
 use super::io::Io;
 use super::latency::LatencyHistogram;
 use super::registry::TriggerConfig;
+use super::supervision::SupervisorSummary;
 use super::validate::ValidationLimits;
 use crate::ros::dds::{DdsContext, DdsError};
 use crate::ros::signals::ShutdownSignal;
@@ -138,6 +139,8 @@ pub struct CoordinatorSummary {
     pub latency: LatencyHistogram,
     /// Commands the output clamp changed (into [-5, 5] m/s^2).
     pub clamped_commands: u64,
+    /// What the safety supervisor did (nothing when the chain is not supervised).
+    pub supervisor: SupervisorSummary,
     /// Deadline misses.
     pub deadline_misses: u64,
     /// Rejected inputs by reason.
@@ -207,7 +210,7 @@ pub fn run(
         }
         cycler.finish(&mut io);
         summary.rejected = intake.admission.rejects.by_reason();
-        tracing::info!(cycles = summary.cycles, empty_cycles = summary.empty_cycles, episodes_seen = intake.episodes_seen, deadline_misses = summary.deadline_misses, clamped_commands = summary.clamped_commands, rejected = ?summary.rejected, decided_by = ?summary.decided_by, "coordinator stopped");
+        tracing::info!(cycles = summary.cycles, empty_cycles = summary.empty_cycles, episodes_seen = intake.episodes_seen, deadline_misses = summary.deadline_misses, clamped_commands = summary.clamped_commands, supervisor_replaced = summary.supervisor.replaced, rejected = ?summary.rejected, decided_by = ?summary.decided_by, "coordinator stopped");
         Ok(summary)
     })
 }

@@ -319,3 +319,43 @@ fn time_conversions() {
     assert_eq!(Time::from_nanos(i64::MAX).sec, i32::MAX);
     assert_eq!(Time::from_nanos(1_500_000_000).as_secs_f64(), 1.5);
 }
+
+#[test]
+fn statuses_written_before_the_appended_fields_still_decode() {
+    use crate::ros::cdr::encode;
+    // The first layout (before the output clamp), as a tuple: CDR lays both out alike.
+    let head = (
+        Header::intersection(Time { sec: 3, nanosec: 4 }),
+        17u64,
+        4u32,
+        "vics".to_string(),
+        "policy: cannot serve".to_string(),
+        1e-3,
+        2e-2,
+        4e-3,
+        1u32,
+        9u32,
+    );
+    let v1 = CoordinatorStatus::decode_compatible(&encode(&head).unwrap()).unwrap();
+    assert_eq!((v1.cycle, v1.vehicles, v1.rejected_inputs), (17, 4, 9));
+    assert_eq!(v1.fallback_reason, "policy: cannot serve");
+    assert_eq!((v1.clamped_commands, v1.supervised_vehicles), (0, 0));
+    assert!(v1.supervisor_compute_s.is_nan() && v1.supervisor_replaced_ids.is_empty());
+    // The layout with the clamp, before the supervisor.
+    let v2 = CoordinatorStatus::decode_compatible(&encode(&(head.clone(), 2u32)).unwrap()).unwrap();
+    assert_eq!((v2.clamped_commands, v2.supervisor_replaced), (2, 0));
+    assert!(v2.supervisor_compute_s.is_nan());
+    // The current layout as it is, and what is no status at all stays an error.
+    let now = CoordinatorStatus {
+        supervised_vehicles: 4,
+        supervisor_replaced: 1,
+        supervisor_compute_s: 3e-5,
+        supervisor_replaced_ids: "a,b".into(),
+        ..v2.clone()
+    };
+    let back = CoordinatorStatus::decode_compatible(&encode(&now).unwrap()).unwrap();
+    assert_eq!(back.replaced_ids().collect::<Vec<_>>(), ["a", "b"]);
+    assert_eq!(back.supervisor_compute_s, 3e-5);
+    assert!(CoordinatorStatus::decode_compatible(&[0, 1, 0, 0, 1]).is_err());
+    assert!(CoordinatorStatus::decode_compatible(&encode(&(1u8, 2u8)).unwrap()).is_err());
+}
