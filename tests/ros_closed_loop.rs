@@ -1,6 +1,7 @@
 //! The closed loop over real DDS equals the offline evaluation: `crossway serve` and
 //! `crossway vehicles` run as separate processes; every episode's outcome and length match
-//! `crossway::eval::run_episode` with the same controller and seeds, and the trajectories
+//! `crossway::eval::run_episode` with the same controller and seeds (`fcfs` behind the safety
+//! supervisor, as `serve` runs every chain by default), and the trajectories
 //! agree to 1e-6 m when no deadline was missed. SIGINT then stops the coordinator cleanly
 //! with a finished recording holding states, commands, status and episode events.
 
@@ -9,6 +10,7 @@ mod ros_common;
 use std::time::Duration;
 
 use crossway::control::fcfs::Fcfs;
+use crossway::control::supervisor::{Supervised, SupervisorConfig};
 use crossway::eval::{read_trace, run_episode, TraceWriter};
 use crossway::record::read::read_recording_file;
 use crossway::ros::msgs::{AccelerationCommand, CoordinatorStatus, EpisodeEvent, VehicleState};
@@ -81,7 +83,9 @@ fn closed_loop_equals_offline_evaluation() {
         let spec = EpisodeSpec::generate(seed);
         let offline_trace = dir.join(format!("offline-{seed}.jsonl"));
         let mut writer = TraceWriter::create(&offline_trace).unwrap();
-        let offline = run_episode(&mut Fcfs::default(), &spec, &params, Some(&mut writer)).unwrap();
+        let mut supervised =
+            Supervised::new(Box::new(Fcfs::default()), SupervisorConfig::default()).unwrap();
+        let offline = run_episode(&mut supervised, &spec, &params, Some(&mut writer)).unwrap();
         writer.flush().unwrap();
         drop(writer);
         if line["deadline_misses"].as_u64() != Some(0) {

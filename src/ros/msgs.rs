@@ -282,9 +282,12 @@ impl RosMessage for CoordinatorStatus {
     ];
 }
 
-/// Largest number of bytes the fields appended to `CoordinatorStatus` since its first
-/// layout take on the wire (five counts and padding, a `float64`, an empty string).
-const STATUS_APPENDED_MAX_BYTES: usize = 32;
+/// Largest number of bytes the numeric fields appended to `CoordinatorStatus` since its
+/// first layout take on the wire (four counts, alignment padding, a `float64`).
+const STATUS_APPENDED_NUMBERS_MAX_BYTES: usize = 28;
+/// An empty CDR string (length 1, the NUL): how the appended id list of a status written
+/// before it reads.
+const EMPTY_CDR_STRING: [u8; 5] = [1, 0, 0, 0, 0];
 
 impl CoordinatorStatus {
     /// Decodes a status in CDR, also one written before the fields after
@@ -301,18 +304,17 @@ impl CoordinatorStatus {
             Err(e) if ended_early(&e) => e,
             Err(e) => return Err(e),
         };
-        let mut padded = bytes.to_vec();
-        for _ in 0..STATUS_APPENDED_MAX_BYTES / 4 {
-            padded.extend_from_slice(&[0; 4]);
-            match decode::<CoordinatorStatus>(&padded) {
-                Ok(mut s) => {
-                    if s.supervised_vehicles == 0 {
-                        s.supervisor_compute_s = f64::NAN;
-                    }
-                    return Ok(s);
+        // The missing tail: zero numbers (and alignment), then an empty id list. Only the
+        // right number of zeros puts the list where a string is read and leaves no bytes.
+        for zeros in (0..=STATUS_APPENDED_NUMBERS_MAX_BYTES).step_by(4) {
+            let mut padded = bytes.to_vec();
+            padded.resize(bytes.len() + zeros, 0);
+            padded.extend_from_slice(&EMPTY_CDR_STRING);
+            if let Ok(mut s) = decode::<CoordinatorStatus>(&padded) {
+                if s.supervised_vehicles == 0 {
+                    s.supervisor_compute_s = f64::NAN;
                 }
-                Err(e) if ended_early(&e) => {}
-                Err(_) => break,
+                return Ok(s);
             }
         }
         Err(first)
