@@ -9,8 +9,11 @@
 //! coordinator's next episode may begin before its scene ever empties): control does
 //! not flip back and forth between incompatible plans.
 //!
-//! This goes beyond the paper, whose policy has no safety layer: learning gives the speed,
-//! the shield and the fallback give the guarantee the roadside unit needs.
+//! This goes beyond the paper, whose policy has no safety layer. It is the offline
+//! controller `policy-shielded` (policy, then `fcfs`) of the results tables; `serve` no
+//! longer uses it: its chain runs behind the safety supervisor (`control::supervisor`),
+//! which holds for any controller and for open traffic, and behind which the shield only
+//! made the paper's episodes longer (docs/serve.md has the figures).
 
 use super::{ControlError, Controller, DecisionInfo, Scene, SceneVehicle};
 use crate::scenario::body::inflated_bodies_overlap;
