@@ -118,7 +118,7 @@ fn write_cycle(rec: &Recorder, ch: &Channels, i: u32) {
         }
     }
     // The supervisor replaces v1's command every tenth cycle.
-    let replaced = active && i % 10 == 0;
+    let replaced = active && i.is_multiple_of(10);
     let status = CoordinatorStatus {
         header: Header::intersection(stamp(t + 5_000_000)),
         cycle: u64::from(i),

@@ -153,133 +153,136 @@ impl RosMessage for Header {
     ];
 }
 
-const HEADER: FieldType = FieldType::Nested("std_msgs/Header");
-const TIME: FieldType = FieldType::Nested("builtin_interfaces/Time");
-
-/// `crossway_msgs/msg/VehicleState`: one vehicle's measured state.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct VehicleState {
-    /// Stamp = time of measurement, frame `intersection`.
-    pub header: Header,
-    /// Vehicle identifier (a ROS 2 name token).
-    pub vehicle_id: String,
-    /// Route code, e.g. `DL`.
-    pub route: String,
-    /// x position in the intersection frame [m].
-    pub x: f64,
-    /// y position in the intersection frame [m].
-    pub y: f64,
-    /// Speed along the route [m/s].
-    pub speed: f64,
+/// The `.msg` type of a Rust field type, for [`RosMessage::FIELDS`].
+pub trait MsgFieldType {
+    /// The type as a `.msg` file spells it.
+    const FIELD_TYPE: FieldType;
 }
 
-impl RosMessage for VehicleState {
-    const PACKAGE: &'static str = "crossway_msgs";
-    const NAME: &'static str = "VehicleState";
-    const DEFINITION: &'static str = include_str!("../../msgs/msg/VehicleState.msg");
-    const FIELDS: &'static [(&'static str, FieldType)] = &[
-        ("header", HEADER),
-        ("vehicle_id", FieldType::String),
-        ("route", FieldType::String),
-        ("x", FieldType::Float64),
-        ("y", FieldType::Float64),
-        ("speed", FieldType::Float64),
-    ];
+impl MsgFieldType for String {
+    const FIELD_TYPE: FieldType = FieldType::String;
+}
+impl MsgFieldType for f64 {
+    const FIELD_TYPE: FieldType = FieldType::Float64;
+}
+impl MsgFieldType for i32 {
+    const FIELD_TYPE: FieldType = FieldType::Int32;
+}
+impl MsgFieldType for u32 {
+    const FIELD_TYPE: FieldType = FieldType::Uint32;
+}
+impl MsgFieldType for u64 {
+    const FIELD_TYPE: FieldType = FieldType::Uint64;
+}
+impl MsgFieldType for Header {
+    const FIELD_TYPE: FieldType = FieldType::Nested("std_msgs/Header");
+}
+impl MsgFieldType for Time {
+    const FIELD_TYPE: FieldType = FieldType::Nested("builtin_interfaces/Time");
 }
 
-/// `crossway_msgs/msg/AccelerationCommand`: the coordinator's command to one vehicle.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct AccelerationCommand {
-    /// Stamp = time of publication, frame `intersection`.
-    pub header: Header,
-    /// Vehicle the command is for.
-    pub vehicle_id: String,
-    /// Commanded acceleration [m/s^2], held until the next command; always finite and
-    /// within [-5, 5] (clamped at the coordinator's output).
-    pub acceleration: f64,
-    /// Stamp of the state the command was computed from.
-    pub state_stamp: Time,
-    /// Coordinator cycle number.
-    pub cycle: u64,
-    /// Controller that produced it: `policy`, `vics`, `fcfs` or `brake`.
-    pub source: String,
+/// Declares a `crossway_msgs` message: the struct and its [`RosMessage`] impl from one
+/// field list, so the serialization order and [`RosMessage::FIELDS`] cannot drift apart.
+/// The definition is `msgs/msg/<Name>.msg`.
+macro_rules! crossway_message {
+    (
+        $(#[$meta:meta])*
+        pub struct $name:ident {
+            $( $(#[$fmeta:meta])* pub $field:ident : $ty:ty, )*
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+        pub struct $name {
+            $( $(#[$fmeta])* pub $field: $ty, )*
+        }
+
+        impl RosMessage for $name {
+            const PACKAGE: &'static str = "crossway_msgs";
+            const NAME: &'static str = stringify!($name);
+            const DEFINITION: &'static str =
+                include_str!(concat!("../../msgs/msg/", stringify!($name), ".msg"));
+            const FIELDS: &'static [(&'static str, FieldType)] =
+                &[$((stringify!($field), <$ty as MsgFieldType>::FIELD_TYPE)),*];
+        }
+    };
 }
 
-impl RosMessage for AccelerationCommand {
-    const PACKAGE: &'static str = "crossway_msgs";
-    const NAME: &'static str = "AccelerationCommand";
-    const DEFINITION: &'static str = include_str!("../../msgs/msg/AccelerationCommand.msg");
-    const FIELDS: &'static [(&'static str, FieldType)] = &[
-        ("header", HEADER),
-        ("vehicle_id", FieldType::String),
-        ("acceleration", FieldType::Float64),
-        ("state_stamp", TIME),
-        ("cycle", FieldType::Uint64),
-        ("source", FieldType::String),
-    ];
+crossway_message! {
+    /// `crossway_msgs/msg/VehicleState`: one vehicle's measured state.
+    pub struct VehicleState {
+        /// Stamp = time of measurement, frame `intersection`.
+        pub header: Header,
+        /// Vehicle identifier (a ROS 2 name token).
+        pub vehicle_id: String,
+        /// Route code, e.g. `DL`.
+        pub route: String,
+        /// x position in the intersection frame [m].
+        pub x: f64,
+        /// y position in the intersection frame [m].
+        pub y: f64,
+        /// Speed along the route [m/s].
+        pub speed: f64,
+    }
 }
 
-/// `crossway_msgs/msg/CoordinatorStatus`: one coordinator cycle's summary.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct CoordinatorStatus {
-    /// Stamp = time of publication, frame `intersection`.
-    pub header: Header,
-    /// Coordinator cycle number.
-    pub cycle: u64,
-    /// Vehicles commanded this cycle.
-    pub vehicles: u32,
-    /// Controller that decided this cycle.
-    pub controller: String,
-    /// Why the policy did not decide (empty when it did).
-    pub fallback_reason: String,
-    /// Policy compute time [s]; NaN when the policy did not run.
-    pub policy_compute_s: f64,
-    /// VICS compute time [s]; NaN when VICS did not run.
-    pub vics_compute_s: f64,
-    /// Newest state received to last command published [s].
-    pub cycle_latency_s: f64,
-    /// Cumulative deadline misses.
-    pub deadline_misses: u32,
-    /// Cumulative rejected input messages.
-    pub rejected_inputs: u32,
-    /// Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (appended, so
-    /// the fields before keep their layout).
-    pub clamped_commands: u32,
-    /// Vehicles the safety supervisor checked this cycle (0 when it did not run).
-    pub supervised_vehicles: u32,
-    /// Commands of this cycle the supervisor replaced.
-    pub supervisor_replaced: u32,
-    /// Of those, vehicles already outside the supervisor's safe set (told to brake).
-    pub supervisor_unsafe: u32,
-    /// Supervisor compute time this cycle [s]; NaN when it did not run.
-    pub supervisor_compute_s: f64,
-    /// Ids of the vehicles whose commands the supervisor replaced, comma-separated (see
-    /// [`CoordinatorStatus::replaced_ids`]).
-    pub supervisor_replaced_ids: String,
+crossway_message! {
+    /// `crossway_msgs/msg/AccelerationCommand`: the coordinator's command to one vehicle.
+    pub struct AccelerationCommand {
+        /// Stamp = time of publication, frame `intersection`.
+        pub header: Header,
+        /// Vehicle the command is for.
+        pub vehicle_id: String,
+        /// Commanded acceleration [m/s^2], held until the next command; always finite and
+        /// within [-5, 5] (clamped at the coordinator's output).
+        pub acceleration: f64,
+        /// Stamp of the state the command was computed from.
+        pub state_stamp: Time,
+        /// Coordinator cycle number.
+        pub cycle: u64,
+        /// Controller that produced it: `policy`, `vics`, `fcfs` or `brake`.
+        pub source: String,
+    }
 }
 
-impl RosMessage for CoordinatorStatus {
-    const PACKAGE: &'static str = "crossway_msgs";
-    const NAME: &'static str = "CoordinatorStatus";
-    const DEFINITION: &'static str = include_str!("../../msgs/msg/CoordinatorStatus.msg");
-    const FIELDS: &'static [(&'static str, FieldType)] = &[
-        ("header", HEADER),
-        ("cycle", FieldType::Uint64),
-        ("vehicles", FieldType::Uint32),
-        ("controller", FieldType::String),
-        ("fallback_reason", FieldType::String),
-        ("policy_compute_s", FieldType::Float64),
-        ("vics_compute_s", FieldType::Float64),
-        ("cycle_latency_s", FieldType::Float64),
-        ("deadline_misses", FieldType::Uint32),
-        ("rejected_inputs", FieldType::Uint32),
-        ("clamped_commands", FieldType::Uint32),
-        ("supervised_vehicles", FieldType::Uint32),
-        ("supervisor_replaced", FieldType::Uint32),
-        ("supervisor_unsafe", FieldType::Uint32),
-        ("supervisor_compute_s", FieldType::Float64),
-        ("supervisor_replaced_ids", FieldType::String),
-    ];
+crossway_message! {
+    /// `crossway_msgs/msg/CoordinatorStatus`: one coordinator cycle's summary.
+    pub struct CoordinatorStatus {
+        /// Stamp = time of publication, frame `intersection`.
+        pub header: Header,
+        /// Coordinator cycle number.
+        pub cycle: u64,
+        /// Vehicles commanded this cycle.
+        pub vehicles: u32,
+        /// Controller that decided this cycle.
+        pub controller: String,
+        /// Why the policy did not decide (empty when it did).
+        pub fallback_reason: String,
+        /// Policy compute time [s]; NaN when the policy did not run.
+        pub policy_compute_s: f64,
+        /// VICS compute time [s]; NaN when VICS did not run.
+        pub vics_compute_s: f64,
+        /// Newest state received to last command published [s].
+        pub cycle_latency_s: f64,
+        /// Cumulative deadline misses.
+        pub deadline_misses: u32,
+        /// Cumulative rejected input messages.
+        pub rejected_inputs: u32,
+        /// Commands of this cycle the output clamp changed into [-5, 5] m/s^2 (appended, so
+        /// the fields before keep their layout).
+        pub clamped_commands: u32,
+        /// Vehicles the safety supervisor checked this cycle (0 when it did not run).
+        pub supervised_vehicles: u32,
+        /// Commands of this cycle the supervisor replaced.
+        pub supervisor_replaced: u32,
+        /// Of those, vehicles already outside the supervisor's safe set (told to brake).
+        pub supervisor_unsafe: u32,
+        /// Supervisor compute time this cycle [s]; NaN when it did not run.
+        pub supervisor_compute_s: f64,
+        /// Ids of the vehicles whose commands the supervisor replaced, comma-separated (see
+        /// [`CoordinatorStatus::replaced_ids`]).
+        pub supervisor_replaced_ids: String,
+    }
 }
 
 /// Largest number of bytes the numeric fields appended to `CoordinatorStatus` since its
@@ -328,63 +331,38 @@ impl CoordinatorStatus {
     }
 }
 
-/// `crossway_msgs/msg/EpisodeEvent`: outcome of one simulated episode.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct EpisodeEvent {
-    /// Stamp = time the episode ended, frame `intersection`.
-    pub header: Header,
-    /// Episode index within the simulator run (0-based).
-    pub episode_index: u64,
-    /// Scenario seed.
-    pub seed: u64,
-    /// `success`, `collision` or `timeout`.
-    pub outcome: String,
-    /// Episode length [steps of 0.1 s].
-    pub length_steps: u32,
-    /// Episode return.
-    pub reward: f64,
-    /// Steps that ran on a stale command.
-    pub deadline_misses: u32,
+crossway_message! {
+    /// `crossway_msgs/msg/EpisodeEvent`: outcome of one simulated episode.
+    pub struct EpisodeEvent {
+        /// Stamp = time the episode ended, frame `intersection`.
+        pub header: Header,
+        /// Episode index within the simulator run (0-based).
+        pub episode_index: u64,
+        /// Scenario seed.
+        pub seed: u64,
+        /// `success`, `collision` or `timeout`.
+        pub outcome: String,
+        /// Episode length [steps of 0.1 s].
+        pub length_steps: u32,
+        /// Episode return.
+        pub reward: f64,
+        /// Steps that ran on a stale command.
+        pub deadline_misses: u32,
+    }
 }
 
-impl RosMessage for EpisodeEvent {
-    const PACKAGE: &'static str = "crossway_msgs";
-    const NAME: &'static str = "EpisodeEvent";
-    const DEFINITION: &'static str = include_str!("../../msgs/msg/EpisodeEvent.msg");
-    const FIELDS: &'static [(&'static str, FieldType)] = &[
-        ("header", HEADER),
-        ("episode_index", FieldType::Uint64),
-        ("seed", FieldType::Uint64),
-        ("outcome", FieldType::String),
-        ("length_steps", FieldType::Uint32),
-        ("reward", FieldType::Float64),
-        ("deadline_misses", FieldType::Uint32),
-    ];
-}
-
-/// `crossway_msgs/msg/RejectedInput`: one input message the coordinator dropped, and why.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct RejectedInput {
-    /// Stamp = time of rejection, frame `intersection`.
-    pub header: Header,
-    /// Vehicle id the message claimed (empty when unreadable).
-    pub vehicle_id: String,
-    /// Topic the message arrived on.
-    pub topic: String,
-    /// Reason it was rejected.
-    pub reason: String,
-}
-
-impl RosMessage for RejectedInput {
-    const PACKAGE: &'static str = "crossway_msgs";
-    const NAME: &'static str = "RejectedInput";
-    const DEFINITION: &'static str = include_str!("../../msgs/msg/RejectedInput.msg");
-    const FIELDS: &'static [(&'static str, FieldType)] = &[
-        ("header", HEADER),
-        ("vehicle_id", FieldType::String),
-        ("topic", FieldType::String),
-        ("reason", FieldType::String),
-    ];
+crossway_message! {
+    /// `crossway_msgs/msg/RejectedInput`: one input message the coordinator dropped, and why.
+    pub struct RejectedInput {
+        /// Stamp = time of rejection, frame `intersection`.
+        pub header: Header,
+        /// Vehicle id the message claimed (empty when unreadable).
+        pub vehicle_id: String,
+        /// Topic the message arrived on.
+        pub topic: String,
+        /// Reason it was rejected.
+        pub reason: String,
+    }
 }
 
 impl ros2_client::Message for Time {}

@@ -465,7 +465,7 @@ mod tests {
             );
             let mut registry = Registry::new(Duration::from_millis(300));
             let mut summary = CoordinatorSummary::default();
-            let mut state_at = |s_m: f64, speed_mps: f64, ns: i64| ValidState {
+            let state_at = |s_m: f64, speed_mps: f64, ns: i64| ValidState {
                 s_m,
                 speed_mps,
                 ..state(Route::DL, ns)
