@@ -352,11 +352,21 @@ mod tests {
     }
 
     fn logic_asking(accel: f64, clock: &ManualClock) -> CycleLogic {
-        let chain = FallbackChain::new(vec![ChainLink {
+        logic_asking_supervised(accel, clock, false)
+    }
+
+    /// A chain of [`Asks`], behind the supervisor when `supervised`.
+    fn logic_asking_supervised(accel: f64, clock: &ManualClock, supervised: bool) -> CycleLogic {
+        use crate::control::supervisor::SupervisorConfig;
+        use crate::ros::coordinator::supervision::CycleSupervisor;
+        let mut chain = FallbackChain::new(vec![ChainLink {
             name: "policy".into(),
             controller: Ok(Box::new(Asks(accel))),
             budget: None,
         }]);
+        if supervised {
+            chain = chain.supervised(CycleSupervisor::new(SupervisorConfig::default()).unwrap());
+        }
         CycleLogic::new(
             chain,
             TriggerConfig::default(),
@@ -393,9 +403,13 @@ mod tests {
 
     #[test]
     fn a_controller_asking_30_mps2_never_gets_past_the_output_clamp() {
-        for asked in [30.0, -30.0, f64::INFINITY] {
+        // Bare and behind the supervisor (which replaces some commands before the clamp).
+        for (asked, supervised) in [30.0, -30.0, f64::INFINITY]
+            .into_iter()
+            .flat_map(|a| [(a, false), (a, true)])
+        {
             let clock = ManualClock::new(1_000_000_000_000);
-            let mut logic = logic_asking(asked, &clock);
+            let mut logic = logic_asking_supervised(asked, &clock, supervised);
             let mut registry = Registry::new(Duration::from_millis(300));
             let mut summary = CoordinatorSummary::default();
             let mut published = Vec::new();
@@ -409,7 +423,10 @@ mod tests {
                 let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary)
                     .expect("all three fresh: a cycle is due");
                 if asked.is_finite() {
-                    assert_eq!(status.clamped_commands, 3, "{status:?}");
+                    // Each command is replaced within range, or clamped.
+                    let fixed = status.clamped_commands + status.supervisor_replaced;
+                    assert_eq!(fixed, 3, "{status:?}");
+                    assert_eq!(status.supervised_vehicles, if supervised { 3 } else { 0 });
                 } else {
                     // Non-finite commands never reach the clamp: the chain's last resort
                     // decides instead.
@@ -426,7 +443,11 @@ mod tests {
                 );
             }
             let want = if asked.is_finite() { 60 } else { 0 };
-            assert_eq!(summary.clamped_commands, want);
+            assert_eq!(
+                summary.clamped_commands + summary.supervisor.replaced,
+                want,
+                "{asked} m/s^2, supervised {supervised}"
+            );
         }
         // Within the range nothing is touched or counted.
         let clock = ManualClock::new(0);
@@ -441,28 +462,12 @@ mod tests {
 
     #[test]
     fn the_supervisor_replaces_unsafe_commands_before_the_clamp_and_says_so() {
-        use crate::control::supervisor::SupervisorConfig;
-        use crate::ros::coordinator::supervision::CycleSupervisor;
         // A follower at 8 m/s 12 m behind a stopped vehicle in its lane, both asked for
         // 30 m/s^2: the follower's command must be replaced (braking), the leader's is
         // only clamped.
         for supervised in [true, false] {
             let clock = ManualClock::new(1_000_000_000_000);
-            let mut chain = FallbackChain::new(vec![ChainLink {
-                name: "policy".into(),
-                controller: Ok(Box::new(Asks(30.0))),
-                budget: None,
-            }]);
-            if supervised {
-                chain =
-                    chain.supervised(CycleSupervisor::new(SupervisorConfig::default()).unwrap());
-            }
-            let mut logic = CycleLogic::new(
-                chain,
-                TriggerConfig::default(),
-                Duration::from_millis(100),
-                &clock,
-            );
+            let mut logic = logic_asking_supervised(30.0, &clock, supervised);
             let mut registry = Registry::new(Duration::from_millis(300));
             let mut summary = CoordinatorSummary::default();
             let state_at = |s_m: f64, speed_mps: f64, ns: i64| ValidState {
