@@ -21,6 +21,15 @@ const DEFAULT_POLICY: &str = "policies/ma-ppo.json";
 /// How the coordinator decides a cycle: shared by `serve` and `replay` (a replay is given
 /// what its recording was made with).
 #[derive(Debug, Clone, clap::Args)]
+#[command(
+    mut_arg("policy", |a| a.help("Policy file of the chain's `policy` link [default: policies/ma-ppo.json]")),
+    mut_arg("supervisor_k", |a| a.help(
+        "Noise bound of the coordinator's safety supervisor, in standard deviations of one \
+         step's position noise (k * c1 must stay below 1/2)")),
+    mut_arg("supervisor_noise", |a| a.help(
+        "Noise gain c1 of the vehicles the supervisor protects against [default: 1/30, the \
+         paper's]")),
+)]
 pub struct ChainArgs {
     /// Fallback chain, tried in order every cycle (comma-separated controller names). The
     /// default is the paper's policy, VICS when the policy cannot serve, the reservation
