@@ -37,9 +37,9 @@ pub struct ReplayArgs {
     /// recording's clock.)
     #[arg(long, value_name = "MS", default_value_t = 1e6)]
     pub vics_budget_ms: f64,
-    /// Gather window the recording was made with (ms; as `crossway serve`).
-    #[arg(long, value_name = "MS", default_value_t = 25.0)]
-    pub gather_ms: f64,
+    /// Decision lead the recording was made with (ms; as `crossway serve --lead-ms`).
+    #[arg(long, value_name = "MS", default_value_t = crossway::ros::coordinator::registry::DEFAULT_LEAD_MS as f64)]
+    pub lead_ms: f64,
     /// The recording was made with `--no-shield`.
     #[arg(long)]
     pub no_shield: bool,
@@ -56,8 +56,8 @@ pub struct ReplayArgs {
 
 /// Runs `crossway replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
-    if !(args.gather_ms.is_finite() && args.gather_ms >= 0.0) {
-        anyhow::bail!("--gather-ms must be a finite number >= 0");
+    if !(args.lead_ms.is_finite() && (0.0..100.0).contains(&args.lead_ms)) {
+        anyhow::bail!("--lead-ms must be in [0, 100)");
     }
     if !(args.tolerance_mps2.is_finite() && args.tolerance_mps2 >= 0.0) {
         anyhow::bail!("--tolerance-mps2 must be a finite number >= 0");
@@ -71,7 +71,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     };
     let chain = build_chain(&args.chain, args.no_shield, &options, args.vics_budget_ms)?;
     let mut config = CoordinatorConfig::default();
-    config.trigger.gather = Duration::from_secs_f64(args.gather_ms / 1e3);
+    config.trigger.lead = Duration::from_secs_f64(args.lead_ms / 1e3);
     let report = replay(&recording, chain, &config, args.tolerance_mps2)
         .with_context(|| format!("replaying {}", args.recording.display()))?;
     println!("Replay of {}", args.recording.display());

@@ -57,12 +57,12 @@ pub struct ServeArgs {
     /// Cycle latency beyond which a cycle counts as a deadline miss (ms).
     #[arg(long, value_name = "MS", default_value_t = 100.0)]
     pub deadline_ms: f64,
-    /// Longest wait for the rest of a cycle's states after the first one arrived (ms). A
-    /// cycle runs as soon as every expected vehicle has sent its state, so this only costs
-    /// time when a vehicle's state is late or lost; a vehicle that missed a cycle is not
-    /// waited for again until it sends.
-    #[arg(long, value_name = "MS", default_value_t = 25.0)]
-    pub gather_ms: f64,
+    /// How long before each 0.1 s cycle starts its decision runs (ms). Decisions run on the
+    /// clock, never waiting for states: each vehicle's newest state is carried forward to
+    /// the cycle with the commands it was given. The lead must cover the decision and the
+    /// commands' way to the vehicles, which apply the newest command for their tick.
+    #[arg(long, value_name = "MS", default_value_t = coordinator::registry::DEFAULT_LEAD_MS as f64)]
+    pub lead_ms: f64,
     /// Run the `policy` link bare, without the predictive safety shield that hands an episode
     /// to the next link when the policy's own prediction collides (see `control::shield`).
     #[arg(long)]
@@ -89,6 +89,15 @@ fn build_shielded_policy(options: &ControllerOptions) -> anyhow::Result<Box<dyn 
         &world,
         ShieldConfig::default(),
     )))
+}
+
+/// `--lead-ms`: below one cycle.
+fn lead(value: f64) -> anyhow::Result<Duration> {
+    let lead = ms(value, "lead-ms")?;
+    if lead >= Duration::from_millis(100) {
+        anyhow::bail!("--lead-ms must be below the 100 ms cycle, got {value}");
+    }
+    Ok(lead)
 }
 
 fn ms(value: f64, name: &str) -> anyhow::Result<Duration> {
@@ -190,8 +199,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         deadline: ms(args.deadline_ms, "deadline-ms")?,
         trigger: coordinator::registry::TriggerConfig {
-            gather: ms(args.gather_ms, "gather-ms")?,
-            ..Default::default()
+            lead: lead(args.lead_ms)?,
         },
         max_cycles: args.max_cycles,
         ..CoordinatorConfig::default()

@@ -3,11 +3,13 @@
 //! clock ([`ManualClock`] set to each state's recorded arrival), and the commands compared
 //! with the recorded ones.
 //!
-//! - Commands are matched by vehicle and the stamp of the state they were computed from
-//!   (cycle numbers need not agree: heartbeats in quiet spells are timer-driven). A command
-//!   is reproduced when the same controller produced it and its acceleration agrees within
-//!   a tolerance, after the output clamp (a recording made before the clamp existed is
-//!   compared as it would be published now; such recorded values are counted).
+//! - Decisions run on the recording's clock at the same wall-clock grid instants as live
+//!   (`lead` before each 0.1 s cycle), and each sees the states that arrived by its instant,
+//!   so commands are matched by vehicle and the cycle they are for. A command is reproduced
+//!   when the same controller produced it and its acceleration agrees within a tolerance,
+//!   after the output clamp (a recording made before the clamp existed is compared as it
+//!   would be published now; such recorded values are counted). Recordings made before
+//!   decisions ran on the clock (arrival-triggered cycles) do not reproduce.
 //! - A difference in a cycle whose decision hung on the host's speed (a link stopped on, or
 //!   overran, its time budget, in the recording or in the replay) is excepted and listed
 //!   apart: budget-cut solves cannot be replayed. So are later differences for the vehicles
@@ -15,11 +17,10 @@
 //!   later solves converge from another point (listed apart too, with their largest
 //!   difference). Give the replay's VICS an ample budget (the CLI does) and the replay
 //!   itself never depends on the host's speed.
-//! - Recordings do not hold DDS discovery. A vehicle counts as discovered at the first state
-//!   of its group: vehicles whose first states arrive within the gather window of one
-//!   another are discovered together (as `crossway vehicles` starts an episode only once the
-//!   coordinator matched every vehicle). Compute times read on the recording's clock are
-//!   zero, so the chain's link budgets never trip in a replay.
+//! - Recordings do not hold DDS discovery: a vehicle counts as discovered at its first state
+//!   (decisions do not depend on discovery). Episode events are fed at their recorded
+//!   arrival, as live. Compute times read on the recording's clock are zero, so the
+//!   chain's link budgets never trip in a replay.
 
 use std::collections::{BTreeMap, HashMap};
 use std::time::Instant;
@@ -32,7 +33,9 @@ use crate::ros::coordinator::output::clamp_commands;
 use crate::ros::coordinator::{
     Clock, CoordinatorConfig, CoordinatorSummary, FallbackChain, ManualClock,
 };
-use crate::ros::msgs::{AccelerationCommand, CoordinatorStatus, RosMessage, Time, VehicleState};
+use crate::ros::msgs::{
+    AccelerationCommand, CoordinatorStatus, EpisodeEvent, RosMessage, Time, VehicleState,
+};
 use crate::ros::topics::vehicle_id_of_state_topic;
 
 /// Default tolerance on accelerations (m/s^2): the replay runs the same code on the same
@@ -75,7 +78,7 @@ pub enum Mismatch {
 pub struct Difference {
     /// Vehicle.
     pub vehicle_id: String,
-    /// Stamp of the state the command answers.
+    /// Stamp of the newest state the command was computed from.
     pub state_stamp: Time,
     /// Cycle in the recording, if it has the command.
     pub recorded_cycle: Option<u64>,
@@ -128,10 +131,12 @@ struct Sent {
     cycle: u64,
     controller: String,
     accel_mps2: f64,
+    state_stamp: Time,
     budget_cut: bool,
 }
 
-type Key = (String, Time);
+/// A command's vehicle and the cycle it is for.
+type Key = (String, u64);
 
 /// A vehicle state of the recording.
 struct RecordedState<'a> {
@@ -139,6 +144,23 @@ struct RecordedState<'a> {
     topic: &'a str,
     log_ns: i64,
     bytes: &'a [u8],
+}
+
+/// What the replay feeds in, at its recorded arrival.
+enum Arrival<'a> {
+    /// A vehicle state.
+    State(RecordedState<'a>),
+    /// An episode event (its vehicles are done).
+    EpisodeEnd(i64),
+}
+
+impl Arrival<'_> {
+    fn log_ns(&self) -> i64 {
+        match self {
+            Arrival::State(s) => s.log_ns,
+            Arrival::EpisodeEnd(ns) => *ns,
+        }
+    }
 }
 
 /// Replays `recording` through `chain` with `config` (the coordinator's settings) and
@@ -165,39 +187,35 @@ pub fn replay(
         .map(|m| i64::try_from(m.log_time_ns).unwrap_or(i64::MAX))
         .max()
         .unwrap_or(first.log_ns);
-    let discoveries = discovery_groups(&states, config);
+    let vehicle_states = states.len();
+    let mut arrivals: Vec<Arrival<'_>> = states.into_iter().map(Arrival::State).collect();
+    arrivals.extend(
+        recording
+            .messages
+            .iter()
+            .filter(|m| m.schema_name == EpisodeEvent::type_name())
+            .filter_map(|m| i64::try_from(m.log_time_ns).ok())
+            .map(Arrival::EpisodeEnd),
+    );
+    arrivals.sort_by_key(Arrival::log_ns);
     let clock = ManualClock::new(start_ns);
-    let mut admission = Admission::new(config.limits, config.stale_after);
+    let mut admission = Admission::new(config.limits, config.age_rule);
     let mut logic = CycleLogic::new(chain, config.trigger, config.deadline, &clock);
     let mut summary = CoordinatorSummary::default();
     let mut replayed: HashMap<Key, Sent> = HashMap::new();
-    let mut next_discovery = 0;
-    for s in &states {
-        run_due_until(
-            &clock,
-            clock.instant_at(s.log_ns),
-            &mut logic,
-            &mut admission,
-            &mut summary,
-            &mut replayed,
-        );
-        clock.set_ns(s.log_ns);
-        while let Some((at, id)) = discoveries.get(next_discovery) {
-            if *at > s.log_ns {
-                break;
+    for arrival in &arrivals {
+        // Live, a decision sees what arrived by its instant: decide up to just before.
+        let log_ns = arrival.log_ns();
+        let before = clock.instant_at(log_ns.saturating_sub(1));
+        run_due_until(&clock, before, &mut logic, &mut admission, &mut summary, &mut replayed);
+        clock.set_ns(log_ns);
+        match arrival {
+            Arrival::State(s) => {
+                admission.registry.add(s.id, clock.now());
+                admission.state(s.id, s.topic, s.bytes, clock.wall(), clock.now());
             }
-            admission.registry.add(id, clock.instant_at(*at));
-            next_discovery += 1;
+            Arrival::EpisodeEnd(_) => admission.registry.end_episode_at(clock.wall()),
         }
-        admission.state(s.id, s.topic, s.bytes, clock.wall(), clock.now());
-        run_due_until(
-            &clock,
-            clock.now(),
-            &mut logic,
-            &mut admission,
-            &mut summary,
-            &mut replayed,
-        );
     }
     run_due_until(
         &clock,
@@ -208,7 +226,7 @@ pub fn replay(
         &mut replayed,
     );
     let mut report = compare(recording, &replayed, tolerance_mps2);
-    report.vehicle_states = states.len();
+    report.vehicle_states = vehicle_states;
     report.rejected_states = admission.rejects.total();
     report.commanded_cycles = summary.latency.count();
     Ok(report)
@@ -234,32 +252,6 @@ fn recorded_states(recording: &Recording) -> Vec<RecordedState<'_>> {
     states
 }
 
-/// When each vehicle counts as discovered: the first arrival of its group (first states
-/// within the gather window of one another), in time order.
-fn discovery_groups(
-    states: &[RecordedState<'_>],
-    config: &CoordinatorConfig,
-) -> Vec<(i64, String)> {
-    let mut firsts: Vec<(i64, &str)> = Vec::new();
-    for s in states {
-        if !firsts.iter().any(|(_, id)| *id == s.id) {
-            firsts.push((s.log_ns, s.id));
-        }
-    }
-    let gather_ns = i64::try_from(config.trigger.gather.as_nanos()).unwrap_or(i64::MAX);
-    let mut out = Vec::with_capacity(firsts.len());
-    let mut group_start = i64::MIN;
-    let mut previous = i64::MIN;
-    for (t, id) in firsts {
-        if previous == i64::MIN || t - previous >= gather_ns {
-            group_start = t;
-        }
-        previous = t;
-        out.push((group_start, id.to_string()));
-    }
-    out
-}
-
 /// Runs every cycle due up to `until` on the recording's clock.
 fn run_due_until(
     clock: &ManualClock,
@@ -269,44 +261,39 @@ fn run_due_until(
     summary: &mut CoordinatorSummary,
     replayed: &mut HashMap<Key, Sent>,
 ) {
-    let mut last_idle_wake: Option<Instant> = None;
-    while let Some(wake) = logic.next_wake(&admission.registry, clock.now()) {
+    while let Some(wake) = logic.next_wake(clock) {
         let at = wake.max(clock.now());
         if at > until {
             break;
         }
         clock.set_to(at);
         let rejected = admission.rejects.total();
-        match logic.run_if_due(
+        let due = logic.run_if_due(
             clock,
             &mut admission.registry,
             rejected,
             summary,
             &mut || {},
-        ) {
+        );
+        match due {
             Some(Due::Commanded(decided)) => {
                 let status = logic.status(&decided, clock, rejected, summary);
                 for cmd in &decided.commands {
                     replayed.insert(
-                        (cmd.vehicle_id.clone(), cmd.state_stamp),
+                        (cmd.vehicle_id.clone(), cmd.cycle),
                         Sent {
                             cycle: status.cycle,
                             controller: cmd.source.clone(),
                             accel_mps2: cmd.acceleration,
+                            state_stamp: cmd.state_stamp,
                             budget_cut: decided.decision.budget_cut(),
                         },
                     );
                 }
             }
             Some(Due::Empty(_)) => {}
-            None => {
-                // Woken with nothing due: only a later instant can make a cycle due.
-                if last_idle_wake.is_some_and(|w| w >= at) {
-                    break;
-                }
-                last_idle_wake = Some(at);
-                clock.set_to(at + std::time::Duration::from_nanos(1));
-            }
+            // The instant next_wake names is always due; never spin on it.
+            None => break,
         }
     }
 }
@@ -356,23 +343,24 @@ fn compare(
                     .recorded_by_controller
                     .entry(c.source.clone())
                     .or_default() += 1;
-                recorded.insert((c.vehicle_id.clone(), c.state_stamp), c);
+                recorded.insert((c.vehicle_id.clone(), c.cycle), c);
             }
         }
     }
-    // Per vehicle, the first state answered in a budget-cut recorded cycle.
-    let mut cut_from: HashMap<&str, Time> = HashMap::new();
-    for ((id, stamp), c) in &recorded {
+    // Per vehicle, the first budget-cut recorded cycle it was commanded in.
+    let mut cut_from: HashMap<&str, u64> = HashMap::new();
+    for ((id, cycle), c) in &recorded {
         if budget_cut_cycles.get(&c.cycle).copied().unwrap_or(false) {
-            let first = cut_from.entry(id.as_str()).or_insert(*stamp);
-            *first = (*first).min(*stamp);
+            let first = cut_from.entry(id.as_str()).or_insert(*cycle);
+            *first = (*first).min(*cycle);
         }
     }
-    let after_cut = |key: &Key| cut_from.get(key.0.as_str()).is_some_and(|t| key.1 > *t);
+    let after_cut = |id: &str, cycle: u64| cut_from.get(id).is_some_and(|c| cycle > *c);
     let mut file = |d: Difference, cut: bool| {
+        let cycle = d.recorded_cycle.or(d.replayed_cycle).unwrap_or(0);
         if cut {
             report.budget_cut.push(d);
-        } else if after_cut(&(d.vehicle_id.clone(), d.state_stamp)) {
+        } else if after_cut(&d.vehicle_id, cycle) {
             report.after_budget_cut.push(d);
         } else {
             report.differences.push(d);
@@ -384,7 +372,7 @@ fn compare(
         let rec_cut = budget_cut_cycles.get(&rec.cycle).copied().unwrap_or(false);
         let diff = |mismatch, replayed_cycle| Difference {
             vehicle_id: key.0.clone(),
-            state_stamp: key.1,
+            state_stamp: rec.state_stamp,
             recorded_cycle: Some(rec.cycle),
             replayed_cycle,
             mismatch,
@@ -430,7 +418,7 @@ fn compare(
         file(
             Difference {
                 vehicle_id: key.0.clone(),
-                state_stamp: key.1,
+                state_stamp: rep.state_stamp,
                 recorded_cycle: None,
                 replayed_cycle: Some(rep.cycle),
                 mismatch: Mismatch::ExtraInReplay,

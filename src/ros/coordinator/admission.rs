@@ -5,6 +5,7 @@
 use std::time::{Duration, Instant};
 
 use super::registry::{Accepted, Registry};
+use crate::control::link::AgeRule;
 use super::rejects::RejectCounter;
 use super::validate::{validate, ValidationLimits};
 use crate::ros::msgs::{Header, RejectedInput, Time};
@@ -12,7 +13,7 @@ use crate::ros::msgs::{Header, RejectedInput, Time};
 /// The registry and the reject counters, fed one state at a time.
 #[derive(Debug)]
 pub struct Admission {
-    /// What is known of every vehicle (scene, keys, cycle trigger).
+    /// What is known of every vehicle (scene, keys, state estimates).
     pub registry: Registry,
     /// Rejected inputs.
     pub rejects: RejectCounter,
@@ -37,18 +38,18 @@ pub enum Admitted {
 }
 
 impl Admission {
-    /// Nothing followed yet; states checked with `limits`, vehicles silent for
-    /// `stale_after` leave the scene.
-    pub fn new(limits: ValidationLimits, stale_after: Duration) -> Self {
+    /// Nothing followed yet; states checked with `limits`, old states treated by `rule`.
+    pub fn new(limits: ValidationLimits, rule: AgeRule) -> Self {
         Self {
-            registry: Registry::new(stale_after),
+            registry: Registry::new(rule),
             rejects: RejectCounter::new(Duration::from_secs(1)),
             limits,
         }
     }
 
-    /// Takes one state of vehicle `id` that arrived on `topic` at `received` (monotonic)
-    /// and `wall` (the clock its stamp is checked against).
+    /// Takes one state of vehicle `id` that arrived on `topic` at `received` (monotonic, for
+    /// the reject logs) and `wall` (the clock its stamp is checked against, and its arrival
+    /// as the decisions see it).
     pub fn state(
         &mut self,
         id: &str,
@@ -59,7 +60,7 @@ impl Admission {
     ) -> Admitted {
         match validate(bytes, id, self.registry.previous(id), wall, &self.limits) {
             Ok((msg, valid)) => {
-                if self.registry.accept(id, &valid, received) == Accepted::Passed {
+                if self.registry.accept(id, &valid, wall) == Accepted::Passed {
                     tracing::info!(vehicle_id = %id, s_m = valid.s_m, "vehicle passed the box");
                 }
                 Admitted::Taken {

@@ -75,13 +75,13 @@ impl Cycler {
             .expire(now, self.shadow_wait, |s| io.publish_status(s));
     }
 
-    /// When something is next due without new input: a cycle, a heartbeat or a held
-    /// status's expiry.
-    pub(super) fn next_wake(&self, intake: &Intake, now: Instant) -> Option<Instant> {
-        super::registry::earliest(
-            self.logic.next_wake(&intake.admission.registry, now),
-            self.pending.next_expiry(self.shadow_wait),
-        )
+    /// When something is next due: the next decision or a held status's expiry.
+    pub(super) fn next_wake(&self, clock: &dyn Clock) -> Option<Instant> {
+        let next = self.logic.next_wake(clock);
+        match (next, self.pending.next_expiry(self.shadow_wait)) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
     }
 
     /// Runs a cycle if one is due at `clock.now()`; true when it commanded vehicles.

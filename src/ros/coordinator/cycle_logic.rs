@@ -3,9 +3,17 @@
 //! it returns over DDS ([`super::cycle`]); `crossway replay` runs the same code on a
 //! recording's clock and compares. Time comes from the [`Clock`] passed in.
 //!
+//! Decisions run on the clock: the decision of cycle `k` (the 10 Hz wall-clock grid of
+//! [`crate::control::link::grid`]) runs at its instant, `lead` before cycle `k` starts,
+//! whatever has arrived; every vehicle is presented at its newest state carried forward to
+//! cycle `k` ([`Registry::take_scene`]), and its command is stamped with cycle `k`, the tick
+//! it is for. With nobody in the scene the cycle publishes a status only (the heartbeat).
+//! A decision instant missed (the loop was held up) is skipped, never run late twice.
+//!
 //! The post-decision path, in [`CycleLogic::decide`]: the chain decides, then (the place
 //! for a safety supervisor) the output clamp, then the commands are built. Nothing else
-//! touches the accelerations between the decision and the wire.
+//! touches the accelerations between the decision and the wire, except the age rule's
+//! braked tier (off by default), which overrides a braked vehicle's command with a brake.
 
 use std::time::{Duration, Instant};
 
@@ -13,10 +21,8 @@ use super::chain::{ChainDecision, FallbackChain};
 use super::clock::Clock;
 use super::node::CoordinatorSummary;
 use super::output::clamp_commands;
-use super::registry::{
-    cycle_due, earliest, heartbeat_due, next_due, next_heartbeat, Registry, SceneEntry,
-    TriggerConfig,
-};
+use super::registry::{Registry, SceneEntry, TriggerConfig};
+use crate::control::link::BRAKE_MPS2;
 use crate::control::{Scene, SceneVehicle};
 use crate::ros::msgs::{AccelerationCommand, CoordinatorStatus, Header};
 
@@ -32,7 +38,7 @@ pub struct Decided {
     pub commands: Vec<AccelerationCommand>,
     /// Commands the output clamp changed this cycle.
     pub clamped: u32,
-    /// Arrival of the newest state used (the latency's start).
+    /// The decision instant (monotonic): the cycle latency's start.
     pub newest: Instant,
 }
 
@@ -56,11 +62,13 @@ pub struct CycleLogic {
     cycle: u64,
     scene_cycle: u64,
     in_episode: bool,
-    last_cycle: Instant,
+    /// The next cycle to decide.
+    next_cycle: u64,
 }
 
 impl CycleLogic {
-    /// Cycles with `chain`, the first one not before `clock.now()`.
+    /// Cycles with `chain`, the first one the first whose decision instant is not before
+    /// `clock`'s time.
     pub fn new(
         chain: FallbackChain,
         trigger: TriggerConfig,
@@ -77,7 +85,7 @@ impl CycleLogic {
             cycle: 0,
             scene_cycle: 0,
             in_episode: false,
-            last_cycle: clock.now(),
+            next_cycle: first_cycle(&trigger, clock),
         }
     }
 
@@ -94,18 +102,18 @@ impl CycleLogic {
         }
     }
 
-    /// When something can next be due without new input (see [`next_due`]; the heartbeat
-    /// while the scene is empty).
-    pub fn next_wake(&self, registry: &Registry, now: Instant) -> Option<Instant> {
-        let view = registry.trigger_view(now);
-        earliest(
-            next_due(&view, self.last_cycle, &self.trigger),
-            next_heartbeat(&view, self.last_cycle, &self.trigger),
-        )
+    /// The monotonic instant of the next decision on `clock`.
+    pub fn next_wake(&self, clock: &dyn Clock) -> Option<Instant> {
+        let ahead_ns = self
+            .trigger
+            .decision_ns(self.next_cycle)
+            .saturating_sub(clock.wall().as_nanos());
+        Some(clock.now() + Duration::from_nanos(u64::try_from(ahead_ns).unwrap_or(0)))
     }
 
-    /// Runs a cycle if one is due at `clock.now()`. `reset` is called when an episode ended
-    /// (the scene emptied, or new vehicles replaced it) after the chain was reset.
+    /// Runs the decision whose instant has come at `clock`'s time, if any (the latest one:
+    /// instants missed meanwhile are skipped and logged). `reset` is called when an episode
+    /// ended (the scene emptied, or new vehicles replaced it) after the chain was reset.
     pub fn run_if_due(
         &mut self,
         clock: &dyn Clock,
@@ -114,29 +122,26 @@ impl CycleLogic {
         summary: &mut CoordinatorSummary,
         reset: &mut dyn FnMut(),
     ) -> Option<Due> {
-        let now = clock.now();
-        let view = registry.trigger_view(now);
-        let since = now.saturating_duration_since(self.last_cycle);
-        if !cycle_due(&view, since, now, &self.trigger) {
-            if heartbeat_due(&view, since, &self.trigger) {
-                self.last_cycle = now;
-                self.end_episode(registry, reset);
-                return Some(Due::Empty(self.empty_status(
-                    clock,
-                    rejected_total,
-                    summary,
-                )));
-            }
-            return None;
+        let wall_ns = clock.wall().as_nanos();
+        let cycle = self
+            .trigger
+            .latest_decided_by(wall_ns)
+            .filter(|&c| c >= self.next_cycle)?;
+        if cycle > self.next_cycle {
+            tracing::warn!(skipped = cycle - self.next_cycle, cycle, "decision instants missed: skipped");
         }
-        let (joined, left) = registry.take_scene(now, &mut self.scene);
-        for id in &joined {
+        self.next_cycle = cycle + 1;
+        self.cycle = cycle;
+        let decided_ns = self.trigger.decision_ns(cycle);
+        let late = Duration::from_nanos(u64::try_from(wall_ns - decided_ns).unwrap_or(0));
+        let decided_at = clock.now().checked_sub(late).unwrap_or_else(|| clock.now());
+        let changes = registry.take_scene(cycle, decided_ns, decided_at, &mut self.scene);
+        for id in &changes.joined {
             tracing::info!(vehicle_id = %id, "vehicle joined the scene");
         }
-        for id in &left {
+        for id in &changes.left {
             tracing::info!(vehicle_id = %id, "vehicle left the scene");
         }
-        self.last_cycle = now;
         if self.scene.is_empty() {
             self.end_episode(registry, reset);
             return Some(Due::Empty(self.empty_status(
@@ -158,7 +163,15 @@ impl CycleLogic {
             tracing::info!("scene replaced by new vehicles: controllers reset");
         }
         self.in_episode = true;
-        Some(Due::Commanded(Box::new(self.decide(clock))))
+        let mut decided = self.decide(clock);
+        for (cmd, entry) in decided.commands.iter_mut().zip(&self.scene) {
+            if entry.braked {
+                cmd.acceleration = BRAKE_MPS2;
+            }
+        }
+        registry.commanded(cycle, &decided.commands);
+        decided.newest = decided_at;
+        Some(Due::Commanded(Box::new(decided)))
     }
 
     fn end_episode(&mut self, registry: &mut Registry, reset: &mut dyn FnMut()) {
@@ -282,14 +295,24 @@ impl CycleLogic {
     }
 
     fn next_cycle(&mut self, summary: &mut CoordinatorSummary) {
-        self.cycle += 1;
-        summary.cycles = self.cycle;
+        summary.cycles += 1;
+    }
+}
+
+/// The first cycle whose decision instant is at or after `clock`'s time.
+fn first_cycle(trigger: &TriggerConfig, clock: &dyn Clock) -> u64 {
+    let now_ns = clock.wall().as_nanos();
+    match trigger.latest_decided_by(now_ns) {
+        Some(c) if trigger.decision_ns(c) == now_ns => c,
+        Some(c) => c + 1,
+        None => 0,
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::link::AgeRule;
     use crate::control::{ControlError, Controller, DecisionInfo};
     use crate::ros::coordinator::chain::ChainLink;
     use crate::ros::coordinator::clock::ManualClock;
@@ -354,23 +377,31 @@ mod tests {
         }
     }
 
+    /// Start of the tests' clock: a cycle start on the grid (ns since the epoch).
+    const T0_NS: i64 = 1_700_000_000_000_000_000;
+
     #[test]
     fn a_controller_asking_30_mps2_never_gets_past_the_output_clamp() {
+        let lead_ns = TriggerConfig::default().lead_ns();
         for asked in [30.0, -30.0, f64::INFINITY] {
-            let clock = ManualClock::new(1_000_000_000_000);
+            let clock = ManualClock::new(T0_NS);
             let mut logic = logic_asking(asked, &clock);
-            let mut registry = Registry::new(Duration::from_millis(300));
+            let mut registry = Registry::new(AgeRule::default());
             let mut summary = CoordinatorSummary::default();
             let mut published = Vec::new();
-            for step in 0..20i64 {
-                let ns = 1_000_000_000_000 + step * 100_000_000;
-                clock.set_ns(ns);
+            for step in 1..=20i64 {
+                // States of cycle `step - 1`, then the decision of cycle `step`.
+                let ns = T0_NS + (step - 1) * 100_000_000;
+                clock.set_ns(ns + 1_000_000);
                 for (id, route) in [("a", Route::DL), ("b", Route::UD), ("c", Route::RL)] {
                     registry.add(id, clock.now());
-                    registry.accept(id, &state(route, ns), clock.now());
+                    registry.accept(id, &state(route, ns), clock.wall());
                 }
+                clock.set_ns(ns + 100_000_000 - lead_ns);
                 let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary)
-                    .expect("all three fresh: a cycle is due");
+                    .expect("a decision instant: a cycle is due");
+                assert_eq!(status.cycle, 17_000_000_000 + step as u64);
+                assert!(cmds.iter().all(|c| c.cycle == status.cycle));
                 if asked.is_finite() {
                     assert_eq!(status.clamped_commands, 3, "{status:?}");
                 } else {
@@ -379,6 +410,9 @@ mod tests {
                     assert_eq!(status.controller, "brake", "{status:?}");
                 }
                 published.extend(cmds);
+                // Nothing more is due before the next decision instant.
+                clock.set_ns(ns + 150_000_000);
+                assert!(run(&mut logic, &clock, &mut registry, &mut summary).is_none());
             }
             assert_eq!(published.len(), 60);
             for c in &published {
@@ -392,27 +426,27 @@ mod tests {
             assert_eq!(summary.clamped_commands, want);
         }
         // Within the range nothing is touched or counted.
-        let clock = ManualClock::new(0);
+        let clock = ManualClock::new(T0_NS);
         let mut logic = logic_asking(4.5, &clock);
-        let mut registry = Registry::new(Duration::from_millis(300));
+        let mut registry = Registry::new(AgeRule::default());
         let mut summary = CoordinatorSummary::default();
         registry.add("a", clock.now());
-        registry.accept("a", &state(Route::DL, 1), clock.now());
+        registry.accept("a", &state(Route::DL, T0_NS), clock.wall());
+        clock.set_ns(T0_NS + 100_000_000 - lead_ns);
         let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
         assert_eq!((cmds[0].acceleration, status.clamped_commands), (4.5, 0));
     }
 
     #[test]
-    fn a_status_goes_out_every_idle_period_while_no_vehicle_is_present() {
-        let clock = ManualClock::new(5_000_000_000);
+    fn a_decision_runs_every_cycle_on_the_clock_with_or_without_vehicles() {
+        let clock = ManualClock::new(T0_NS);
         let mut logic = logic_asking(1.0, &clock);
-        let mut registry = Registry::new(Duration::from_millis(300));
+        let mut registry = Registry::new(AgeRule::default());
         let mut summary = CoordinatorSummary::default();
-        let idle = TriggerConfig::default().idle_period;
         let mut statuses = Vec::new();
         // Two seconds with nobody there, woken only when something is due.
         let end = clock.now() + Duration::from_secs(2);
-        while let Some(wake) = logic.next_wake(&registry, clock.now()) {
+        while let Some(wake) = logic.next_wake(&clock) {
             if wake > end {
                 break;
             }
@@ -422,18 +456,30 @@ mod tests {
             assert!(cmds.is_empty());
             statuses.push(status);
         }
-        assert_eq!(statuses.len() as u128, 2000 / idle.as_millis());
+        assert_eq!(statuses.len(), 20);
+        let first = statuses[0].cycle;
+        assert_eq!(first, 17_000_000_001);
         for (k, s) in statuses.iter().enumerate() {
-            assert_eq!(s.cycle, k as u64);
+            assert_eq!(s.cycle, first + k as u64);
             assert_eq!((s.vehicles, s.controller.as_str()), (0, NO_CONTROLLER));
         }
-        // A vehicle arrives: its cycle follows the heartbeats' numbering.
+        // A vehicle arrives: the next decision commands it.
         registry.add("a", clock.now());
-        registry.accept("a", &state(Route::DL, 1), clock.now());
+        registry.accept("a", &state(Route::DL, clock.wall().as_nanos()), clock.wall());
+        let wake = logic.next_wake(&clock).unwrap();
+        clock.set_to(wake + Duration::from_millis(3));
         let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
         assert_eq!((cmds.len(), status.vehicles), (1, 1));
-        assert_eq!(status.cycle, statuses.len() as u64);
+        assert_eq!(status.cycle, first + statuses.len() as u64);
         assert_eq!(summary.empty_cycles, statuses.len() as u64);
         assert_eq!(summary.latency.count(), 1);
+        // The latency runs from the decision instant, not from the (late) wake-up.
+        assert!((status.cycle_latency_s - 0.003).abs() < 1e-9, "{status:?}");
+        // A loop held up for 0.35 s skips the instants it missed.
+        let wake = logic.next_wake(&clock).unwrap();
+        clock.set_to(wake + Duration::from_millis(350));
+        let (_, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();
+        assert_eq!(status.cycle, first + statuses.len() as u64 + 4);
+        assert!(run(&mut logic, &clock, &mut registry, &mut summary).is_none());
     }
 }

@@ -3,7 +3,7 @@
 //! the rejection published).
 
 use std::collections::BTreeMap;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use ros2_client::Publisher;
 use rustdds::DomainParticipant;
@@ -16,6 +16,7 @@ use super::io::{msg_type, stamp_ns, Io};
 use super::node::{CoordinatorError, MessageKind};
 use super::raw::RawReader;
 use super::validate::ValidationLimits;
+use crate::control::link::AgeRule;
 use crate::ros::discovery::discovered_vehicles;
 use crate::ros::msgs::{AccelerationCommand, EpisodeEvent};
 use crate::ros::{qos, topics};
@@ -50,13 +51,13 @@ impl Intake {
     /// `episode_reader`.
     pub(super) fn new(
         limits: ValidationLimits,
-        stale_after: Duration,
+        rule: AgeRule,
         inputs: mpsc::Sender<Input>,
         episode_reader: RawReader,
     ) -> Self {
         let episodes = forward(episode_reader, Source::Episode, inputs.clone());
         Self {
-            admission: Admission::new(limits, stale_after),
+            admission: Admission::new(limits, rule),
             endpoints: BTreeMap::new(),
             episodes_seen: 0,
             inputs,
@@ -163,11 +164,14 @@ impl Intake {
         match crate::ros::cdr::decode::<EpisodeEvent>(bytes) {
             Ok(ev) => {
                 self.episodes_seen += 1;
+                let wall = clock.wall();
+                // The episode's vehicles are done: they leave at the next decision.
+                self.admission.registry.end_episode_at(wall);
                 tracing::info!(seed = ev.seed, outcome = %ev.outcome, length = ev.length_steps, deadline_misses = ev.deadline_misses, "episode event");
                 io.tap_bytes(
                     topics::EPISODE_TOPIC,
                     MessageKind::EpisodeEvent,
-                    stamp_ns(clock.wall()),
+                    stamp_ns(wall),
                     ev.header.stamp,
                     bytes,
                 );

@@ -5,13 +5,14 @@
 //! - [`raw`]: vehicle states are read as raw CDR bytes (decoded here, recorded as received).
 //! - [`inputs`]: one tokio task per reader, forwarding samples as they arrive.
 //! - [`validate`]: decoding, checks and map matching of one state.
-//! - [`registry`]: which vehicles are in the scene, their keys, and when a cycle is due.
+//! - [`registry`]: which vehicles are in the scene, their keys, their states carried
+//!   forward to each decision, and when decisions run.
 //! - [`clock`]: where the logic reads time (the system clock, or a recording's).
 //! - [`admission`]: one state taken in (validation, registry, reject counters), no I/O.
 //! - [`chain`]: the fallback chain (policy -> VICS -> fcfs by default), braking built in as
 //!   its last resort.
 //! - [`output`]: the output clamp into [-5, 5] m/s^2, the last step before publishing.
-//! - [`cycle_logic`]: one cycle without I/O (trigger, scene, decision, clamp, commands,
+//! - [`cycle_logic`]: one cycle without I/O (timer, scene, decision, clamp, commands,
 //!   status): the code `serve` and `crossway replay` share.
 //! - [`latency`]: the bounded cycle-latency summary.
 //! - [`shadow`]: `--shadow-vics`, VICS timed on every cycle's states on its own thread.
@@ -22,10 +23,10 @@
 //! - `io`: the node's topics, readers and publishers, and the recording tap.
 //! - [`node`]: the event loop tying them together on a tokio runtime.
 //!
-//! The coordinator is event-driven: a state is taken as soon as RustDDS has it, and a cycle
-//! runs as soon as every expected vehicle has sent a new state (or `--gather-ms`, 25 ms,
-//! after the first one came), so commands leave within a few milliseconds of the newest
-//! state; with vehicles publishing every 0.1 s this is the 0.1 s control cycle.
+//! The coordinator decides on the clock: one decision every 0.1 s on the wall-clock grid
+//! (`lead`, 20 ms, before each cycle starts), whatever has arrived. Each vehicle's newest
+//! state is carried forward to the decision's cycle on the prior model with the commands it
+//! was given, so a lost or late state costs accuracy, never latency (docs/faults.md).
 
 pub mod admission;
 pub mod chain;

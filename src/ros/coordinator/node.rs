@@ -5,9 +5,11 @@
 //! for whichever comes first:
 //!
 //! - a sample from a reader task ([`super::inputs`]: vehicle states, episode events), taken
-//!   with every other sample already queued before the trigger is looked at;
-//! - the instant a cycle can next become due ([`super::registry::next_due`]: end of the
-//!   gather window or of the idle period) or a held status expires: computed, not polled;
+//!   with every other sample already queued; it waits in its vehicle's inbox for the next
+//!   decision ([`super::registry`]);
+//! - the next decision instant: a fixed 10 Hz timer on the wall-clock grid, `lead` (20 ms)
+//!   before each cycle starts ([`super::cycle_logic`]), which never waits for arrivals; or
+//!   a held status expires;
 //! - a shadow result, completing its cycle's status;
 //! - discovery, every `discovery_poll`: new vehicle topics get a reader task and a command
 //!   publisher, topics without writers are dropped;
@@ -16,12 +18,12 @@
 //! - SIGINT/SIGTERM, received on the signal thread of [`ShutdownSignal`] (signals stay
 //!   blocked in RustDDS's threads) and passed on through a watch channel.
 //!
-//! While no vehicle is in the scene a status-only cycle runs every idle period (0.15 s), the
-//! coordinator's heartbeat. After each of them a cycle runs if one is due, so a cycle starts within microseconds of
-//! the state that completes it; the timers have tokio's millisecond resolution, which only
-//! matters for gather and idle cycles. The commands never wait for the shadow controller: a
-//! cycle's status waits for its shadow result (briefly) so both compute times refer to the
-//! same states.
+//! Every decision instant runs a cycle: with vehicles in the scene it commands them, without
+//! it publishes a status only (the coordinator's heartbeat). tokio's timers have millisecond
+//! resolution, so a decision starts up to about 1 ms after its instant; the cycle latency is
+//! measured from the instant. The commands never wait for the shadow controller: a cycle's
+//! status waits for its shadow result (briefly) so both compute times refer to the same
+//! states.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -38,6 +40,7 @@ use super::io::Io;
 use super::latency::LatencyHistogram;
 use super::registry::TriggerConfig;
 use super::validate::ValidationLimits;
+use crate::control::link::AgeRule;
 use crate::ros::dds::{DdsContext, DdsError};
 use crate::ros::signals::ShutdownSignal;
 
@@ -76,10 +79,10 @@ pub trait MessageTap {
 pub struct CoordinatorConfig {
     /// Checks applied to every state.
     pub limits: ValidationLimits,
-    /// When cycles run.
+    /// When decisions run (their lead before each cycle).
     pub trigger: TriggerConfig,
-    /// A vehicle silent this long leaves the scene.
-    pub stale_after: Duration,
+    /// How old a vehicle's newest state may be before it is braked or counts as gone.
+    pub age_rule: AgeRule,
     /// A cycle whose latency exceeds this counts as a deadline miss.
     pub deadline: Duration,
     /// How often discovery is polled.
@@ -97,7 +100,7 @@ impl Default for CoordinatorConfig {
         Self {
             limits: ValidationLimits::default(),
             trigger: TriggerConfig::default(),
-            stale_after: Duration::from_millis(300),
+            age_rule: AgeRule::default(),
             deadline: Duration::from_millis(100),
             discovery_poll: Duration::from_millis(20),
             health_check: Duration::from_millis(500),
@@ -169,7 +172,7 @@ pub fn run(
         let (mut io, episode_reader) = Io::create(ctx, tap)?;
         let mut cycler = Cycler::new(chain, shadow, config, &clock)?;
         let (input_tx, mut inputs) = mpsc::channel(INPUT_QUEUE);
-        let mut intake = Intake::new(config.limits, config.stale_after, input_tx, episode_reader);
+        let mut intake = Intake::new(config.limits, config.age_rule, input_tx, episode_reader);
         let participant = ctx.context.domain_participant();
         let mut summary = CoordinatorSummary::default();
         let mut discovery = tokio::time::interval(config.discovery_poll);
@@ -181,7 +184,7 @@ pub fn run(
         health.set_missed_tick_behavior(MissedTickBehavior::Delay);
 
         loop {
-            let wake = cycler.next_wake(&intake, clock.now());
+            let wake = cycler.next_wake(&clock);
             tokio::select! {
                 biased;
                 signal = shutdown.wait() => {

@@ -1,22 +1,39 @@
 //! The coordinator's registry of vehicles: what it knows of each vehicle topic, which
-//! vehicles are in the scene, and when a cycle is due.
+//! vehicles are in the scene at a decision, and where each one is estimated to be.
 //!
-//! A vehicle enters the scene with its first valid state and leaves it when it has passed
-//! (rear bumper past the box exit) or sent no valid state for `stale_after` (0.3 s). A
-//! vehicle that never sent a valid state is never in the scene, so it is never commanded.
-//! Keys (the controllers' per-vehicle identity) are handed out in id order to the vehicles
-//! that enter in the same cycle, and start again from 0 when the scene has emptied (a new
-//! episode), so that the same vehicles in the same order get the same keys as offline.
+//! Decisions run on the clock (the 10 Hz grid of [`crate::control::link::grid`]), never on
+//! arrivals. A state taken in ([`Registry::accept`]) waits in its track's inbox with its
+//! arrival instant; the decision of cycle `k` ([`Registry::take_scene`]) first delivers every
+//! state that arrived by its decision instant (so a replay on the recorded clock sees exactly
+//! what the live decision saw), then carries each vehicle's newest state forward to cycle `k`
+//! with the commands it was given ([`VehicleTrack`]) and applies the [`AgeRule`]: served,
+//! braked or gone. Commands sent are recorded back with [`Registry::commanded`].
+//!
+//! A vehicle enters the scene with its first valid state of a cycle not after the decision's
+//! (a state stamped for a later cycle, such as the announcement of an episode's initial
+//! states, waits for its cycle) and leaves it when it has passed (a received state past the
+//! box exit; or, once its newest state is two cycles old or more, its carried-forward
+//! estimate past the exit), when the rule counts it gone, or when an episode event ends its
+//! episode. A vehicle that never sent a valid state is never in the scene, so it is never
+//! commanded. Keys (the controllers' per-vehicle identity) are handed out in id order to the
+//! vehicles that enter in the same cycle, and start again from 0 when the scene has emptied
+//! (a new episode), so that the same vehicles in the same order get the same keys as offline.
 
 use std::collections::BTreeMap;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use super::validate::{Previous, ValidState};
+use crate::control::link::{cycle_of_ns, AgeRule, ReceivedState, Treatment, VehicleTrack};
 use crate::control::SceneVehicle;
-use crate::ros::msgs::Time;
+use crate::ros::msgs::{AccelerationCommand, Time};
 use crate::scenario::Route;
 
-/// The last accepted state of a vehicle.
+/// Age (cycles) from which a vehicle whose carried-forward estimate is past the box exit
+/// counts as passed without a state saying so (its own announcements were lost). Younger
+/// states are left to the vehicle's announcement, as offline the simulator's truth decides.
+pub const PASSED_BY_ESTIMATE_AGE_CYCLES: u32 = 2;
+
+/// The last accepted state of a vehicle (what validation compares the next one with).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackedState {
     /// Route.
@@ -27,8 +44,16 @@ pub struct TrackedState {
     pub speed_mps: f64,
     /// Measurement stamp.
     pub stamp: Time,
-    /// When it was received (monotonic).
-    pub received: Instant,
+    /// When it was received (wall clock).
+    pub received: Time,
+}
+
+/// An accepted state not yet delivered to a decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Inbox {
+    received_ns: i64,
+    state: ReceivedState,
+    stamp: Time,
 }
 
 /// What the coordinator knows about one vehicle topic.
@@ -40,38 +65,27 @@ pub struct Track {
     pub discovered: Instant,
     /// Last accepted state.
     pub state: Option<TrackedState>,
-    /// Arrival of the first valid state since the last cycle (`Some`: the track is fresh).
-    pub fresh_since: Option<Instant>,
     /// Key in the current episode, once it entered the scene.
     pub key: Option<usize>,
-    /// It has passed the box; its states are ignored from then on.
+    /// It has passed the box (by a delivered state, its estimate, or the end of its
+    /// episode); its states are ignored from then on.
     pub passed: bool,
-    /// Whether it was in the scene at the last check (for join/leave logs).
+    /// Whether it was in the scene at the last decision (for join/leave logs).
     was_active: bool,
-    /// It was expected at the last cycle and sent nothing in time: later cycles do not wait
-    /// for it until it sends again (one silent vehicle delays one cycle, not every cycle).
-    late: bool,
+    /// States accepted and not yet delivered, in arrival order.
+    inbox: Vec<Inbox>,
+    /// The newest delivered state and the commands since (state age compensation).
+    link: VehicleTrack,
+    /// Stamp of the newest delivered state.
+    newest_stamp: Time,
+    /// A state past the box exit was accepted (it leaves once that state is delivered).
+    passing: bool,
 }
 
 impl Track {
-    /// A valid state arrived since the last cycle.
-    pub fn is_fresh(&self) -> bool {
-        self.fresh_since.is_some()
-    }
-
-    /// In the scene: not passed, and its last valid state is at most `stale_after` old.
-    fn is_active(&self, now: Instant, stale_after: Duration) -> bool {
-        !self.passed
-            && self
-                .state
-                .is_some_and(|s| now.saturating_duration_since(s.received) <= stale_after)
-    }
-
-    /// Whether the cycle trigger waits for it: a vehicle in the scene, or one discovered
-    /// that never sent a valid state (the first states of a new episode), unless it missed
-    /// the last cycle.
-    fn is_expected(&self, now: Instant, stale_after: Duration) -> bool {
-        !self.late && (self.is_active(now, stale_after) || (!self.passed && self.state.is_none()))
+    /// The newest state delivered to a decision (cycle, arc length, speed).
+    pub fn newest(&self) -> Option<&ReceivedState> {
+        self.link.newest()
     }
 }
 
@@ -86,103 +100,48 @@ pub enum Accepted {
     AlreadyPassed,
 }
 
-/// What the cycle trigger looks at.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TriggerView {
-    /// Some vehicle sent a valid state since the last cycle.
-    pub any_fresh: bool,
-    /// Every vehicle that is expected this cycle sent one.
-    pub all_expected_fresh: bool,
-    /// Arrival of the earliest fresh state.
-    pub first_fresh: Option<Instant>,
-    /// Vehicles in the scene.
-    pub active: usize,
-    /// Earliest instant at which an expected vehicle that sent nothing since the last cycle
-    /// goes stale (and so stops being expected): [`next_due`] needs it, [`cycle_due`] not.
-    pub expected_stale_at: Option<Instant>,
-}
-
-/// When a cycle runs.
+/// When decisions run: the decision of cycle `k` happens `lead` before cycle `k` starts on
+/// the grid, so that its commands reach the vehicles before any of them ticks in cycle `k`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TriggerConfig {
-    /// Longest wait for the rest of a cycle's states after the first arrived.
-    pub gather: Duration,
-    /// Cycle even without fresh states after this long (vehicles whose states stopped).
-    pub idle_period: Duration,
+    /// How long before its cycle's start a decision runs.
+    pub lead: std::time::Duration,
 }
 
 impl Default for TriggerConfig {
     fn default() -> Self {
         Self {
-            gather: Duration::from_millis(25),
-            idle_period: Duration::from_millis(150),
+            lead: std::time::Duration::from_millis(DEFAULT_LEAD_MS),
         }
     }
 }
 
-/// Whether a cycle is due now: every expected vehicle sent a fresh state; or the first fresh
-/// state waited `gather`; or no fresh state is pending, vehicles are in the scene and no
-/// cycle ran for `idle_period`. While fresh states are pending only the first two rules
-/// apply, so the first states of a new episode (after a long quiet) are gathered into one
-/// scene instead of starting an idle cycle with whichever arrived first.
-pub fn cycle_due(
-    view: &TriggerView,
-    since_last_cycle: Duration,
-    now: Instant,
-    cfg: &TriggerConfig,
-) -> bool {
-    if view.any_fresh {
-        if view.all_expected_fresh {
-            return true;
+/// Default decision lead (ms): ample for the decision and the commands' way to the vehicles
+/// (a few ms here), short enough that most states sent within a cycle are used in the next.
+pub const DEFAULT_LEAD_MS: u64 = 20;
+
+impl TriggerConfig {
+    /// The lead in ns.
+    pub fn lead_ns(&self) -> i64 {
+        i64::try_from(self.lead.as_nanos()).unwrap_or(i64::MAX / 4)
+    }
+
+    /// Wall instant (ns since the epoch) of the decision of `cycle`.
+    pub fn decision_ns(&self, cycle: u64) -> i64 {
+        crate::control::link::cycle_start_ns(cycle).saturating_sub(self.lead_ns())
+    }
+
+    /// The latest cycle whose decision instant is at or before `wall_ns` (`None` before the
+    /// epoch).
+    pub fn latest_decided_by(&self, wall_ns: i64) -> Option<u64> {
+        let cycle = cycle_of_ns(wall_ns.checked_add(self.lead_ns())?)?;
+        // cycle_of_ns tolerates 1 µs; a decision is never taken before its instant.
+        if self.decision_ns(cycle) > wall_ns {
+            cycle.checked_sub(1)
+        } else {
+            Some(cycle)
         }
-        return view
-            .first_fresh
-            .is_some_and(|first| now.duration_since(first) >= cfg.gather);
     }
-    view.active > 0 && since_last_cycle >= cfg.idle_period
-}
-
-/// Whether a status-only cycle (the coordinator's heartbeat) is due: no vehicle in the scene,
-/// no fresh state pending, and no cycle for `idle_period`. It publishes a status and touches
-/// no track, so vehicles discovered and not yet heard stay expected by the next cycle.
-pub fn heartbeat_due(view: &TriggerView, since_last_cycle: Duration, cfg: &TriggerConfig) -> bool {
-    !view.any_fresh && view.active == 0 && since_last_cycle >= cfg.idle_period
-}
-
-/// When [`heartbeat_due`] next becomes true if nothing arrives (`None`: vehicles are in the
-/// scene or states pending, and [`next_due`] names the next cycle).
-pub fn next_heartbeat(
-    view: &TriggerView,
-    last_cycle: Instant,
-    cfg: &TriggerConfig,
-) -> Option<Instant> {
-    (!view.any_fresh && view.active == 0).then(|| last_cycle + cfg.idle_period)
-}
-
-/// The earlier of two optional instants (`None` is "never").
-pub fn earliest(a: Option<Instant>, b: Option<Instant>) -> Option<Instant> {
-    match (a, b) {
-        (Some(a), Some(b)) => Some(a.min(b)),
-        (a, b) => a.or(b),
-    }
-}
-
-/// The earliest instant at which [`cycle_due`] can become true if nothing else happens (no
-/// state arrives, no vehicle is discovered or lost): the end of the gather window, or an
-/// expected vehicle going stale, while fresh states are pending; otherwise, with vehicles in
-/// the scene, the end of the idle period after `last_cycle`. `None`: only new input can make
-/// a cycle due. An instant in the past means due already. The coordinator sleeps until this
-/// instant instead of polling the trigger; waking up earlier than needed is harmless
-/// (vehicles may have gone stale meanwhile: the caller evaluates [`cycle_due`] again).
-pub fn next_due(view: &TriggerView, last_cycle: Instant, cfg: &TriggerConfig) -> Option<Instant> {
-    if view.any_fresh {
-        if view.all_expected_fresh {
-            return view.first_fresh.or(Some(last_cycle));
-        }
-        let gathered = view.first_fresh.map(|first| first + cfg.gather);
-        return earliest(gathered, view.expected_stale_at);
-    }
-    (view.active > 0).then(|| last_cycle + cfg.idle_period)
 }
 
 /// One scene vehicle with what the commands need.
@@ -190,12 +149,25 @@ pub fn next_due(view: &TriggerView, last_cycle: Instant, cfg: &TriggerConfig) ->
 pub struct SceneEntry {
     /// Vehicle id.
     pub id: String,
-    /// The controller's view.
+    /// The controller's view (the carried-forward estimate).
     pub vehicle: SceneVehicle,
-    /// Stamp of the state used.
+    /// Stamp of the newest state the estimate is carried from.
     pub stamp: Time,
-    /// When that state was received.
+    /// The decision instant (monotonic): where the cycle latency starts.
     pub received: Instant,
+    /// Cycles the state is older than the decision.
+    pub age_cycles: u32,
+    /// The age rule brakes it whatever the controller says.
+    pub braked: bool,
+}
+
+/// Who joined and left the scene at a decision.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SceneChanges {
+    /// Ids that entered.
+    pub joined: Vec<String>,
+    /// Ids that left (passed, gone or ended).
+    pub left: Vec<String>,
 }
 
 /// All vehicle topics the coordinator follows.
@@ -203,17 +175,25 @@ pub struct SceneEntry {
 pub struct Registry {
     tracks: BTreeMap<String, Track>,
     next_key: usize,
-    stale_after: Duration,
+    rule: AgeRule,
+    /// Arrival (wall ns) of an episode event not yet applied to a decision.
+    episode_ended_ns: Option<i64>,
 }
 
 impl Registry {
-    /// An empty registry dropping vehicles silent for `stale_after`.
-    pub fn new(stale_after: Duration) -> Self {
+    /// An empty registry applying `rule` to old states.
+    pub fn new(rule: AgeRule) -> Self {
         Self {
             tracks: BTreeMap::new(),
             next_key: 0,
-            stale_after,
+            rule,
+            episode_ended_ns: None,
         }
+    }
+
+    /// The age rule.
+    pub fn rule(&self) -> &AgeRule {
+        &self.rule
     }
 
     /// Starts following a newly discovered vehicle topic.
@@ -222,11 +202,13 @@ impl Registry {
             id: id.to_string(),
             discovered: now,
             state: None,
-            fresh_since: None,
             key: None,
             passed: false,
             was_active: false,
-            late: false,
+            inbox: Vec::new(),
+            link: VehicleTrack::new(),
+            newest_stamp: Time::default(),
+            passing: false,
         });
     }
 
@@ -256,12 +238,13 @@ impl Registry {
         }
     }
 
-    /// Takes a valid state of `id` received at `received`.
-    pub fn accept(&mut self, id: &str, valid: &ValidState, received: Instant) -> Accepted {
+    /// Takes a valid state of `id` received at `received` (wall clock): it waits in the
+    /// inbox for the first decision at or after its arrival.
+    pub fn accept(&mut self, id: &str, valid: &ValidState, received: Time) -> Accepted {
         let Some(track) = self.tracks.get_mut(id) else {
             return Accepted::AlreadyPassed;
         };
-        if track.passed {
+        if track.passed || track.passing {
             return Accepted::AlreadyPassed;
         }
         track.state = Some(TrackedState {
@@ -271,96 +254,91 @@ impl Registry {
             stamp: valid.stamp,
             received,
         });
+        if let Some(cycle) = cycle_of_ns(valid.stamp.as_nanos()) {
+            track.inbox.push(Inbox {
+                received_ns: received.as_nanos(),
+                state: ReceivedState {
+                    cycle,
+                    s_m: valid.s_m,
+                    speed_mps: valid.speed_mps,
+                },
+                stamp: valid.stamp,
+            });
+        }
         if valid.s_m >= valid.route.passed_s_m() {
-            track.passed = true;
-            track.fresh_since = None;
+            track.passing = true;
             return Accepted::Passed;
         }
-        track.fresh_since.get_or_insert(received);
         Accepted::Updated
     }
 
-    /// Number of vehicles in the scene now.
-    pub fn active_count(&self, now: Instant) -> usize {
-        self.tracks
-            .values()
-            .filter(|t| t.is_active(now, self.stale_after))
-            .count()
+    /// An episode event arrived at `received` (wall clock): every vehicle heard of by then
+    /// leaves the scene at the first decision after it (the episode's vehicles are done).
+    pub fn end_episode_at(&mut self, received: Time) {
+        self.episode_ended_ns = Some(received.as_nanos());
     }
 
-    /// Inputs of the cycle trigger (which vehicles it waits for: `Track::is_expected`).
-    pub fn trigger_view(&self, now: Instant) -> TriggerView {
-        let mut view = TriggerView {
-            any_fresh: false,
-            all_expected_fresh: true,
-            first_fresh: None,
-            active: 0,
-            expected_stale_at: None,
-        };
-        for t in self.tracks.values() {
-            let active = t.is_active(now, self.stale_after);
-            view.active += usize::from(active);
-            if let Some(at) = t.fresh_since {
-                view.any_fresh = true;
-                view.first_fresh = earliest(view.first_fresh, Some(at));
-            }
-            if t.is_expected(now, self.stale_after) && !t.is_fresh() {
-                view.all_expected_fresh = false;
-                // Active until `stale_after` has passed (inclusive), stale 1 ns later.
-                let stale_at = t
-                    .state
-                    .filter(|_| active)
-                    .map(|s| s.received + self.stale_after + Duration::from_nanos(1));
-                view.expected_stale_at = earliest(view.expected_stale_at, stale_at);
-            }
-        }
-        view
+    /// Number of vehicles in the scene at the last decision.
+    pub fn active_count(&self) -> usize {
+        self.tracks.values().filter(|t| t.was_active).count()
     }
 
-    /// Fills `out` with the scene of this cycle in key order, giving keys (in id order) to
-    /// vehicles that just entered, and marks all states consumed. Returns the ids that
-    /// joined and left the scene since the last call.
+    /// Fills `out` with the scene of the decision of `cycle`, taken at the wall instant
+    /// `decided_ns` (states that arrived later wait for the next decision) and the
+    /// monotonic instant `decided_at`, in key order; gives keys (in id order) to vehicles
+    /// that just entered. Returns who joined and left since the last decision.
     pub fn take_scene(
         &mut self,
-        now: Instant,
+        cycle: u64,
+        decided_ns: i64,
+        decided_at: Instant,
         out: &mut Vec<SceneEntry>,
-    ) -> (Vec<String>, Vec<String>) {
+    ) -> SceneChanges {
         out.clear();
-        let mut joined = Vec::new();
-        let mut left = Vec::new();
-        let stale_after = self.stale_after;
+        let mut changes = SceneChanges::default();
+        let ended = self.episode_ended_ns.filter(|&at| at <= decided_ns);
+        if ended.is_some() {
+            self.episode_ended_ns = None;
+        }
+        let rule = self.rule;
         for t in self.tracks.values_mut() {
-            t.late = !t.is_fresh() && (t.late || t.is_expected(now, stale_after));
-            let active = t.is_active(now, stale_after);
+            let heard_by_end = ended.is_some_and(|at| {
+                t.state.is_some_and(|s| s.received.as_nanos() <= at)
+            });
+            deliver(t, decided_ns);
+            if heard_by_end {
+                t.passed = true;
+            }
+            let entry = scene_entry(t, cycle, &rule, decided_at);
+            let active = entry.is_some();
             if active && t.key.is_none() {
                 t.key = Some(self.next_key);
                 self.next_key += 1;
             }
             if active != t.was_active {
                 if active {
-                    joined.push(t.id.clone());
+                    changes.joined.push(t.id.clone());
                 } else {
-                    left.push(t.id.clone());
+                    changes.left.push(t.id.clone());
                 }
                 t.was_active = active;
             }
-            t.fresh_since = None;
-            if let (true, Some(s), Some(key)) = (active, t.state, t.key) {
-                out.push(SceneEntry {
-                    id: t.id.clone(),
-                    vehicle: SceneVehicle {
-                        key,
-                        route: s.route,
-                        s_m: s.s_m,
-                        speed_mps: s.speed_mps,
-                    },
-                    stamp: s.stamp,
-                    received: s.received,
-                });
+            if let (Some(mut e), Some(key)) = (entry, t.key) {
+                e.vehicle.key = key;
+                out.push(e);
             }
         }
         out.sort_by_key(|e| e.vehicle.key);
-        (joined, left)
+        changes
+    }
+
+    /// Records the commands sent for `cycle` (for carrying each vehicle's state forward).
+    pub fn commanded(&mut self, cycle: u64, commands: &[AccelerationCommand]) {
+        for c in commands {
+            if let Some(t) = self.tracks.get_mut(&c.vehicle_id) {
+                t.link.commanded(cycle, c.acceleration);
+            }
+        }
     }
 
     /// Starts a new episode: keys restart from 0 (call when the scene is empty).
@@ -372,221 +350,232 @@ impl Registry {
     }
 }
 
+/// Delivers to `t`'s state estimate every inbox state that arrived by `decided_ns`.
+fn deliver(t: &mut Track, decided_ns: i64) {
+    let mut kept = Vec::new();
+    for m in t.inbox.drain(..) {
+        if m.received_ns > decided_ns {
+            kept.push(m);
+            continue;
+        }
+        if t.link.receive(m.state) {
+            t.newest_stamp = m.stamp;
+        }
+        if let Some(s) = t.state {
+            if m.state.s_m >= s.route.passed_s_m() {
+                t.passed = true;
+            }
+        }
+    }
+    t.inbox = kept;
+}
+
+/// `t`'s place in the scene of `cycle`, if it is in it (key not yet set).
+fn scene_entry(t: &mut Track, cycle: u64, rule: &AgeRule, decided_at: Instant) -> Option<SceneEntry> {
+    if t.passed {
+        return None;
+    }
+    let route = t.state?.route;
+    if t.link.newest()?.cycle > cycle {
+        return None;
+    }
+    let e = t.link.estimate(cycle, rule)?;
+    if e.treatment == Treatment::Gone {
+        return None;
+    }
+    if e.age_cycles >= PASSED_BY_ESTIMATE_AGE_CYCLES && e.s_m >= route.passed_s_m() {
+        t.passed = true;
+        return None;
+    }
+    Some(SceneEntry {
+        id: t.id.clone(),
+        vehicle: SceneVehicle {
+            key: 0,
+            route,
+            s_m: e.s_m,
+            speed_mps: e.speed_mps,
+        },
+        stamp: t.newest_stamp,
+        received: decided_at,
+        age_cycles: e.age_cycles,
+        braked: e.treatment == Treatment::Braked,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::link::{carry_forward, cycle_start_ns, BRAKE_MPS2};
+    use crate::ros::msgs::Header;
 
-    fn valid(route: Route, s_m: f64, ns: i64) -> ValidState {
+    const C0: u64 = 17_000_000_000;
+
+    fn valid(route: Route, s_m: f64, stamp_ns: i64) -> ValidState {
         ValidState {
             route,
             s_m,
             lateral_m: 0.0,
             speed_mps: 5.0,
-            stamp: Time::from_nanos(ns),
+            stamp: Time::from_nanos(stamp_ns),
         }
     }
 
+    fn command(id: &str, accel: f64) -> AccelerationCommand {
+        AccelerationCommand {
+            header: Header::intersection(Time::default()),
+            vehicle_id: id.to_string(),
+            acceleration: accel,
+            state_stamp: Time::default(),
+            cycle: 0,
+            source: "fcfs".into(),
+        }
+    }
+
+    /// Takes the scene of `cycle` decided at its default decision instant.
+    fn scene_of(r: &mut Registry, cycle: u64) -> (Vec<SceneEntry>, SceneChanges) {
+        let mut out = Vec::new();
+        let at = TriggerConfig::default().decision_ns(cycle);
+        let changes = r.take_scene(cycle, at, Instant::now(), &mut out);
+        (out, changes)
+    }
+
     #[test]
-    fn scene_membership_keys_and_trigger() {
+    fn decisions_run_lead_before_their_cycle_and_never_early() {
+        let t = TriggerConfig::default();
+        let d = t.decision_ns(C0);
+        assert_eq!(d, cycle_start_ns(C0) - 20_000_000);
+        assert_eq!(t.latest_decided_by(d), Some(C0));
+        assert_eq!(t.latest_decided_by(d - 1), Some(C0 - 1));
+        assert_eq!(t.latest_decided_by(d + 99_999_999), Some(C0));
+        assert_eq!(t.latest_decided_by(-1_000_000_000), None);
+    }
+
+    #[test]
+    fn a_decision_sees_the_states_arrived_by_its_instant_carried_forward() {
+        let mut r = Registry::new(AgeRule::default());
         let t0 = Instant::now();
-        let cfg = TriggerConfig::default();
-        let mut r = Registry::new(Duration::from_millis(300));
         r.add("b", t0);
         r.add("a", t0);
-        // Discovered but silent: nothing due, nothing in the scene.
-        assert!(!cycle_due(
-            &r.trigger_view(t0),
-            Duration::from_secs(1),
-            t0,
-            &cfg
-        ));
+        // Announced initial states, stamped for cycle C0: wait for C0's decision.
+        let start = cycle_start_ns(C0);
+        let announce = Time::from_nanos(start - 60_000_000);
         assert_eq!(
-            r.accept("b", &valid(Route::DL, 10.0, 1), t0),
+            r.accept("b", &valid(Route::DL, 10.0, start), announce),
             Accepted::Updated
         );
-        let v = r.trigger_view(t0);
-        assert!(v.any_fresh && !v.all_expected_fresh);
-        assert!(!cycle_due(&v, Duration::ZERO, t0, &cfg));
-        // The gather window expires.
-        assert!(cycle_due(&v, Duration::ZERO, t0 + cfg.gather, &cfg));
-        r.accept("a", &valid(Route::UD, 12.0, 1), t0);
-        assert!(cycle_due(&r.trigger_view(t0), Duration::ZERO, t0, &cfg));
-        let mut scene = Vec::new();
-        let (joined, _) = r.take_scene(t0, &mut scene);
-        assert_eq!(joined, vec!["a".to_string(), "b".to_string()]);
-        let ids: Vec<(&str, usize)> = scene
+        r.accept("a", &valid(Route::UD, 12.0, start), announce);
+        let (scene, _) = scene_of(&mut r, C0 - 1);
+        assert!(scene.is_empty());
+        let (scene, changes) = scene_of(&mut r, C0);
+        assert_eq!(changes.joined, vec!["a".to_string(), "b".to_string()]);
+        let got: Vec<(&str, usize, f64, u32)> = scene
             .iter()
-            .map(|e| (e.id.as_str(), e.vehicle.key))
+            .map(|e| (e.id.as_str(), e.vehicle.key, e.vehicle.s_m, e.age_cycles))
             .collect();
-        assert_eq!(ids, vec![("a", 0), ("b", 1)]);
-        assert!(!r.trigger_view(t0).any_fresh);
-
-        // b passes; a goes silent and leaves after 0.3 s.
-        let t1 = t0 + Duration::from_millis(100);
+        assert_eq!(got, vec![("a", 0, 12.0, 0), ("b", 1, 10.0, 0)]);
+        r.commanded(C0, &[command("a", 2.0), command("b", -1.0)]);
+        // Cycle C0 + 1: a's state of C0 + 1 arrives 1 ms after the decision instant: not
+        // used; the state of C0 is carried forward with its command.
+        let d1 = TriggerConfig::default().decision_ns(C0 + 1);
+        r.accept(
+            "a",
+            &valid(Route::UD, 12.5, cycle_start_ns(C0 + 1)),
+            Time::from_nanos(d1 + 1_000_000),
+        );
+        let (scene, changes) = scene_of(&mut r, C0 + 1);
+        assert!(changes.joined.is_empty() && changes.left.is_empty());
         assert_eq!(
-            r.accept("b", &valid(Route::DL, 200.0, 2), t1),
+            (scene[0].vehicle.s_m, scene[0].vehicle.speed_mps),
+            carry_forward(12.0, 5.0, [2.0])
+        );
+        assert_eq!(scene[0].age_cycles, 1);
+        r.commanded(C0 + 1, &[command("a", 1.0), command("b", -1.0)]);
+        // The next decision has it: carried one cycle with C0 + 1's command.
+        let (scene, _) = scene_of(&mut r, C0 + 2);
+        assert_eq!(
+            (scene[0].vehicle.s_m, scene[0].vehicle.speed_mps),
+            carry_forward(12.5, 5.0, [1.0])
+        );
+        assert_eq!(scene[0].stamp, Time::from_nanos(cycle_start_ns(C0 + 1)));
+        assert_eq!(
+            scene[1].vehicle.s_m,
+            carry_forward(10.0, 5.0, [-1.0, -1.0]).0
+        );
+    }
+
+    #[test]
+    fn vehicles_leave_when_passed_gone_or_their_episode_ended() {
+        let mut r = Registry::new(AgeRule::default());
+        let t0 = Instant::now();
+        for id in ["a", "b", "c"] {
+            r.add(id, t0);
+        }
+        let start = cycle_start_ns(C0);
+        let at = Time::from_nanos(start - 50_000_000);
+        r.accept("a", &valid(Route::DL, 10.0, start), at);
+        r.accept("b", &valid(Route::UD, 10.0, start), at);
+        let exit = Route::RL.passed_s_m();
+        r.accept("c", &valid(Route::RL, exit - 0.8, start), at);
+        assert_eq!(scene_of(&mut r, C0).0.len(), 3);
+        // a announces it passed; b goes silent; c's estimate runs past the exit.
+        let s1 = cycle_start_ns(C0 + 1);
+        assert_eq!(
+            r.accept("a", &valid(Route::DL, 200.0, s1), Time::from_nanos(s1)),
             Accepted::Passed
         );
         assert_eq!(
-            r.accept("b", &valid(Route::DL, 201.0, 3), t1),
+            r.accept("a", &valid(Route::DL, 201.0, s1 + 1), Time::from_nanos(s1)),
             Accepted::AlreadyPassed
         );
-        let (_, left) = r.take_scene(t1, &mut scene);
-        assert_eq!(scene.len(), 1);
-        assert_eq!(left, vec!["b".to_string()]);
-        let t2 = t0 + Duration::from_millis(350);
-        assert_eq!(r.active_count(t2), 0);
-        let (_, left) = r.take_scene(t2, &mut scene);
+        // a is still in the scene until its state is delivered.
+        let (scene, _) = scene_of(&mut r, C0 + 1);
+        assert_eq!(scene.len(), 3);
+        let mut left = Vec::new();
+        for k in 2..=25 {
+            r.commanded(C0 + k - 1, &[command("b", 0.0), command("c", 5.0)]);
+            let (_, changes) = scene_of(&mut r, C0 + k);
+            left.extend(changes.left.into_iter().map(|id| (id, k)));
+        }
+        // a at the next decision; c once its state is two cycles old; b after 2 s.
+        assert_eq!(
+            left,
+            vec![("a".to_string(), 2), ("c".to_string(), 2), ("b".to_string(), 21)]
+        );
+        // Heard again, b is back with its key; an episode event ends it.
+        let s = cycle_start_ns(C0 + 26);
+        r.accept("b", &valid(Route::UD, 40.0, s), Time::from_nanos(s));
+        let (scene, changes) = scene_of(&mut r, C0 + 27);
+        assert_eq!((scene[0].vehicle.key, changes.joined.len()), (1, 1));
+        r.end_episode_at(Time::from_nanos(s + 1));
+        let (scene, changes) = scene_of(&mut r, C0 + 28);
         assert!(scene.is_empty());
-        assert_eq!(left, vec!["a".to_string()]);
+        assert_eq!(changes.left, vec!["b".to_string()]);
         r.new_episode();
-        r.add("c", t2);
-        r.accept("c", &valid(Route::RL, 5.0, 4), t2);
-        r.take_scene(t2, &mut scene);
-        assert_eq!(scene[0].vehicle.key, 0);
+        r.add("d", t0);
+        let s = cycle_start_ns(C0 + 29);
+        r.accept("d", &valid(Route::RL, 5.0, s), Time::from_nanos(s));
+        assert_eq!(scene_of(&mut r, C0 + 30).0[0].vehicle.key, 0);
     }
 
     #[test]
-    fn a_heartbeat_is_due_only_with_an_empty_scene_and_nothing_pending() {
-        let t0 = Instant::now();
-        let cfg = TriggerConfig::default();
-        let mut r = Registry::new(Duration::from_millis(300));
-        let idle = cfg.idle_period;
-        assert!(!heartbeat_due(&r.trigger_view(t0), idle / 2, &cfg));
-        assert!(heartbeat_due(&r.trigger_view(t0), idle, &cfg));
-        assert_eq!(
-            next_heartbeat(&r.trigger_view(t0), t0, &cfg),
-            Some(t0 + idle)
-        );
-        r.add("a", t0);
-        // Discovered, not heard: still a heartbeat, and "a" stays expected.
-        assert!(heartbeat_due(&r.trigger_view(t0), idle, &cfg));
-        r.accept("a", &valid(Route::DL, 10.0, 1), t0);
-        let v = r.trigger_view(t0);
-        assert!(!heartbeat_due(&v, idle, &cfg) && next_heartbeat(&v, t0, &cfg).is_none());
-        let mut scene = Vec::new();
-        r.take_scene(t0, &mut scene);
-        // A vehicle in the scene: vehicle cycles, no heartbeat.
-        assert!(!heartbeat_due(&r.trigger_view(t0), idle, &cfg));
-    }
-
-    #[test]
-    fn a_vehicle_that_missed_a_cycle_is_not_waited_for_again_until_it_sends() {
-        let t0 = Instant::now();
-        let cfg = TriggerConfig::default();
-        let mut r = Registry::new(Duration::from_millis(300));
-        r.add("a", t0);
-        r.add("b", t0);
-        r.add("silent", t0);
-        r.accept("a", &valid(Route::DL, 10.0, 1), t0);
-        r.accept("b", &valid(Route::UD, 10.0, 1), t0);
-        // The never-heard "silent" is expected: the first cycle waits the gather window,
-        // even after a long quiet (no idle cycle while fresh states are pending).
-        assert!(!cycle_due(&r.trigger_view(t0), Duration::ZERO, t0, &cfg));
-        assert!(!cycle_due(
-            &r.trigger_view(t0),
-            Duration::from_secs(5),
-            t0,
-            &cfg
-        ));
-        let t1 = t0 + cfg.gather;
-        assert!(cycle_due(&r.trigger_view(t1), Duration::ZERO, t1, &cfg));
-        let mut scene = Vec::new();
-        r.take_scene(t1, &mut scene);
-        assert_eq!(scene.len(), 2);
-        // Next tick: a and b arrive, and the cycle runs at once.
-        let t2 = t0 + Duration::from_millis(100);
-        r.accept("a", &valid(Route::DL, 11.0, 2), t2);
-        assert!(!cycle_due(&r.trigger_view(t2), Duration::ZERO, t2, &cfg));
-        r.accept("b", &valid(Route::UD, 11.0, 2), t2);
-        assert!(cycle_due(&r.trigger_view(t2), Duration::ZERO, t2, &cfg));
-        r.take_scene(t2, &mut scene);
-        // b misses the next tick: that cycle waits for it once, the one after does not.
-        let t3 = t0 + Duration::from_millis(200);
-        r.accept("a", &valid(Route::DL, 12.0, 3), t3);
-        assert!(!cycle_due(&r.trigger_view(t3), Duration::ZERO, t3, &cfg));
-        let t3g = t3 + cfg.gather;
-        assert!(cycle_due(&r.trigger_view(t3g), Duration::ZERO, t3g, &cfg));
-        r.take_scene(t3g, &mut scene);
-        let t4 = t0 + Duration::from_millis(300);
-        r.accept("a", &valid(Route::DL, 13.0, 4), t4);
-        assert!(cycle_due(&r.trigger_view(t4), Duration::ZERO, t4, &cfg));
-        r.take_scene(t4, &mut scene);
-        // b is back: it is expected again from the cycle after its state.
-        let t5 = t0 + Duration::from_millis(400);
-        r.accept("b", &valid(Route::UD, 12.0, 5), t5);
-        r.accept("a", &valid(Route::DL, 14.0, 5), t5);
-        assert!(cycle_due(&r.trigger_view(t5), Duration::ZERO, t5, &cfg));
-        r.take_scene(t5, &mut scene);
-        let t6 = t0 + Duration::from_millis(500);
-        r.accept("a", &valid(Route::DL, 15.0, 6), t6);
-        assert!(!cycle_due(&r.trigger_view(t6), Duration::ZERO, t6, &cfg));
-    }
-
-    /// Asserts that, with no further input, no cycle is due from `from` until the instant
-    /// [`next_due`] names, and that one is due then; returns that instant.
-    fn assert_wakes_in_time(
-        r: &Registry,
-        last_cycle: Instant,
-        from: Instant,
-        cfg: &TriggerConfig,
-    ) -> Option<Instant> {
-        let due_at = |t: Instant| cycle_due(&r.trigger_view(t), t - last_cycle, t, cfg);
-        let next = next_due(&r.trigger_view(from), last_cycle, cfg);
-        let horizon = next.unwrap_or(from + Duration::from_secs(2));
-        let mut t = from;
-        while t < horizon {
-            assert!(!due_at(t), "due at {:?} before {next:?}", t - from);
-            t += Duration::from_micros(100);
+    fn a_rule_with_a_braked_tier_marks_old_states_braked() {
+        let rule = AgeRule {
+            serve_max_age_cycles: 1,
+            gone_after_cycles: 3,
+        };
+        let mut r = Registry::new(rule);
+        r.add("a", Instant::now());
+        let s = cycle_start_ns(C0);
+        r.accept("a", &valid(Route::DL, 10.0, s), Time::from_nanos(s - 50_000_000));
+        let mut braked = Vec::new();
+        for k in 0..5 {
+            let (scene, _) = scene_of(&mut r, C0 + k);
+            braked.push(scene.first().map(|e| e.braked));
+            r.commanded(C0 + k, &[command("a", BRAKE_MPS2)]);
         }
-        if let Some(n) = next {
-            assert!(due_at(n), "not due at the instant next_due named");
-        }
-        next
-    }
-
-    #[test]
-    fn next_due_names_the_first_instant_a_cycle_becomes_due() {
-        let t0 = Instant::now();
-        let cfg = TriggerConfig::default();
-        let stale_after = Duration::from_millis(300);
-        let mut r = Registry::new(stale_after);
-        assert_eq!(assert_wakes_in_time(&r, t0, t0, &cfg), None);
-        r.add("a", t0);
-        r.add("b", t0);
-        // Discovered but silent: only input can make a cycle due.
-        assert_eq!(assert_wakes_in_time(&r, t0, t0, &cfg), None);
-        // One of two: the gather window.
-        let t1 = t0 + Duration::from_millis(10);
-        r.accept("b", &valid(Route::DL, 10.0, 1), t1);
         assert_eq!(
-            assert_wakes_in_time(&r, t0, t1, &cfg),
-            Some(t1 + cfg.gather)
+            braked,
+            vec![Some(false), Some(false), Some(true), Some(true), None]
         );
-        // Both: due at once.
-        r.accept("a", &valid(Route::UD, 10.0, 1), t1);
-        let now = next_due(&r.trigger_view(t1), t0, &cfg).unwrap();
-        assert!(now <= t1 && cycle_due(&r.trigger_view(t1), t1 - t0, t1, &cfg));
-        let mut scene = Vec::new();
-        r.take_scene(t1, &mut scene);
-        // Vehicles in the scene and nothing fresh: the idle period.
-        assert_eq!(
-            assert_wakes_in_time(&r, t1, t1, &cfg),
-            Some(t1 + cfg.idle_period)
-        );
-        // a sends late in a long quiet spell: b, expected and silent, goes stale before the
-        // gather window ends, and from then on a is all the cycle waits for.
-        let t2 = t1 + Duration::from_millis(290);
-        r.accept("a", &valid(Route::UD, 11.0, 2), t2);
-        assert_eq!(
-            assert_wakes_in_time(&r, t1, t2, &cfg),
-            Some(t1 + stale_after + Duration::from_nanos(1))
-        );
-        r.take_scene(t2 + Duration::from_millis(20), &mut scene);
-        // Everyone stale: nothing to wait for.
-        let t3 = t2 + Duration::from_secs(1);
-        r.take_scene(t3, &mut scene);
-        assert!(scene.is_empty());
-        assert_eq!(assert_wakes_in_time(&r, t3, t3, &cfg), None);
     }
 }
