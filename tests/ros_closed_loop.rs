@@ -1,15 +1,21 @@
-//! The closed loop over real DDS equals the offline evaluation: `crossway serve` and
+//! The closed loop over real DDS equals its offline twin: `crossway serve` and
 //! `crossway vehicles` run as separate processes; every episode's outcome and length match
-//! `crossway::eval::run_episode` with the same controller and seeds, and the trajectories
-//! agree to 1e-6 m when no deadline was missed. SIGINT then stops the coordinator cleanly
-//! with a finished recording holding states, commands, status and episode events.
+//! the offline evaluation with the same controller and seeds, and the trajectories agree to
+//! 1e-6 m when no deadline was missed. The coordinator decides on the clock, 20 ms before
+//! each cycle, so over DDS every state a decision uses is one cycle old, carried forward
+//! with its command (the episode's initial states excepted: they are announced ahead). The
+//! offline reference is therefore the twin `crossway eval --delay-ms 1` (synchronised
+//! vehicles, every state usable one cycle after it was measured), not the perfect link.
+//! SIGINT then stops the coordinator cleanly with a finished recording holding states,
+//! commands, status and episode events.
 
 mod ros_common;
 
 use std::time::Duration;
 
 use crossway::control::fcfs::Fcfs;
-use crossway::eval::{read_trace, run_episode, TraceWriter};
+use crossway::control::link::{AgeRule, LinkFaultConfig};
+use crossway::eval::{read_trace, EpisodeRunner, FaultyLink, TraceWriter};
 use crossway::record::read::read_recording_file;
 use crossway::ros::msgs::{AccelerationCommand, CoordinatorStatus, EpisodeEvent, VehicleState};
 use crossway::scenario::{EpisodeSpec, WorldParams};
@@ -49,8 +55,6 @@ fn closed_loop_equals_offline_evaluation() {
             &FIRST_SEED.to_string(),
             "--episodes",
             &EPISODES.to_string(),
-            "--period-ms",
-            "50",
             "--json",
             json.to_str().unwrap(),
             "--trace",
@@ -74,6 +78,12 @@ fn closed_loop_equals_offline_evaluation() {
         .collect();
 
     let params = WorldParams::default();
+    let one_cycle_old = LinkFaultConfig {
+        delay_mean_ms: 1.0,
+        ..LinkFaultConfig::default()
+    };
+    let twin = FaultyLink::new(one_cycle_old, AgeRule::default()).unwrap();
+    let mut runner = EpisodeRunner::new(params).with_link(Some(twin));
     let mut compared_trajectories = 0;
     for (k, line) in lines.iter().enumerate() {
         let seed = FIRST_SEED + k as u64;
@@ -81,7 +91,9 @@ fn closed_loop_equals_offline_evaluation() {
         let spec = EpisodeSpec::generate(seed);
         let offline_trace = dir.join(format!("offline-{seed}.jsonl"));
         let mut writer = TraceWriter::create(&offline_trace).unwrap();
-        let offline = run_episode(&mut Fcfs::default(), &spec, &params, Some(&mut writer)).unwrap();
+        let offline = runner
+            .run(&mut Fcfs::default(), &spec, Some(&mut writer))
+            .unwrap();
         writer.flush().unwrap();
         drop(writer);
         if line["deadline_misses"].as_u64() != Some(0) {

@@ -28,8 +28,6 @@ fn vehicles_brake_and_stop_before_the_box_when_the_coordinator_dies() {
             "5",
             "--episodes",
             "1",
-            "--period-ms",
-            "100",
             "--max-steps",
             "120",
             "--trace",

@@ -60,6 +60,9 @@ pub struct DemoArgs {
     /// With --traffic: run seed (the arrivals of `crossway traffic --seed`).
     #[arg(long, default_value_t = 1, requires = "traffic")]
     pub seed: u64,
+    /// Faults of the vehicles' state messages, passed on to `crossway vehicles`.
+    #[command(flatten, next_help_heading = "Link faults (docs/faults.md)")]
+    pub faults: super::faults::LinkFaultArgs,
 }
 
 /// Upper bound on the drain after open traffic's last arrival (the simulator's own bound).
@@ -96,6 +99,8 @@ fn vehicles_args(args: &DemoArgs) -> anyhow::Result<(Vec<String>, Duration)> {
             EPISODE_WALL_BOUND * args.episodes
         }
     };
+    args.faults.config()?;
+    out.extend(args.faults.to_args());
     Ok((out, bound))
 }
 

@@ -1,5 +1,6 @@
-//! The link fault options shared by the subcommands that simulate a faulty radio link
-//! (`crossway eval` today; `vehicles` and `demo` once the coordinator decides on the clock).
+//! The link fault options shared by the subcommands that simulate a faulty radio link:
+//! [`LinkFaultArgs`] in `crossway vehicles` and `crossway demo` (passed on to the vehicles),
+//! and with the age rule ([`FaultArgs`]) in `crossway eval`'s offline twin.
 
 use crossway::control::link::{
     AgeRule, LinkFaultConfig, GONE_AFTER_CYCLES, MAX_CARRY_CYCLES, SERVE_MAX_AGE_CYCLES,
@@ -7,9 +8,9 @@ use crossway::control::link::{
 use crossway::eval::FaultyLink;
 
 /// `--drop P --delay-ms MEAN[,JITTER] --unsynchronised`: lost, late and unsynchronised
-/// vehicle states (docs/faults.md).
-#[derive(Debug, Clone, clap::Args)]
-pub struct FaultArgs {
+/// vehicle states (docs/faults.md), deterministic per seed.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LinkFaultArgs {
     /// Probability that a vehicle's state message of a cycle is lost (0 to 1).
     #[arg(long = "drop", value_name = "P")]
     pub drop_probability: Option<f64>,
@@ -18,9 +19,50 @@ pub struct FaultArgs {
     #[arg(long, value_name = "MEAN[,JITTER]", value_parser = parse_delay_ms)]
     pub delay_ms: Option<(f64, f64)>,
     /// Each vehicle publishes at its own random phase within the 0.1 s cycle, fixed for its
-    /// life (deterministic per episode seed), instead of all at the cycle's start.
+    /// life (deterministic per seed), instead of all at the cycle's start.
     #[arg(long)]
     pub unsynchronised: bool,
+}
+
+impl LinkFaultArgs {
+    /// The faults asked for, `None` when no option was given (the perfect link).
+    pub fn config(&self) -> anyhow::Result<Option<LinkFaultConfig>> {
+        if self.drop_probability.is_none() && self.delay_ms.is_none() && !self.unsynchronised {
+            return Ok(None);
+        }
+        let (delay_mean_ms, delay_jitter_ms) = self.delay_ms.unwrap_or((0.0, 0.0));
+        let config = LinkFaultConfig {
+            drop_probability: self.drop_probability.unwrap_or(0.0),
+            delay_mean_ms,
+            delay_jitter_ms,
+            unsynchronised: self.unsynchronised,
+        };
+        config.validate()?;
+        Ok(Some(config))
+    }
+
+    /// The same options on a command line (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(p) = self.drop_probability {
+            out.extend(["--drop".to_string(), p.to_string()]);
+        }
+        if let Some((mean, jitter)) = self.delay_ms {
+            out.extend(["--delay-ms".to_string(), format!("{mean},{jitter}")]);
+        }
+        if self.unsynchronised {
+            out.push("--unsynchronised".to_string());
+        }
+        out
+    }
+}
+
+/// The link faults and the age rule of `crossway eval`'s offline twin.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FaultArgs {
+    /// The faults.
+    #[command(flatten)]
+    pub link: LinkFaultArgs,
     /// Oldest state (cycles of 0.1 s) on which a vehicle is still served as usual, carried
     /// forward with its commands; older states brake it.
     #[arg(long, value_name = "CYCLES", default_value_t = SERVE_MAX_AGE_CYCLES)]
@@ -34,9 +76,7 @@ impl Default for FaultArgs {
     /// No fault, the default age rule (as the command line's defaults).
     fn default() -> Self {
         Self {
-            drop_probability: None,
-            delay_ms: None,
-            unsynchronised: false,
+            link: LinkFaultArgs::default(),
             serve_max_age: SERVE_MAX_AGE_CYCLES,
             gone_after: GONE_AFTER_CYCLES,
         }
@@ -69,18 +109,7 @@ impl FaultArgs {
 
     /// The faults asked for, `None` when no option was given (the perfect link).
     pub fn config(&self) -> anyhow::Result<Option<LinkFaultConfig>> {
-        if self.drop_probability.is_none() && self.delay_ms.is_none() && !self.unsynchronised {
-            return Ok(None);
-        }
-        let (delay_mean_ms, delay_jitter_ms) = self.delay_ms.unwrap_or((0.0, 0.0));
-        let config = LinkFaultConfig {
-            drop_probability: self.drop_probability.unwrap_or(0.0),
-            delay_mean_ms,
-            delay_jitter_ms,
-            unsynchronised: self.unsynchronised,
-        };
-        config.validate()?;
-        Ok(Some(config))
+        self.link.config()
     }
 }
 
@@ -136,18 +165,38 @@ mod tests {
     fn no_option_means_no_faults_and_bad_ones_are_refused() {
         assert!(FaultArgs::default().config().unwrap().is_none());
         let only_phase = FaultArgs {
-            unsynchronised: true,
+            link: LinkFaultArgs {
+                unsynchronised: true,
+                ..LinkFaultArgs::default()
+            },
             ..FaultArgs::default()
         };
         let c = only_phase.config().unwrap().unwrap();
         assert_eq!(c.drop_probability, 0.0);
         assert!(c.unsynchronised);
         let bad = FaultArgs {
-            drop_probability: Some(0.2),
-            delay_ms: Some((5.0, 10.0)),
-            unsynchronised: false,
+            link: LinkFaultArgs {
+                drop_probability: Some(0.2),
+                delay_ms: Some((5.0, 10.0)),
+                unsynchronised: false,
+            },
             ..FaultArgs::default()
         };
         assert!(bad.config().is_err());
+    }
+
+    #[test]
+    fn options_pass_through_to_a_child_unchanged() {
+        let args = LinkFaultArgs {
+            drop_probability: Some(0.2),
+            delay_ms: Some((20.0, 10.0)),
+            unsynchronised: true,
+        };
+        assert_eq!(
+            args.to_args(),
+            ["--drop", "0.2", "--delay-ms", "20,10", "--unsynchronised"]
+        );
+        assert_eq!(parse_delay_ms(&args.to_args()[3]), Ok((20.0, 10.0)));
+        assert!(LinkFaultArgs::default().to_args().is_empty());
     }
 }

@@ -27,15 +27,13 @@ pub struct VehiclesArgs {
     /// Noise gain c1 (sigma = c1 * v * tau + c2).
     #[arg(long, value_name = "C1", default_value_t = NOISE_C1_DEFAULT)]
     pub noise: f64,
-    /// Write one JSON object per episode (seed, outcome, length, reward, deadline_misses).
+    /// Write one JSON object per episode (seed, outcome, length, reward, deadline_misses,
+    /// states_lost).
     #[arg(long, value_name = "PATH")]
     pub json: Option<PathBuf>,
     /// Write every step's vehicle states as JSON Lines (for comparisons with `crossway eval`).
     #[arg(long, value_name = "PATH")]
     pub trace: Option<PathBuf>,
-    /// Tick period (ms); 100 is real time.
-    #[arg(long, value_name = "MS", default_value_t = 100)]
-    pub period_ms: u64,
     /// Longest wait for a coordinator per episode (s).
     #[arg(long, value_name = "S", default_value_t = 60.0)]
     pub match_timeout_s: f64,
@@ -66,9 +64,14 @@ pub struct VehiclesArgs {
     /// With --traffic: warm-up before the window (s; its vehicles are not measured).
     #[arg(long, value_name = "S", default_value_t = 0.0, requires = "traffic")]
     pub warmup_s: f64,
-    /// With --traffic: run seed (arrivals and each vehicle's noise, as `crossway traffic`).
+    /// With --traffic: run seed (arrivals and each vehicle's noise, as `crossway traffic`;
+    /// also the seed of the link faults).
     #[arg(long, default_value_t = 1, requires = "traffic")]
     pub seed: u64,
+    /// Faults of the vehicles' state messages (drawn per episode seed, or per run seed with
+    /// --traffic; see docs/faults.md).
+    #[command(flatten, next_help_heading = "Link faults (docs/faults.md)")]
+    pub faults: super::faults::LinkFaultArgs,
 }
 
 fn parse_silence(s: &str) -> anyhow::Result<(usize, u32)> {
@@ -80,9 +83,6 @@ fn parse_silence(s: &str) -> anyhow::Result<(usize, u32)> {
 pub fn run(args: VehiclesArgs) -> anyhow::Result<()> {
     if !(args.noise.is_finite() && args.noise >= 0.0) {
         anyhow::bail!("--noise must be a finite number >= 0, got {}", args.noise);
-    }
-    if !(10..=10_000).contains(&args.period_ms) {
-        anyhow::bail!("--period-ms must be in 10..=10000, got {}", args.period_ms);
     }
     if !(args.match_timeout_s.is_finite() && args.match_timeout_s > 0.0) {
         anyhow::bail!("--match-timeout-s must be > 0");
@@ -99,7 +99,7 @@ pub fn run(args: VehiclesArgs) -> anyhow::Result<()> {
             max_steps: args.max_steps.unwrap_or(WorldParams::default().max_steps),
             ..WorldParams::default()
         },
-        period: Duration::from_millis(args.period_ms),
+        faults: args.faults.config()?.unwrap_or_default(),
         match_timeout: Duration::from_secs_f64(args.match_timeout_s),
         silence: args.silence.as_deref().map(parse_silence).transpose()?,
         ..VehiclesConfig::default()
@@ -120,8 +120,8 @@ pub fn run(args: VehiclesArgs) -> anyhow::Result<()> {
     let mut write_error: Option<std::io::Error> = None;
     let mut on_episode = |r: &crossway::ros::vehicles::EpisodeResult| {
         println!(
-            "episode {} seed {}: {} after {} steps, reward {:.1}, deadline misses {}",
-            r.episode, r.seed, r.outcome, r.length, r.reward, r.deadline_misses
+            "episode {} seed {}: {} after {} steps, reward {:.1}, deadline misses {}, states lost {}",
+            r.episode, r.seed, r.outcome, r.length, r.reward, r.deadline_misses, r.states_lost
         );
         if let Some(w) = json.as_mut() {
             let line = serde_json::json!({
@@ -130,6 +130,7 @@ pub fn run(args: VehiclesArgs) -> anyhow::Result<()> {
                 "length": r.length,
                 "reward": r.reward,
                 "deadline_misses": r.deadline_misses,
+                "states_lost": r.states_lost,
             });
             if let Err(e) = writeln!(w, "{line}").and_then(|_| w.flush()) {
                 write_error.get_or_insert(e);
@@ -177,7 +178,7 @@ fn run_traffic(args: &VehiclesArgs, shutdown: &ShutdownSignal) -> anyhow::Result
     traffic.warmup_s = args.warmup_s;
     traffic.window_s = args.duration;
     let mut config = TrafficVehiclesConfig::new(traffic);
-    config.period = Duration::from_millis(args.period_ms);
+    config.faults = args.faults.config()?.unwrap_or_default();
     config.match_timeout = Duration::from_secs_f64(args.match_timeout_s);
     let ctx = DdsContext::create(DdsConfig::from_env(args.discovery)?)?;
     let end_step = traffic.window_end_step();
@@ -214,9 +215,9 @@ fn run_traffic(args: &VehiclesArgs, shutdown: &ShutdownSignal) -> anyhow::Result
         opt(f.stops_per_vehicle)
     );
     println!(
-        "discovery: ticks before the first command mean {:.2} p50 {} p95 {} max {} over {} vehicles; never commanded {}, braked unheard {}; deadline misses {}; most DDS vehicles at once {}",
+        "discovery: ticks before the first command mean {:.2} p50 {} p95 {} max {} over {} vehicles; never commanded {}, braked unheard {}; deadline misses {}; states lost {}; most DDS vehicles at once {}",
         d.mean, d.p50, d.p95, d.max, d.vehicles, d.never_commanded, d.braked_unheard,
-        result.deadline_misses, result.most_vehicles_alive
+        result.deadline_misses, result.states_lost, result.most_vehicles_alive
     );
     if let Some(p) = &args.json {
         let text = serde_json::to_string_pretty(&result).context("encoding --json")?;

@@ -1,16 +1,23 @@
-//! One run of the simulated vehicles: endpoints, matching, the lock-step loop, outcomes.
+//! One run of the simulated vehicles: endpoints, matching, the clocked loop, outcomes.
 
 use std::time::{Duration, Instant};
 
 use ros2_client::{MessageTypeName, Node, Publisher, Subscription};
 use serde::Serialize;
 
+use super::link::{HeardCommands, Outbox, WallTimer};
+use crate::control::link::{cycle_of_ns, cycle_start_ns, LinkFaultConfig, LinkFaults, VehicleLink};
 use crate::ros::dds::{DdsContext, DdsError};
 use crate::ros::msgs::{AccelerationCommand, EpisodeEvent, Header, RosMessage, Time, VehicleState};
 use crate::ros::signals::ShutdownSignal;
 use crate::ros::{qos, topics};
 use crate::scenario::params::ACCEL_MAX_MPS2;
-use crate::scenario::{Outcome, Simulator, WorldParams};
+use crate::scenario::{Outcome, Route, Simulator, WorldParams};
+
+/// How far ahead of its first cycle an episode's initial states are announced (ms): more
+/// than a decision lead plus the way over DDS, less than the coordinator's 0.5 s tolerance
+/// for stamps in the future.
+const ANNOUNCE_AHEAD_MS: i64 = 150;
 
 /// Settings of a run.
 #[derive(Debug, Clone)]
@@ -21,8 +28,8 @@ pub struct VehiclesConfig {
     pub episodes: u64,
     /// The world (noise gain `c1` etc.).
     pub world: WorldParams,
-    /// Tick period (0.1 s in real time).
-    pub period: Duration,
+    /// Faults of the vehicles' state messages (none by default), drawn per episode seed.
+    pub faults: LinkFaultConfig,
     /// Silence after which a vehicle brakes on its own.
     pub silence_brake_after: Duration,
     /// Longest wait for a coordinator at the start of an episode.
@@ -44,7 +51,7 @@ impl Default for VehiclesConfig {
             first_seed: 0,
             episodes: 1,
             world: WorldParams::default(),
-            period: Duration::from_millis(100),
+            faults: LinkFaultConfig::default(),
             silence_brake_after: Duration::from_millis(300),
             match_timeout: Duration::from_secs(60),
             settle: Duration::from_millis(100),
@@ -95,8 +102,10 @@ pub struct EpisodeResult {
     pub length: u32,
     /// Episode return.
     pub reward: f64,
-    /// Steps in which some vehicle had no command for its state.
+    /// Steps in which some vehicle in the scene had no command for its tick's cycle.
     pub deadline_misses: u32,
+    /// State messages lost on the link (fault injection).
+    pub states_lost: u32,
 }
 
 /// The vehicles after one step (for traces compared with the offline evaluation).
@@ -138,9 +147,77 @@ pub(super) struct SimVehicle {
     cmd_topic_dds: String,
     pub(super) state_pub: Publisher<VehicleState>,
     pub(super) cmd_sub: Subscription<AccelerationCommand>,
+    /// The command applied last (m/s^2).
     pub(super) last_cmd_mps2: f64,
+    /// When a command last arrived.
     pub(super) last_heard: Instant,
+    /// Whether any command arrived yet.
+    pub(super) heard_any: bool,
+    /// Commands heard, by the cycle they are for.
+    pub(super) heard: HeardCommands,
     pub(super) passed_left: u32,
+}
+
+impl SimVehicle {
+    /// Takes every command that arrived (non-finite ones are ignored).
+    pub(super) fn take_commands(&mut self, now: Instant) {
+        while let Ok(Some((cmd, _))) = self.cmd_sub.take() {
+            if cmd.acceleration.is_finite() {
+                self.heard.hear(cmd.cycle, cmd.acceleration);
+                self.last_heard = now;
+                self.heard_any = true;
+            }
+        }
+    }
+
+    /// At the vehicle's tick of `cycle`: the newest command heard for a cycle at most
+    /// `cycle`, and whether it is that cycle's own (`false`: a deadline miss). Without one
+    /// for `cycle` it keeps the last command, or brakes at 5 m/s^2 once it heard nothing for
+    /// `silence_brake_after`.
+    pub(super) fn command_for(
+        &mut self,
+        cycle: u64,
+        now: Instant,
+        silence_brake_after: Duration,
+    ) -> (f64, bool) {
+        self.take_commands(now);
+        match self.heard.for_tick(cycle) {
+            Some((c, a)) if c == cycle => {
+                self.last_cmd_mps2 = a;
+                (a, true)
+            }
+            other => {
+                if let Some((_, a)) = other {
+                    self.last_cmd_mps2 = a;
+                }
+                if now.duration_since(self.last_heard) > silence_brake_after {
+                    (-ACCEL_MAX_MPS2, false)
+                } else {
+                    (self.last_cmd_mps2, false)
+                }
+            }
+        }
+    }
+}
+
+/// A state message of vehicle `v` stamped `stamp_ns` (ns since the epoch).
+pub(super) fn state_msg(v: &SimVehicle, stamp_ns: i64, route: Route, s_m: f64, speed_mps: f64) -> VehicleState {
+    let p = route.pose(s_m);
+    VehicleState {
+        header: Header::intersection(Time::from_nanos(stamp_ns)),
+        vehicle_id: v.id.clone(),
+        route: route.name().to_string(),
+        x: p.x,
+        y: p.y,
+        speed: speed_mps,
+    }
+}
+
+/// Publishes `msg` on `v`'s state topic (a failure is logged).
+pub(super) fn publish(v: &SimVehicle, msg: VehicleState) {
+    if let Err(e) = v.state_pub.publish(msg) {
+        tracing::warn!(vehicle_id = %v.id, error = ?e, "state not published");
+    }
 }
 
 /// Creates a vehicle's state publisher and command subscription.
@@ -177,16 +254,18 @@ pub(super) fn make_vehicle(node: &mut Node, id: String) -> Result<SimVehicle, Ve
         cmd_sub,
         last_cmd_mps2: 0.0,
         last_heard: Instant::now(),
+        heard_any: false,
+        heard: HeardCommands::default(),
         passed_left: 0,
     })
 }
 
 /// Whether every vehicle's state topic has a remote reader and its command topic a remote writer.
-fn all_matched(ctx: &DdsContext, vehicles: &[SimVehicle]) -> bool {
+fn all_matched<'a>(ctx: &DdsContext, mut vehicles: impl Iterator<Item = &'a SimVehicle>) -> bool {
     let dp = ctx.context.domain_participant();
     let readers = dp.discovered_readers();
     let writers = dp.discovered_writers();
-    vehicles.iter().all(|v| {
+    vehicles.all(|v| {
         readers
             .iter()
             .any(|r| r.subscription_topic_data.topic_name() == &v.state_topic_dds)
@@ -225,7 +304,8 @@ pub fn run_episodes(
     for index in 0..config.episodes {
         let seed = config.first_seed + index;
         sim.reset_seed(seed);
-        let result = run_one(ctx, &mut node, config, shutdown, &mut sim, index, on_step)?;
+        let (result, vehicles) =
+            run_one(ctx, &mut node, config, shutdown, &mut sim, index, on_step)?;
         let event = EpisodeEvent {
             header: Header::intersection(Time::now()),
             episode_index: index,
@@ -238,6 +318,10 @@ pub fn run_episodes(
         if let Err(e) = episode_pub.publish(event) {
             tracing::warn!(error = ?e, "episode event not published");
         }
+        // The event reaches the coordinator before the vehicles' topics go away, so it ends
+        // their scene at a decision a replay reproduces (not at a discovery poll).
+        std::thread::sleep(Duration::from_millis(50));
+        drop(vehicles);
         on_episode(&result);
         results.push(result);
         ctx.check_alive()?;
@@ -250,6 +334,15 @@ pub fn run_episodes(
     Ok(results)
 }
 
+/// A vehicle of the episode: its DDS endpoints, its link and what it does this cycle.
+struct Clocked {
+    dds: SimVehicle,
+    link: VehicleLink,
+    /// The tick whose state message was already sent (a passing vehicle's announcement).
+    announced_tick: Option<u64>,
+}
+
+/// Runs one episode; returns its result and its vehicles (whose topics go when dropped).
 fn run_one(
     ctx: &DdsContext,
     node: &mut Node,
@@ -258,15 +351,20 @@ fn run_one(
     sim: &mut Simulator,
     index: u64,
     on_step: &mut dyn FnMut(&StepTrace),
-) -> Result<EpisodeResult, VehiclesError> {
+) -> Result<(EpisodeResult, Vec<SimVehicle>), VehiclesError> {
     let seed = sim.seed();
     let pid = std::process::id();
+    let faults = LinkFaults::new(config.faults, seed).map_err(|e| create_err("link faults", e))?;
     let mut vehicles = Vec::with_capacity(sim.vehicles().len());
     for v in sim.vehicles() {
-        vehicles.push(make_vehicle(node, format!("p{pid}e{index}v{}", v.slot))?);
+        vehicles.push(Clocked {
+            dds: make_vehicle(node, format!("p{pid}e{index}v{}", v.slot))?,
+            link: faults.vehicle(v.slot),
+            announced_tick: None,
+        });
     }
     let wait_start = Instant::now();
-    while !all_matched(ctx, &vehicles) {
+    while !all_matched(ctx, vehicles.iter().map(|v| &v.dds)) {
         check_signal(shutdown)?;
         if wait_start.elapsed() > config.match_timeout {
             return Err(VehiclesError::NoCoordinator {
@@ -278,18 +376,31 @@ fn run_one(
     }
     let matched_after = wait_start.elapsed();
     std::thread::sleep(config.settle);
+
+    // The episode's cycle 0 is grid cycle `c0`; the initial states are announced now,
+    // stamped for it (the state from which each vehicle applies c0's command).
+    let timer = WallTimer::start();
+    let now_ns = timer.wall_ns();
+    let c0 = cycle_of_ns(now_ns + ANNOUNCE_AHEAD_MS * 1_000_000)
+        .map_or(0, |c| c + 1);
+    for (v, sv) in vehicles.iter().zip(sim.vehicles()) {
+        publish(&v.dds, state_msg(&v.dds, cycle_start_ns(c0), sv.route, sv.s_m, sv.speed_mps));
+    }
     tracing::info!(
         episode = index,
         seed,
         matched_after_s = matched_after.as_secs_f64(),
-        "vehicles matched with a coordinator; episode clock starts"
+        first_cycle = c0,
+        "vehicles matched with a coordinator; initial states announced, episode clock starts"
     );
 
     let n = vehicles.len();
-    let t0 = Instant::now();
+    let start = timer.instant_of(cycle_start_ns(c0));
     for v in &mut vehicles {
-        v.last_heard = t0;
+        v.dds.last_heard = start;
     }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| (vehicles[i].link.phase_us(), i));
     let mut trace = StepTrace {
         episode: index,
         seed,
@@ -301,108 +412,69 @@ fn run_one(
         missed: false,
     };
     on_step(&trace);
-    let mut got: Vec<Option<f64>> = vec![None; n];
+    let mut outbox: Outbox<usize> = Outbox::default();
     let mut accel = vec![0.0; n];
     let mut reward = 0.0;
     let mut misses = 0u32;
-    let mut k: u32 = 0;
+    let mut lost = 0u32;
+    let mut k: u64 = 0;
     let outcome = loop {
-        check_signal(shutdown)?;
-        let tick_at = t0 + config.period * k;
-        let now = Instant::now();
-        if tick_at > now {
-            std::thread::sleep(tick_at - now);
-        }
-        let stamp = Time::now();
-        let silent = config
-            .silence
-            .filter(|&(_, from)| k >= from)
-            .map(|(slot, _)| slot);
-        // Passed vehicles first, so the coordinator drops them before deciding.
-        for pass in [true, false] {
-            for (i, sv) in sim.vehicles().iter().enumerate() {
-                let v = &mut vehicles[i];
-                let publish = if pass {
-                    !sv.in_scene && v.passed_left > 0
-                } else {
-                    sv.in_scene
-                };
-                if !publish || silent == Some(sv.slot) {
-                    continue;
-                }
-                if pass {
-                    v.passed_left -= 1;
-                }
-                let p = sv.route.pose(sv.s_m);
-                let msg = VehicleState {
-                    header: Header::intersection(stamp),
-                    vehicle_id: v.id.clone(),
-                    route: sv.route.name().to_string(),
-                    x: p.x,
-                    y: p.y,
-                    speed: sv.speed_mps,
-                };
-                if let Err(e) = v.state_pub.publish(msg) {
-                    tracing::warn!(vehicle_id = %v.id, error = ?e, "state not published");
-                }
-            }
-        }
-        got.iter_mut().for_each(|g| *g = None);
-        let deadline = tick_at + config.period;
-        loop {
-            let now = Instant::now();
-            for (i, v) in vehicles.iter_mut().enumerate() {
-                while let Ok(Some((cmd, _))) = v.cmd_sub.take() {
-                    if !cmd.acceleration.is_finite() {
-                        continue;
-                    }
-                    v.last_cmd_mps2 = cmd.acceleration;
-                    v.last_heard = now;
-                    if cmd.state_stamp == stamp {
-                        got[i] = Some(cmd.acceleration);
-                    }
-                }
-            }
-            let waiting = sim
-                .vehicles()
-                .iter()
-                .zip(&got)
-                .any(|(sv, g)| sv.in_scene && g.is_none());
-            if !waiting || now >= deadline {
-                break;
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
-        let now = Instant::now();
+        let cycle = c0 + k;
         let mut missed = false;
-        for (i, sv) in sim.vehicles().iter().enumerate() {
-            if !sv.in_scene {
-                accel[i] = 0.0;
-                continue;
-            }
-            accel[i] = match got[i] {
-                Some(a) => a,
-                None => {
-                    missed = true;
-                    let v = &vehicles[i];
-                    if now.duration_since(v.last_heard) > config.silence_brake_after {
-                        -ACCEL_MAX_MPS2
-                    } else {
-                        v.last_cmd_mps2
-                    }
+        // Every vehicle's tick of this cycle, in phase order; delayed messages in between.
+        for &i in &order {
+            let tick_ns = WallTimer::tick_ns(cycle, vehicles[i].link.phase_us());
+            let tick_at = timer.instant_of(tick_ns);
+            send_until(&mut outbox, &vehicles, tick_at, shutdown)?;
+            let sv = sim.vehicles()[i];
+            let v = &mut vehicles[i];
+            let silent = config
+                .silence
+                .is_some_and(|(slot, from)| slot == sv.slot && k >= u64::from(from));
+            // In the scene: its state (the initial one was announced). Passed: its final
+            // state, for `passed_ticks` ticks counting the announcement.
+            let publish_now = if sv.in_scene {
+                k > 0
+            } else if v.announced_tick == Some(k) || v.dds.passed_left == 0 {
+                false
+            } else {
+                v.dds.passed_left -= 1;
+                true
+            };
+            if publish_now && !silent {
+                let msg = state_msg(&v.dds, tick_ns, sv.route, sv.s_m, sv.speed_mps);
+                if !outbox.post(&mut v.link, k, tick_at, i, msg) {
+                    lost += 1;
                 }
+            }
+            accel[i] = if sv.in_scene {
+                let (a, on_time) =
+                    v.dds.command_for(cycle, Instant::now(), config.silence_brake_after);
+                missed |= !on_time;
+                a
+            } else {
+                0.0
             };
         }
         misses += u32::from(missed);
         let report = sim.step(&accel);
         reward += report.reward;
+        // A vehicle that passed says so at once: its state message of the next tick, sent
+        // now (it knows it left), then its final state for a few more ticks.
+        let now = Instant::now();
         for (i, v) in vehicles.iter_mut().enumerate() {
             if report.passed_mask & (1 << i) != 0 {
-                v.passed_left = config.passed_ticks;
+                let sv = sim.vehicles()[i];
+                v.dds.passed_left = config.passed_ticks.saturating_sub(1);
+                v.announced_tick = Some(k + 1);
+                let msg = state_msg(&v.dds, timer.wall_ns(), sv.route, sv.s_m, sv.speed_mps);
+                if !outbox.post(&mut v.link, k + 1, now, i, msg) {
+                    lost += 1;
+                }
             }
         }
         k += 1;
-        trace.step = k;
+        trace.step = u32::try_from(k).unwrap_or(u32::MAX);
         trace.s_m.clear();
         trace.s_m.extend(sim.vehicles().iter().map(|v| v.s_m));
         trace.speed_mps.clear();
@@ -420,30 +492,33 @@ fn run_one(
             break o;
         }
     };
-    // Tell the coordinator about the last passers before the topics go away.
+    // The last passers' announcements (due within their delay) before the episode event.
     if outcome == Outcome::Success {
-        let stamp = Time::now();
-        for (i, sv) in sim.vehicles().iter().enumerate() {
-            let v = &vehicles[i];
-            if v.passed_left > 0 {
-                let p = sv.route.pose(sv.s_m);
-                let _ = v.state_pub.publish(VehicleState {
-                    header: Header::intersection(stamp),
-                    vehicle_id: v.id.clone(),
-                    route: sv.route.name().to_string(),
-                    x: p.x,
-                    y: p.y,
-                    speed: sv.speed_mps,
-                });
-            }
+        while let Some(at) = outbox.next_at() {
+            send_until(&mut outbox, &vehicles, at, shutdown)?;
         }
     }
-    Ok(EpisodeResult {
+    outbox.clear();
+    let result = EpisodeResult {
         episode: index,
         seed,
         outcome: outcome.name().to_string(),
         length: sim.steps(),
         reward,
         deadline_misses: misses,
+        states_lost: lost,
+    };
+    Ok((result, vehicles.into_iter().map(|v| v.dds).collect()))
+}
+
+/// Sends `outbox`'s messages due before `until`.
+fn send_until(
+    outbox: &mut Outbox<usize>,
+    vehicles: &[Clocked],
+    until: Instant,
+    shutdown: &ShutdownSignal,
+) -> Result<(), VehiclesError> {
+    super::link::send_until(outbox, until, shutdown, |i, msg| {
+        publish(&vehicles[i].dds, msg);
     })
 }

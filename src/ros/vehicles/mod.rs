@@ -21,6 +21,7 @@
 //! DDS vehicle per arrival, created when it enters the road and deleted once it has passed.
 
 pub mod episode;
+mod link;
 pub mod traffic;
 
 pub use episode::{run_episodes, EpisodeResult, StepTrace, VehiclesConfig, VehiclesError};

@@ -7,12 +7,14 @@
 //! publisher and a command subscription; once it has passed (or collided) it publishes a
 //! final state past the box exit for a few ticks and its writer and reader are deleted.
 //!
-//! Per tick: every road vehicle publishes its state stamped with the tick's time, then waits
-//! until the tick's deadline for a command on that stamp. A vehicle that never heard a
+//! Step `k` is cycle `c0 + k` of the wall-clock grid. Each road vehicle ticks at its phase
+//! of the cycle (all at the cycle's start unless `--unsynchronised`): it publishes its state
+//! through the fault model and applies the newest command heard for a cycle at most its
+//! own; once every vehicle ticked, the simulator steps. A vehicle that never heard a
 //! command (the coordinator has not discovered it yet) holds its speed for at most
 //! [`TrafficVehiclesConfig::hold_steps`] (1 s), then brakes at 5 m/s^2 on its own; once it
-//! heard one it behaves as in the episode mode (last command on a miss, braking after 0.3 s of
-//! silence). The ticks each vehicle waited for its first command are its discovery cost.
+//! heard one it behaves as in the episode mode (last command on a miss, braking after 0.3 s
+//! of silence). The ticks each vehicle waited for its first command are its discovery cost.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -20,14 +22,19 @@ use std::time::{Duration, Instant};
 use ros2_client::Node;
 use serde::Serialize;
 
-use super::episode::{check_signal, make_vehicle, SimVehicle, VehiclesError};
+use super::episode::{
+    check_signal, create_err, make_vehicle, publish, state_msg, SimVehicle, VehiclesError,
+};
+use super::link::{Outbox, WallTimer};
+
+use crate::control::link::{cycle_of_ns, LinkFaultConfig, LinkFaults, VehicleLink};
 use crate::eval::stats::nearest_rank;
 use crate::eval::traffic::{TrafficFigures, TrafficRun};
 use crate::ros::dds::DdsContext;
-use crate::ros::msgs::{Header, Time, VehicleState};
 use crate::ros::signals::ShutdownSignal;
 use crate::ros::topics;
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
+use crate::ros::msgs::Time;
 use crate::scenario::traffic::{RoadVehicle, TrafficConfig, TrafficLog, TrafficSim};
 use crate::scenario::Route;
 
@@ -36,8 +43,9 @@ use crate::scenario::Route;
 pub struct TrafficVehiclesConfig {
     /// The run (demand, seed, noise, warm-up, window, drain): as `crossway traffic`'s.
     pub traffic: TrafficConfig,
-    /// Tick period (0.1 s in real time).
-    pub period: Duration,
+    /// Faults of the vehicles' state messages (none by default), drawn from the run seed
+    /// per arrival.
+    pub faults: LinkFaultConfig,
     /// Steps a new vehicle holds its speed waiting for its first command before it brakes.
     pub hold_steps: u64,
     /// Silence after which a vehicle that was commanded brakes on its own.
@@ -53,7 +61,7 @@ impl TrafficVehiclesConfig {
     pub fn new(traffic: TrafficConfig) -> Self {
         Self {
             traffic,
-            period: Duration::from_millis(100),
+            faults: LinkFaultConfig::default(),
             hold_steps: 10,
             silence_brake_after: Duration::from_millis(300),
             match_timeout: Duration::from_secs(60),
@@ -89,8 +97,10 @@ pub struct TrafficVehiclesResult {
     pub figures: TrafficFigures,
     /// The discovery cost of new vehicles.
     pub discovery: DiscoveryCycles,
-    /// Ticks in which some commanded vehicle had no command for its state.
+    /// Ticks in which some commanded vehicle had no command for its tick's cycle.
     pub deadline_misses: u64,
+    /// State messages lost on the link (fault injection).
+    pub states_lost: u64,
     /// Most DDS vehicles alive at once (road vehicles plus those announcing they left).
     pub most_vehicles_alive: usize,
     /// The simulator's records.
@@ -101,6 +111,9 @@ pub struct TrafficVehiclesResult {
 /// One road vehicle over DDS.
 struct Live {
     dds: SimVehicle,
+    link: VehicleLink,
+    /// The tick whose state message was already sent (the announcement of leaving).
+    announced_tick: Option<u64>,
     entered_step: u64,
     first_cmd_step: Option<u64>,
     braked_unheard: bool,
@@ -137,21 +150,6 @@ fn wait_for_coordinator(
     }
 }
 
-fn publish_state(v: &SimVehicle, stamp: Time, route: Route, s_m: f64, speed_mps: f64) {
-    let p = route.pose(s_m);
-    let msg = VehicleState {
-        header: Header::intersection(stamp),
-        vehicle_id: v.id.clone(),
-        route: route.name().to_string(),
-        x: p.x,
-        y: p.y,
-        speed: speed_mps,
-    };
-    if let Err(e) = v.state_pub.publish(msg) {
-        tracing::warn!(vehicle_id = %v.id, error = ?e, "state not published");
-    }
-}
-
 /// Runs the open traffic of `config` against a coordinator over DDS; `on_step` is called
 /// after every step with the step index and the vehicles on the road.
 pub fn run_traffic_vehicles(
@@ -164,32 +162,36 @@ pub fn run_traffic_vehicles(
     wait_for_coordinator(ctx, config, shutdown)?;
     tracing::info!("coordinator found; open traffic starts");
     let pid = std::process::id();
+    let faults = LinkFaults::new(config.faults, config.traffic.seed)
+        .map_err(|e| create_err("link faults", e))?;
     let mut sim = TrafficSim::new(config.traffic);
     let mut live: BTreeMap<usize, Live> = BTreeMap::new();
     let mut waited: Vec<f64> = Vec::new();
     let mut never = 0usize;
     let mut braked = 0usize;
     let mut misses = 0u64;
+    let mut lost = 0u64;
     let mut most_alive = 0usize;
     let mut accel: Vec<f64> = Vec::new();
-    let mut got: Vec<Option<f64>> = Vec::new();
+    let mut chosen: BTreeMap<usize, f64> = BTreeMap::new();
     let mut before: Vec<RoadVehicle> = Vec::new();
-    let t0 = Instant::now();
-    let mut tick: u32 = 0;
+    let mut outbox: Outbox<usize> = Outbox::default();
+    let mut order: Vec<(u64, usize)> = Vec::new();
+    let timer = WallTimer::start();
+    let c0 = cycle_of_ns(timer.wall_ns()).map_or(0, |c| c + 2);
+    let t0 = timer.instant_of(crate::control::link::cycle_start_ns(c0));
     while !sim.finished() {
-        check_signal(shutdown)?;
         let step = sim.step_index();
-        let tick_at = t0 + config.period * tick;
-        let now = Instant::now();
-        if tick_at > now {
-            std::thread::sleep(tick_at - now);
-        }
+        let cycle = c0 + step;
+        send_until(&mut outbox, &live, timer.instant_of(WallTimer::tick_ns(cycle, 0)), shutdown)?;
         for rv in sim.vehicles() {
             if let std::collections::btree_map::Entry::Vacant(e) = live.entry(rv.key) {
                 let mut dds = make_vehicle(&mut node, format!("p{pid}t{}", rv.key))?;
                 dds.last_heard = Instant::now();
                 e.insert(Live {
                     dds,
+                    link: faults.vehicle(rv.key),
+                    announced_tick: None,
                     entered_step: step,
                     first_cmd_step: None,
                     braked_unheard: false,
@@ -198,92 +200,73 @@ pub fn run_traffic_vehicles(
             }
         }
         most_alive = most_alive.max(live.len());
-        let stamp = Time::now();
-        // Leaving vehicles first, so the coordinator drops them before deciding.
-        for v in live.values_mut() {
-            if let Some((route, s_m, speed)) = v.leaving {
-                publish_state(&v.dds, stamp, route, s_m, speed);
-                v.dds.passed_left = v.dds.passed_left.saturating_sub(1);
-            }
-        }
-        for rv in sim.vehicles() {
-            if let Some(v) = live.get(&rv.key) {
-                publish_state(&v.dds, stamp, rv.route, rv.s_m, rv.speed_mps);
-            }
-        }
-        let n = sim.vehicles().len();
-        got.clear();
-        got.resize(n, None);
-        let deadline = tick_at + config.period;
-        loop {
-            let now = Instant::now();
-            for (i, rv) in sim.vehicles().iter().enumerate() {
-                let Some(v) = live.get_mut(&rv.key) else {
-                    continue;
-                };
-                while let Ok(Some((cmd, _))) = v.dds.cmd_sub.take() {
-                    if !cmd.acceleration.is_finite() {
-                        continue;
-                    }
-                    v.dds.last_cmd_mps2 = cmd.acceleration;
-                    v.dds.last_heard = now;
-                    if cmd.state_stamp == stamp {
-                        got[i] = Some(cmd.acceleration);
-                    }
-                }
-            }
-            if got.iter().all(Option::is_some) || now >= deadline {
-                break;
-            }
-            std::thread::sleep(Duration::from_micros(200));
-        }
-        let now = Instant::now();
-        accel.clear();
+        order.clear();
+        order.extend(live.iter().map(|(&key, v)| (v.link.phase_us(), key)));
+        order.sort_unstable();
+        chosen.clear();
         let mut missed = false;
-        for (i, rv) in sim.vehicles().iter().enumerate() {
-            let Some(v) = live.get_mut(&rv.key) else {
-                accel.push(-ACCEL_MAX_MPS2);
+        for &(phase_us, key) in &order {
+            let tick_ns = WallTimer::tick_ns(cycle, phase_us);
+            let tick_at = timer.instant_of(tick_ns);
+            send_until(&mut outbox, &live, tick_at, shutdown)?;
+            let Some(v) = live.get_mut(&key) else {
                 continue;
             };
-            let a = match (got[i], v.first_cmd_step) {
-                (Some(a), first) => {
-                    if first.is_none() {
-                        v.first_cmd_step = Some(step);
-                    }
-                    a
+            if let Some((route, s_m, speed)) = v.leaving {
+                // Its final state, for `passed_ticks` ticks counting the announcement.
+                if v.announced_tick != Some(step) && v.dds.passed_left > 0 {
+                    v.dds.passed_left -= 1;
+                    let msg = state_msg(&v.dds, tick_ns, route, s_m, speed);
+                    lost += u64::from(!outbox.post(&mut v.link, step, tick_at, key, msg));
                 }
-                (None, None) => {
-                    if step - v.entered_step < config.hold_steps {
-                        0.0
-                    } else {
-                        v.braked_unheard = true;
-                        -ACCEL_MAX_MPS2
-                    }
-                }
-                (None, Some(_)) => {
-                    missed = true;
-                    if now.duration_since(v.dds.last_heard) > config.silence_brake_after {
-                        -ACCEL_MAX_MPS2
-                    } else {
-                        v.dds.last_cmd_mps2
-                    }
-                }
+                continue;
+            }
+            let Some(rv) = sim.vehicles().iter().find(|r| r.key == key) else {
+                continue;
             };
-            accel.push(a);
+            let msg = state_msg(&v.dds, tick_ns, rv.route, rv.s_m, rv.speed_mps);
+            lost += u64::from(!outbox.post(&mut v.link, step, tick_at, key, msg));
+            let now = Instant::now();
+            v.dds.take_commands(now);
+            let a = if v.dds.heard_any {
+                let (a, on_time) = v.dds.command_for(cycle, now, config.silence_brake_after);
+                if on_time && v.first_cmd_step.is_none() {
+                    v.first_cmd_step = Some(step);
+                }
+                missed |= !on_time && v.first_cmd_step.is_some();
+                a
+            } else if step - v.entered_step < config.hold_steps {
+                0.0
+            } else {
+                v.braked_unheard = true;
+                -ACCEL_MAX_MPS2
+            };
+            chosen.insert(key, a);
         }
         misses += u64::from(missed);
+        accel.clear();
+        accel.extend(
+            sim.vehicles()
+                .iter()
+                .map(|rv| chosen.get(&rv.key).copied().unwrap_or(-ACCEL_MAX_MPS2)),
+        );
         before.clear();
         before.extend_from_slice(sim.vehicles());
         let events = sim.step(&accel);
         let dt_s = DT_S;
+        let now = Instant::now();
         for key in events.passed.iter().chain(&events.collided) {
             let Some(v) = live.get_mut(key) else {
                 continue;
             };
             if let Some(rv) = before.iter().find(|b| b.key == *key) {
+                // It says so at once: its state message of the next tick, sent now.
                 let s_m = (rv.s_m + rv.speed_mps * dt_s).max(rv.route.passed_s_m());
                 v.leaving = Some((rv.route, s_m, rv.speed_mps));
-                v.dds.passed_left = config.passed_ticks;
+                v.dds.passed_left = config.passed_ticks.saturating_sub(1);
+                v.announced_tick = Some(step + 1);
+                let msg = state_msg(&v.dds, timer.wall_ns(), rv.route, s_m, rv.speed_mps);
+                lost += u64::from(!outbox.post(&mut v.link, step + 1, now, *key, msg));
             }
             match v.first_cmd_step {
                 Some(first) => waited.push((first - v.entered_step) as f64),
@@ -292,18 +275,20 @@ pub fn run_traffic_vehicles(
             braked += usize::from(v.braked_unheard);
         }
         // Writers of vehicles that announced their leaving are deleted (dropped).
-        live.retain(|_, v| v.leaving.is_none() || v.dds.passed_left > 0);
+        live.retain(|&key, v| v.leaving.is_none() || v.dds.passed_left > 0 || outbox.holds(key));
         on_step(step, sim.vehicles());
-        tick += 1;
-        if tick.is_multiple_of(600) {
+        if (step + 1).is_multiple_of(600) {
             ctx.check_alive()?;
         }
     }
     // Last announcements before the participant goes.
-    let stamp = Time::now();
+    while let Some(at) = outbox.next_at() {
+        send_until(&mut outbox, &live, at, shutdown)?;
+    }
+    let stamp = Time::now().as_nanos();
     for v in live.values() {
         if let Some((route, s_m, speed)) = v.leaving {
-            publish_state(&v.dds, stamp, route, s_m, speed);
+            publish(&v.dds, state_msg(&v.dds, stamp, route, s_m, speed));
         }
     }
     std::thread::sleep(Duration::from_millis(200));
@@ -343,7 +328,22 @@ pub fn run_traffic_vehicles(
         figures: TrafficFigures::of_run(&run),
         discovery,
         deadline_misses: misses,
+        states_lost: lost,
         most_vehicles_alive: most_alive,
         log,
+    })
+}
+
+/// Sends `outbox`'s messages due before `until` for the vehicles still alive.
+fn send_until(
+    outbox: &mut Outbox<usize>,
+    live: &BTreeMap<usize, Live>,
+    until: Instant,
+    shutdown: &ShutdownSignal,
+) -> Result<(), VehiclesError> {
+    super::link::send_until(outbox, until, shutdown, |key, msg| {
+        if let Some(v) = live.get(&key) {
+            publish(&v.dds, msg);
+        }
     })
 }
