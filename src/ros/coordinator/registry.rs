@@ -29,9 +29,15 @@ use crate::ros::msgs::{AccelerationCommand, Time};
 use crate::scenario::Route;
 
 /// Age (cycles) from which a vehicle whose carried-forward estimate is past the box exit
-/// counts as passed without a state saying so (its own announcements were lost). Younger
-/// states are left to the vehicle's announcement, as offline the simulator's truth decides.
+/// (by [`PASSED_BY_ESTIMATE_MARGIN_M`]) counts as passed without a state saying so (its own
+/// announcements were lost). Younger states are left to the vehicle's announcement, as
+/// offline the simulator's truth decides.
 pub const PASSED_BY_ESTIMATE_AGE_CYCLES: u32 = 2;
+
+/// How far past the box exit an estimate must be to count its vehicle passed (m): well
+/// beyond the carried-forward error (centimetres), so a vehicle still short of the exit is
+/// never dropped; about a cycle's travel at full speed.
+pub const PASSED_BY_ESTIMATE_MARGIN_M: f64 = 1.0;
 
 /// The last accepted state of a vehicle (what validation compares the next one with).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -383,7 +389,8 @@ fn scene_entry(t: &mut Track, cycle: u64, rule: &AgeRule, decided_at: Instant) -
     if e.treatment == Treatment::Gone {
         return None;
     }
-    if e.age_cycles >= PASSED_BY_ESTIMATE_AGE_CYCLES && e.s_m >= route.passed_s_m() {
+    let past_exit = e.s_m >= route.passed_s_m() + PASSED_BY_ESTIMATE_MARGIN_M;
+    if e.age_cycles >= PASSED_BY_ESTIMATE_AGE_CYCLES && past_exit {
         t.passed = true;
         return None;
     }
@@ -515,7 +522,7 @@ mod tests {
         r.accept("a", &valid(Route::DL, 10.0, start), at);
         r.accept("b", &valid(Route::UD, 10.0, start), at);
         let exit = Route::RL.passed_s_m();
-        r.accept("c", &valid(Route::RL, exit - 0.8, start), at);
+        r.accept("c", &valid(Route::RL, exit - 0.3, start), at);
         assert_eq!(scene_of(&mut r, C0).0.len(), 3);
         // a announces it passed; b goes silent; c's estimate runs past the exit.
         let s1 = cycle_start_ns(C0 + 1);
@@ -536,10 +543,11 @@ mod tests {
             let (_, changes) = scene_of(&mut r, C0 + k);
             left.extend(changes.left.into_iter().map(|id| (id, k)));
         }
-        // a at the next decision; c once its state is two cycles old; b after 2 s.
+        // a at the next decision; c once its state is two cycles old or more and its
+        // estimate 1 m past the exit (0.7 m at two cycles, 1.3 m at three); b after 2 s.
         assert_eq!(
             left,
-            vec![("a".to_string(), 2), ("c".to_string(), 2), ("b".to_string(), 21)]
+            vec![("a".to_string(), 2), ("c".to_string(), 3), ("b".to_string(), 21)]
         );
         // Heard again, b is back with its key; an episode event ends it.
         let s = cycle_start_ns(C0 + 26);

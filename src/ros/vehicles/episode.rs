@@ -232,8 +232,11 @@ pub(super) fn make_vehicle(node: &mut Node, id: String) -> Result<SimVehicle, Ve
             &qos::command_qos(),
         )
         .map_err(|e| create_err(&cmd_topic, e))?;
+    // Commands for the next cycle can arrive before the vehicle's tick of this one (its
+    // phase is late in the cycle): keep a few, so the tick still finds its own.
+    let keep = qos::command_qos().history(ros2_client::qos::History::KeepLast { depth: 4 });
     let cmd_sub = node
-        .create_subscription::<AccelerationCommand>(&ct, None)
+        .create_subscription::<AccelerationCommand>(&ct, Some(keep))
         .map_err(|e| create_err(&cmd_topic, e))?;
     let sname = topics::ros_name(&state_topic).map_err(|e| create_err(&state_topic, e))?;
     let st = node
