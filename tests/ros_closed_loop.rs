@@ -1,7 +1,7 @@
 //! The closed loop over real DDS equals its offline twin: `crossway serve` and
 //! `crossway vehicles` run as separate processes; every episode's outcome and length match
 //! the offline evaluation with the same controller and seeds, and the trajectories agree to
-//! 1e-6 m when no deadline was missed. The coordinator decides on the clock, 20 ms before
+//! 1e-6 m when no deadline was missed. The coordinator decides on the clock, 50 ms before
 //! each cycle, so over DDS every state a decision uses is one cycle old, carried forward
 //! with its command (the episode's initial states excepted: they are announced ahead). The
 //! offline reference is therefore the twin `crossway eval --delay-ms 1` (synchronised

@@ -1,6 +1,7 @@
 //! The coordinator's inputs, with the test itself as the vehicles:
 //! - discovery: vehicles appearing at run time are commanded (time measured), a vehicle
-//!   that stops publishing is dropped after 0.3 s, one whose writer goes away is unsubscribed;
+//!   that stops publishing is still commanded on its carried-forward state for 2 s (the
+//!   default age rule) and dropped then, one whose writer goes away is unsubscribed;
 //! - bad input: every kind of bad message is dropped and published on /crossway/rejected with
 //!   its reason, a vehicle that never sent a valid state is never commanded, and the
 //!   coordinator keeps serving the good vehicle; SIGINT then stops it with exit code 0.
@@ -129,16 +130,18 @@ fn vehicles_are_discovered_at_run_time_and_dropped_when_silent_or_gone() {
         {
             a_stopped = Some(Instant::now());
         }
-        if a_stopped.is_some_and(|t| now.duration_since(t) > Duration::from_millis(1200)) {
+        if a_stopped.is_some_and(|t| now.duration_since(t) > Duration::from_millis(2800)) {
             break;
         }
     }
     let a_stopped = a_stopped.expect("both vehicles were commanded");
     assert_eq!(max_vehicles, 2, "the status never counted both vehicles");
     let silent_for = a_last_cmd.unwrap().saturating_duration_since(a_stopped);
+    // Gone once its newest state is more than 20 cycles old: its last command is that of
+    // the 20th cycle after its last state (the test's 50 ms loop adds up to 0.1 s).
     assert!(
-        silent_for < Duration::from_millis(300 + 200),
-        "vehicle a still commanded {silent_for:?} after its last state"
+        silent_for > Duration::from_millis(1700) && silent_for < Duration::from_millis(2300),
+        "vehicle a commanded {silent_for:?} after its last state (want about 2 s)"
     );
     assert!(
         b_cmds_after_a_stopped >= 10,

@@ -42,7 +42,7 @@ pub fn plot_report(d: &Decoded, out_dir: &Path) -> Result<Vec<PathBuf>, PlotErro
     draw_histograms(
         &[
             (
-                "cycle latency: newest state received -> last command (ms)",
+                "cycle latency: decision instant -> last command (ms)",
                 &latency_ms,
             ),
             (

@@ -185,7 +185,7 @@ pub fn render(r: &LatencyReport) -> String {
     let _ = writeln!(out);
     let _ = writeln!(
         out,
-        "Cycle latency (newest state received -> last command published): {}",
+        "Cycle latency (decision instant -> last command published): {}",
         spread(&r.cycle_latency_s)
     );
     let _ = writeln!(

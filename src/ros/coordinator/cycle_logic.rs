@@ -411,7 +411,7 @@ mod tests {
                 }
                 published.extend(cmds);
                 // Nothing more is due before the next decision instant.
-                clock.set_ns(ns + 150_000_000);
+                clock.set_ns(ns + 120_000_000);
                 assert!(run(&mut logic, &clock, &mut registry, &mut summary).is_none());
             }
             assert_eq!(published.len(), 60);

@@ -24,7 +24,7 @@
 //! - [`node`]: the event loop tying them together on a tokio runtime.
 //!
 //! The coordinator decides on the clock: one decision every 0.1 s on the wall-clock grid
-//! (`lead`, 20 ms, before each cycle starts), whatever has arrived. Each vehicle's newest
+//! (`lead`, 50 ms, before each cycle starts), whatever has arrived. Each vehicle's newest
 //! state is carried forward to the decision's cycle on the prior model with the commands it
 //! was given, so a lost or late state costs accuracy, never latency (docs/faults.md).
 

@@ -7,7 +7,7 @@
 //! - a sample from a reader task ([`super::inputs`]: vehicle states, episode events), taken
 //!   with every other sample already queued; it waits in its vehicle's inbox for the next
 //!   decision ([`super::registry`]);
-//! - the next decision instant: a fixed 10 Hz timer on the wall-clock grid, `lead` (20 ms)
+//! - the next decision instant: a fixed 10 Hz timer on the wall-clock grid, `lead` (50 ms)
 //!   before each cycle starts ([`super::cycle_logic`]), which never waits for arrivals; or
 //!   a held status expires;
 //! - a shadow result, completing its cycle's status;

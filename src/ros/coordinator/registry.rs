@@ -123,8 +123,11 @@ impl Default for TriggerConfig {
 }
 
 /// Default decision lead (ms): ample for the decision and the commands' way to the vehicles
-/// (a few ms here), short enough that most states sent within a cycle are used in the next.
-pub const DEFAULT_LEAD_MS: u64 = 20;
+/// (a few ms here; up to some 50 ms of scheduling delay on a loaded host), so that even a
+/// vehicle ticking at the very start of a cycle has its command. A state measured in the
+/// first half of a cycle (phase plus delay under 50 ms) is used by the next decision, one
+/// cycle old; a later one two cycles old: accuracy only, the carry-forward covers it.
+pub const DEFAULT_LEAD_MS: u64 = 50;
 
 impl TriggerConfig {
     /// The lead in ns.
@@ -450,7 +453,7 @@ mod tests {
     fn decisions_run_lead_before_their_cycle_and_never_early() {
         let t = TriggerConfig::default();
         let d = t.decision_ns(C0);
-        assert_eq!(d, cycle_start_ns(C0) - 20_000_000);
+        assert_eq!(d, cycle_start_ns(C0) - 50_000_000);
         assert_eq!(t.latest_decided_by(d), Some(C0));
         assert_eq!(t.latest_decided_by(d - 1), Some(C0 - 1));
         assert_eq!(t.latest_decided_by(d + 99_999_999), Some(C0));
