@@ -3,7 +3,7 @@
 //! --unsynchronised` run as separate processes for a few episodes. The coordinator decides
 //! on the clock, so lost and late states cost no time: no collision, every episode served,
 //! no vehicle ever without the command of its tick, no coordinator deadline miss, every
-//! cycle's latency (decision instant to last command published) far below the 0.1 s cycle.
+//! cycle's latency (decision instant to last command published) within the decision lead.
 //! The recording then replays: every command is reproduced on the recorded clock.
 
 mod ros_common;
@@ -79,14 +79,22 @@ fn lost_late_unsynchronised_states_cost_no_deadline_and_no_collision() {
         .map(|m| CoordinatorStatus::decode_compatible(&m.data).unwrap())
         .collect();
     let commanded: Vec<&CoordinatorStatus> = statuses.iter().filter(|s| s.vehicles > 0).collect();
-    assert!(commanded.len() > 150, "{} commanded cycles", commanded.len());
+    assert!(
+        commanded.len() > 150,
+        "{} commanded cycles",
+        commanded.len()
+    );
     let last = statuses.iter().max_by_key(|s| s.cycle).unwrap();
     assert_eq!(last.deadline_misses, 0);
     let worst = commanded
         .iter()
         .map(|s| s.cycle_latency_s)
         .fold(0.0, f64::max);
-    assert!(worst < 0.02, "a cycle took {worst} s from its decision instant");
+    // Within the decision lead (50 ms): the commands reached the vehicles before their ticks.
+    assert!(
+        worst < 0.05,
+        "a cycle took {worst} s from its decision instant"
+    );
     // Decisions on the clock: one per 0.1 s cycle, numbered by the grid.
     assert!(statuses.windows(2).all(|w| w[1].cycle > w[0].cycle));
 

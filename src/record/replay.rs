@@ -207,7 +207,14 @@ pub fn replay(
         // Live, a decision sees what arrived by its instant: decide up to just before.
         let log_ns = arrival.log_ns();
         let before = clock.instant_at(log_ns.saturating_sub(1));
-        run_due_until(&clock, before, &mut logic, &mut admission, &mut summary, &mut replayed);
+        run_due_until(
+            &clock,
+            before,
+            &mut logic,
+            &mut admission,
+            &mut summary,
+            &mut replayed,
+        );
         clock.set_ns(log_ns);
         match arrival {
             Arrival::State(s) => {

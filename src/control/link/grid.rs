@@ -16,7 +16,7 @@ const TOLERANCE_NS: i64 = 1_000;
 /// before it (1 µs tolerance); `None` before the epoch.
 pub fn cycle_of_ns(ns: i64) -> Option<u64> {
     let shifted = ns.checked_add(TOLERANCE_NS)?;
-    (shifted >= 0).then(|| (shifted / CYCLE_NS) as u64)
+    (shifted >= 0).then_some((shifted / CYCLE_NS) as u64)
 }
 
 /// Wall instant (ns since the epoch) at which cycle `cycle` starts (saturating).

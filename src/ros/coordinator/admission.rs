@@ -5,9 +5,9 @@
 use std::time::{Duration, Instant};
 
 use super::registry::{Accepted, Registry};
-use crate::control::link::AgeRule;
 use super::rejects::RejectCounter;
 use super::validate::{validate, ValidationLimits};
+use crate::control::link::AgeRule;
 use crate::ros::msgs::{Header, RejectedInput, Time};
 
 /// The registry and the reject counters, fed one state at a time.

@@ -128,7 +128,11 @@ impl CycleLogic {
             .latest_decided_by(wall_ns)
             .filter(|&c| c >= self.next_cycle)?;
         if cycle > self.next_cycle {
-            tracing::warn!(skipped = cycle - self.next_cycle, cycle, "decision instants missed: skipped");
+            tracing::warn!(
+                skipped = cycle - self.next_cycle,
+                cycle,
+                "decision instants missed: skipped"
+            );
         }
         self.next_cycle = cycle + 1;
         self.cycle = cycle;
@@ -465,7 +469,11 @@ mod tests {
         }
         // A vehicle arrives: the next decision commands it.
         registry.add("a", clock.now());
-        registry.accept("a", &state(Route::DL, clock.wall().as_nanos()), clock.wall());
+        registry.accept(
+            "a",
+            &state(Route::DL, clock.wall().as_nanos()),
+            clock.wall(),
+        );
         let wake = logic.next_wake(&clock).unwrap();
         clock.set_to(wake + Duration::from_millis(3));
         let (cmds, status) = run(&mut logic, &clock, &mut registry, &mut summary).unwrap();

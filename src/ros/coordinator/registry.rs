@@ -311,9 +311,8 @@ impl Registry {
         }
         let rule = self.rule;
         for t in self.tracks.values_mut() {
-            let heard_by_end = ended.is_some_and(|at| {
-                t.state.is_some_and(|s| s.received.as_nanos() <= at)
-            });
+            let heard_by_end =
+                ended.is_some_and(|at| t.state.is_some_and(|s| s.received.as_nanos() <= at));
             deliver(t, decided_ns);
             if heard_by_end {
                 t.passed = true;
@@ -380,7 +379,12 @@ fn deliver(t: &mut Track, decided_ns: i64) {
 }
 
 /// `t`'s place in the scene of `cycle`, if it is in it (key not yet set).
-fn scene_entry(t: &mut Track, cycle: u64, rule: &AgeRule, decided_at: Instant) -> Option<SceneEntry> {
+fn scene_entry(
+    t: &mut Track,
+    cycle: u64,
+    rule: &AgeRule,
+    decided_at: Instant,
+) -> Option<SceneEntry> {
     if t.passed {
         return None;
     }
@@ -550,7 +554,11 @@ mod tests {
         // estimate 1 m past the exit (0.7 m at two cycles, 1.3 m at three); b after 2 s.
         assert_eq!(
             left,
-            vec![("a".to_string(), 2), ("c".to_string(), 3), ("b".to_string(), 21)]
+            vec![
+                ("a".to_string(), 2),
+                ("c".to_string(), 3),
+                ("b".to_string(), 21)
+            ]
         );
         // Heard again, b is back with its key; an episode event ends it.
         let s = cycle_start_ns(C0 + 26);
@@ -577,7 +585,11 @@ mod tests {
         let mut r = Registry::new(rule);
         r.add("a", Instant::now());
         let s = cycle_start_ns(C0);
-        r.accept("a", &valid(Route::DL, 10.0, s), Time::from_nanos(s - 50_000_000));
+        r.accept(
+            "a",
+            &valid(Route::DL, 10.0, s),
+            Time::from_nanos(s - 50_000_000),
+        );
         let mut braked = Vec::new();
         for k in 0..5 {
             let (scene, _) = scene_of(&mut r, C0 + k);

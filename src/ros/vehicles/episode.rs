@@ -201,7 +201,13 @@ impl SimVehicle {
 }
 
 /// A state message of vehicle `v` stamped `stamp_ns` (ns since the epoch).
-pub(super) fn state_msg(v: &SimVehicle, stamp_ns: i64, route: Route, s_m: f64, speed_mps: f64) -> VehicleState {
+pub(super) fn state_msg(
+    v: &SimVehicle,
+    stamp_ns: i64,
+    route: Route,
+    s_m: f64,
+    speed_mps: f64,
+) -> VehicleState {
     let p = route.pose(s_m);
     VehicleState {
         header: Header::intersection(Time::from_nanos(stamp_ns)),
@@ -384,10 +390,12 @@ fn run_one(
     // stamped for it (the state from which each vehicle applies c0's command).
     let timer = WallTimer::start();
     let now_ns = timer.wall_ns();
-    let c0 = cycle_of_ns(now_ns + ANNOUNCE_AHEAD_MS * 1_000_000)
-        .map_or(0, |c| c + 1);
+    let c0 = cycle_of_ns(now_ns + ANNOUNCE_AHEAD_MS * 1_000_000).map_or(0, |c| c + 1);
     for (v, sv) in vehicles.iter().zip(sim.vehicles()) {
-        publish(&v.dds, state_msg(&v.dds, cycle_start_ns(c0), sv.route, sv.s_m, sv.speed_mps));
+        publish(
+            &v.dds,
+            state_msg(&v.dds, cycle_start_ns(c0), sv.route, sv.s_m, sv.speed_mps),
+        );
     }
     tracing::info!(
         episode = index,
@@ -452,7 +460,8 @@ fn run_one(
             }
             accel[i] = if sv.in_scene {
                 let (a, on_time) =
-                    v.dds.command_for(cycle, Instant::now(), config.silence_brake_after);
+                    v.dds
+                        .command_for(cycle, Instant::now(), config.silence_brake_after);
                 missed |= !on_time;
                 a
             } else {

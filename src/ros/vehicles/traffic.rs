@@ -31,10 +31,10 @@ use crate::control::link::{cycle_of_ns, LinkFaultConfig, LinkFaults, VehicleLink
 use crate::eval::stats::nearest_rank;
 use crate::eval::traffic::{TrafficFigures, TrafficRun};
 use crate::ros::dds::DdsContext;
+use crate::ros::msgs::Time;
 use crate::ros::signals::ShutdownSignal;
 use crate::ros::topics;
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
-use crate::ros::msgs::Time;
 use crate::scenario::traffic::{RoadVehicle, TrafficConfig, TrafficLog, TrafficSim};
 use crate::scenario::Route;
 
@@ -183,7 +183,12 @@ pub fn run_traffic_vehicles(
     while !sim.finished() {
         let step = sim.step_index();
         let cycle = c0 + step;
-        send_until(&mut outbox, &live, timer.instant_of(WallTimer::tick_ns(cycle, 0)), shutdown)?;
+        send_until(
+            &mut outbox,
+            &live,
+            timer.instant_of(WallTimer::tick_ns(cycle, 0)),
+            shutdown,
+        )?;
         for rv in sim.vehicles() {
             if let std::collections::btree_map::Entry::Vacant(e) = live.entry(rv.key) {
                 let mut dds = make_vehicle(&mut node, format!("p{pid}t{}", rv.key))?;
