@@ -197,9 +197,10 @@ pub struct AccelerationCommand {
     /// Commanded acceleration [m/s^2], held until the next command; always finite and
     /// within [-5, 5] (clamped at the coordinator's output).
     pub acceleration: f64,
-    /// Stamp of the state the command was computed from.
+    /// Stamp of the newest state the command was computed from (carried forward).
     pub state_stamp: Time,
-    /// Coordinator cycle number.
+    /// Cycle the command is for: the 0.1 s slot of the wall-clock grid (`k` starts at
+    /// `k * 0.1 s` after the epoch); a vehicle applies it from its tick in that cycle.
     pub cycle: u64,
     /// Controller that produced it: `policy`, `vics`, `fcfs` or `brake`.
     pub source: String,
