@@ -36,7 +36,7 @@ pub struct VehiclesConfig {
     pub match_timeout: Duration,
     /// Wait after matching before the clock starts (lets reliable matching settle).
     pub settle: Duration,
-    /// Pause between episodes (longer than the coordinator's 0.3 s staleness).
+    /// Pause between episodes (the episode event has ended the scene by then).
     pub gap: Duration,
     /// Ticks a passed vehicle keeps publishing its final state.
     pub passed_ticks: u32,
