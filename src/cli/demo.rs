@@ -64,6 +64,9 @@ pub struct DemoArgs {
     /// --no-supervisor`), only to measure what the supervisor costs or prevents.
     #[arg(long)]
     pub no_supervisor: bool,
+    /// Faults of the vehicles' state messages, passed on to `crossway vehicles`.
+    #[command(flatten, next_help_heading = "Link faults (docs/faults.md)")]
+    pub faults: super::faults::LinkFaultArgs,
 }
 
 /// Upper bound on the drain after open traffic's last arrival (the simulator's own bound).
@@ -100,6 +103,8 @@ fn vehicles_args(args: &DemoArgs) -> anyhow::Result<(Vec<String>, Duration)> {
             EPISODE_WALL_BOUND * args.episodes
         }
     };
+    args.faults.config()?;
+    out.extend(args.faults.to_args());
     Ok((out, bound))
 }
 

@@ -34,7 +34,7 @@ pub struct ReplayArgs {
     /// The recording (MCAP, as written by `crossway serve --record` or `crossway demo`).
     #[arg(value_name = "REC.mcap")]
     pub recording: PathBuf,
-    /// The chain, gather window and controller options the recording was made with (as
+    /// The chain, decision lead and controller options the recording was made with (as
     /// `crossway serve`).
     #[command(flatten)]
     pub decision: ChainArgs,
@@ -48,7 +48,7 @@ pub struct ReplayArgs {
 
 /// Runs `crossway replay`.
 pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
-    let gather = args.decision.gather()?;
+    let lead = args.decision.lead()?;
     if !(args.tolerance_mps2.is_finite() && args.tolerance_mps2 >= 0.0) {
         anyhow::bail!("--tolerance-mps2 must be a finite number >= 0");
     }
@@ -58,7 +58,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
         .decision
         .build(args.decision.options.vics_budget_ms, supervised)?;
     let mut config = CoordinatorConfig::default();
-    config.trigger.gather = gather;
+    config.trigger.lead = lead;
     let report = replay(&recording, chain, &config, args.tolerance_mps2)
         .with_context(|| format!("replaying {}", args.recording.display()))?;
     println!("Replay of {}", args.recording.display());

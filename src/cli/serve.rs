@@ -43,12 +43,12 @@ pub struct ChainArgs {
         value_delimiter = ','
     )]
     pub chain: Vec<String>,
-    /// Longest wait for the rest of a cycle's states after the first one arrived (ms). A
-    /// cycle runs as soon as every expected vehicle has sent its state, so this only costs
-    /// time when a vehicle's state is late or lost; a vehicle that missed a cycle is not
-    /// waited for again until it sends.
-    #[arg(long, value_name = "MS", default_value_t = 25.0)]
-    pub gather_ms: f64,
+    /// How long before each 0.1 s cycle starts its decision runs (ms). Decisions run on the
+    /// clock, never waiting for states: each vehicle's newest state is carried forward to
+    /// the cycle with the commands it was given. The lead must cover the decision and the
+    /// commands' way to the vehicles, which apply the newest command for their tick.
+    #[arg(long, value_name = "MS", default_value_t = coordinator::registry::DEFAULT_LEAD_MS as f64)]
+    pub lead_ms: f64,
     /// Options of the controllers and of the supervisor (`--policy`, default
     /// policies/ma-ppo.json; `--vics-budget-ms`; `--supervisor-k`, `--supervisor-noise`).
     #[command(flatten)]
@@ -56,9 +56,9 @@ pub struct ChainArgs {
 }
 
 impl ChainArgs {
-    /// The gather window.
-    pub fn gather(&self) -> anyhow::Result<Duration> {
-        ms(self.gather_ms, "gather-ms")
+    /// The decision lead (`--lead-ms`, below one cycle).
+    pub fn lead(&self) -> anyhow::Result<Duration> {
+        lead(self.lead_ms)
     }
 
     /// The chain's links with their controllers, and the supervisor behind them unless
@@ -73,7 +73,7 @@ impl ChainArgs {
 #[derive(Debug, clap::Args)]
 #[command(after_help = format!("Controllers:\n{}", super::controllers::controller_list()))]
 pub struct ServeArgs {
-    /// The chain, the gather window and the controllers' options.
+    /// The chain, the decision lead and the controllers' options.
     #[command(flatten)]
     pub decision: ChainArgs,
     /// Largest compute time accepted from a chain link (ms); beyond it
@@ -105,6 +105,15 @@ pub struct ServeArgs {
     /// Stop after this many cycles (for tests).
     #[arg(long, hide = true)]
     pub max_cycles: Option<u64>,
+}
+
+/// `--lead-ms`: below one cycle.
+fn lead(value: f64) -> anyhow::Result<Duration> {
+    let lead = ms(value, "lead-ms")?;
+    if lead >= Duration::from_millis(100) {
+        anyhow::bail!("--lead-ms must be below the 100 ms cycle, got {value}");
+    }
+    Ok(lead)
 }
 
 fn ms(value: f64, name: &str) -> anyhow::Result<Duration> {
@@ -211,8 +220,7 @@ pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         deadline: ms(args.deadline_ms, "deadline-ms")?,
         trigger: coordinator::registry::TriggerConfig {
-            gather: args.decision.gather()?,
-            ..Default::default()
+            lead: args.decision.lead()?,
         },
         max_cycles: args.max_cycles,
         ..CoordinatorConfig::default()

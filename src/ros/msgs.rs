@@ -236,9 +236,10 @@ crossway_message! {
         /// Commanded acceleration [m/s^2], held until the next command; always finite and
         /// within [-5, 5] (clamped at the coordinator's output).
         pub acceleration: f64,
-        /// Stamp of the state the command was computed from.
+        /// Stamp of the newest state the command was computed from (carried forward).
         pub state_stamp: Time,
-        /// Coordinator cycle number.
+        /// Cycle the command is for: the 0.1 s slot of the wall-clock grid (`k` starts at
+        /// `k * 0.1 s` after the epoch); a vehicle applies it from its tick in that cycle.
         pub cycle: u64,
         /// Controller that produced it: `policy`, `vics`, `fcfs` or `brake`.
         pub source: String,
@@ -250,7 +251,7 @@ crossway_message! {
     pub struct CoordinatorStatus {
         /// Stamp = time of publication, frame `intersection`.
         pub header: Header,
-        /// Coordinator cycle number.
+        /// Cycle of the wall-clock grid this status is for (as `AccelerationCommand.cycle`).
         pub cycle: u64,
         /// Vehicles commanded this cycle.
         pub vehicles: u32,
@@ -262,7 +263,7 @@ crossway_message! {
         pub policy_compute_s: f64,
         /// VICS compute time [s]; NaN when VICS did not run.
         pub vics_compute_s: f64,
-        /// Newest state received to last command published [s].
+        /// From the decision instant to the last command published [s].
         pub cycle_latency_s: f64,
         /// Cumulative deadline misses.
         pub deadline_misses: u32,
