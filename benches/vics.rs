@@ -174,12 +174,12 @@ fn trace(config: VicsConfig, seed: u64, every: u32) {
         if sim.steps().is_multiple_of(every) {
             let o = c.last_solve();
             println!(
-                "step {} obj {:.1} viol {:.3} it {} ex {}",
+                "step {} obj {:.1} viol {:.3} it {} stop {:?}",
                 sim.steps(),
                 o.objective,
                 o.max_violation,
                 o.iterations,
-                o.budget_exhausted
+                o.termination
             );
             for (j, v) in scene.iter().enumerate() {
                 println!(

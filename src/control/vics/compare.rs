@@ -2,12 +2,10 @@
 //! `vics`'s solver reaches the optimum the paper's algorithm would (used by a test and by
 //! `benches/vics.rs`, which reports the gap over closed-loop states).
 
-use super::auglag::AugLag;
 use super::clock::Deadline;
 use super::config::SolverKind;
-use super::newton::BlockNewton;
 use super::problem::Problem;
-use super::slsqp_solver::SlsqpSolver;
+use super::solver::{Limits, Solver, WarmStart};
 use crate::control::clock::WallClock;
 
 /// Both solvers' results on one problem.
@@ -47,30 +45,26 @@ pub fn compare_with_slsqp(
     // An hour: no deadline in practice, on the wall clock SLSQP's time model needs.
     let wall = WallClock::new();
     let unbounded = Deadline::after_ms(&wall, 3_600_000.0);
-    let mut x_ours = warm.to_vec();
-    let ours = match solver {
-        SolverKind::BlockNewton => BlockNewton::default().solve(
-            problem,
-            &mut x_ours,
-            &[],
-            None,
-            &problem.order,
+    let ours = Solver::new(solver).solve(
+        problem,
+        warm.to_vec(),
+        WarmStart::default(),
+        Limits {
             tolerance,
             max_iterations,
-            &unbounded,
-        ),
-        _ => AugLag::default().solve(
-            problem,
-            &mut x_ours,
-            &[],
-            None,
-            tolerance,
-            max_iterations,
-            &unbounded,
-        ),
-    };
-    let mut x_sqp = warm.to_vec();
-    let sqp = SlsqpSolver::default().solve(problem, &mut x_sqp, 1e-9, 2000, &unbounded);
+        },
+        &unbounded,
+    );
+    let sqp = Solver::new(SolverKind::Slsqp).solve(
+        problem,
+        warm.to_vec(),
+        WarmStart::default(),
+        Limits {
+            tolerance: 1e-9,
+            max_iterations: 2000,
+        },
+        &unbounded,
+    );
     SolverComparison {
         ours: ours.objective,
         slsqp: sqp.objective,

@@ -6,12 +6,13 @@
 //!
 //! Two variants share the problem code ([`problem`]):
 //! - `vics-paper` ([`VicsConfig::paper`]): the paper's formulation exactly, solved with
-//!   SLSQP ([`slsqp_solver`]), the paper's algorithm.
+//!   SLSQP ([`solver::slsqp`]), the paper's algorithm.
 //! - `vics` ([`VicsConfig::fallback`]): the real-time fallback, with the documented changes
 //!   listed in [`config`] (car following in shared lanes, risk over the overlap stretch, a
 //!   first-come-first-served priority order with hard stretch exclusion, a terminal
-//!   progress term), solved by our structure-aware augmented Lagrangian with block
-//!   projected Newton ([`newton`]); [`compare`] checks it against SLSQP.
+//!   progress term), solved by our structure-aware augmented Lagrangian
+//!   ([`solver::outer`]) around block projected Newton ([`solver::newton`]); [`compare`]
+//!   checks it against SLSQP.
 //!
 //! The either-or safety conditions (wait until the other has left, or go) are decided from
 //! the warm start and kept as commitments from cycle to cycle ([`problem::Commitments`]);
@@ -24,32 +25,28 @@
 //! step; `vics-paper` runs SLSQP in chunks sized from its measured iteration time, since an
 //! SLSQP iteration cannot be interrupted).
 
-pub mod auglag;
 pub mod clock;
 pub mod compare;
 pub mod config;
-pub mod lbfgs;
-pub mod newton;
 pub mod order;
 pub mod problem;
-pub mod slsqp_solver;
+pub mod solver;
 
 #[cfg(test)]
 mod tests;
 
-pub use auglag::SolveOutcome;
 pub use config::{
     CarFollowing, CostWeights, PriorityRule, RiskDistance, SolverKind, StretchExclusion,
     VicsConfig, DEFAULT_BUDGET_MS,
 };
+pub use solver::{Solution, SolveSummary, Termination};
 
 use super::clock::{Clock, WallClock};
 use super::{ControlError, Controller, DecisionInfo, Scene, SceneVehicle};
-use auglag::{AugLag, FEASIBILITY_TOL};
 use clock::Deadline;
 use order::PriorityOrder;
 use problem::{Commitments, Problem, RowId, StartState};
-use slsqp_solver::SlsqpSolver;
+use solver::{Limits, Solver, WarmStart, FEASIBILITY_TOL};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -66,9 +63,7 @@ pub struct Vics {
     /// Shifted plan of each vehicle (T accelerations), by key.
     warm: HashMap<usize, Vec<f64>>,
     order: PriorityOrder,
-    auglag: AugLag,
-    newton: newton::BlockNewton,
-    slsqp: SlsqpSolver,
+    solver: Solver,
     start: Vec<StartState>,
     ranks: Vec<f64>,
     x: Vec<f64>,
@@ -80,7 +75,7 @@ pub struct Vics {
     /// Switching steps committed by the last cycle's problem.
     commitments: Commitments,
     mu: Vec<f64>,
-    last: SolveOutcome,
+    last: SolveSummary,
     /// The clock budgets are measured on (the wall clock unless set).
     clock: Arc<dyn Clock>,
 }
@@ -96,8 +91,8 @@ impl Vics {
             crate::scenario::Route::DL,
         );
         let clock = WallClock::shared();
-        let mut slsqp = SlsqpSolver::default();
-        if config.solver == SolverKind::Slsqp {
+        let mut solver = Solver::new(config.solver);
+        if let Some(slsqp) = solver.slsqp_mut() {
             // Time one SLSQP iteration on the paper's eight-vehicle scene, so that even the
             // first solve can be sized to its budget.
             let spec = crate::scenario::EpisodeSpec::generate(0);
@@ -125,9 +120,7 @@ impl Vics {
                     .exclusion
                     .map_or(order::PriorityRule::BoxEntry, |e| e.priority),
             ),
-            auglag: AugLag::default(),
-            newton: newton::BlockNewton::default(),
-            slsqp,
+            solver,
             start: Vec::new(),
             ranks: Vec::new(),
             x: Vec::new(),
@@ -135,7 +128,7 @@ impl Vics {
             penalty: None,
             commitments: Commitments::new(),
             mu: Vec::new(),
-            last: SolveOutcome::default(),
+            last: SolveSummary::default(),
             clock,
         }
     }
@@ -166,11 +159,11 @@ impl Vics {
 
     /// Sizes of the vehicle groups of the last block-Newton solve (diagnostics).
     pub fn last_groups(&self) -> Vec<usize> {
-        self.newton.groups().iter().map(Vec::len).collect()
+        self.solver.groups()
     }
 
-    /// What the last solve did (objective, violation, iterations, budget).
-    pub fn last_solve(&self) -> SolveOutcome {
+    /// What the last solve did (objective, violation, iterations, why it stopped).
+    pub fn last_solve(&self) -> SolveSummary {
         self.last
     }
 
@@ -222,72 +215,42 @@ impl Vics {
         }
     }
 
-    /// Solves `problem` from `x` with the configured solver within the budget (our solver
-    /// starts from the multipliers kept from the last solve).
-    pub fn solve(
-        &mut self,
-        problem: &Problem,
-        x: &mut [f64],
-        deadline: &Deadline<'_>,
-    ) -> SolveOutcome {
-        match self.config.solver {
-            SolverKind::AugLagLbfgs | SolverKind::BlockNewton => {
-                self.mu.clear();
-                self.mu.extend(problem.row_ids.iter().map(|id| {
-                    // Rows new at the end of the horizon start from the same row
-                    // one step earlier.
-                    let earlier = RowId {
-                        step: id.step.saturating_sub(1),
-                        ..*id
-                    };
-                    self.multipliers
-                        .get(id)
-                        .or_else(|| self.multipliers.get(&earlier))
-                        .copied()
-                        .unwrap_or(0.0)
-                }));
-                let (tol, max_it) = (self.config.tolerance, self.config.max_iterations);
-                let (out, mu, rho) = if self.config.solver == SolverKind::BlockNewton {
-                    let out = self.newton.solve(
-                        problem,
-                        x,
-                        &self.mu,
-                        self.penalty,
-                        &problem.order,
-                        tol,
-                        max_it,
-                        deadline,
-                    );
-                    (out, self.newton.multipliers(), self.newton.penalty())
-                } else {
-                    let out = self.auglag.solve(
-                        problem,
-                        x,
-                        &self.mu,
-                        self.penalty,
-                        tol,
-                        max_it,
-                        deadline,
-                    );
-                    (out, self.auglag.multipliers(), self.auglag.penalty())
-                };
-                self.penalty = Some(rho);
-                self.multipliers.clear();
-                for (id, &m) in problem.row_ids.iter().zip(mu) {
-                    if m > 0.0 {
-                        self.multipliers.insert(*id, m);
-                    }
+    /// Solves `problem` from the plan `x` with the configured solver within the budget,
+    /// starting from the multipliers and penalty kept from the last solve (looked up by row
+    /// identity), and keeps the solution's for the next.
+    pub fn solve(&mut self, problem: &Problem, x: Vec<f64>, deadline: &Deadline<'_>) -> Solution {
+        self.mu.clear();
+        self.mu.extend(problem.row_ids.iter().map(|id| {
+            // Rows new at the end of the horizon start from the same row one step earlier.
+            let earlier = RowId {
+                step: id.step.saturating_sub(1),
+                ..*id
+            };
+            self.multipliers
+                .get(id)
+                .or_else(|| self.multipliers.get(&earlier))
+                .copied()
+                .unwrap_or(0.0)
+        }));
+        let warm = WarmStart {
+            multipliers: &self.mu,
+            penalty: self.penalty,
+        };
+        let limits = Limits {
+            tolerance: self.config.tolerance,
+            max_iterations: self.config.max_iterations,
+        };
+        let solution = self.solver.solve(problem, x, warm, limits, deadline);
+        if let Some(rho) = solution.penalty {
+            self.penalty = Some(rho);
+            self.multipliers.clear();
+            for (id, &m) in problem.row_ids.iter().zip(&solution.multipliers) {
+                if m > 0.0 {
+                    self.multipliers.insert(*id, m);
                 }
-                out
             }
-            SolverKind::Slsqp => self.slsqp.solve(
-                problem,
-                x,
-                self.config.tolerance,
-                self.config.max_iterations,
-                deadline,
-            ),
         }
+        solution
     }
 }
 
@@ -333,25 +296,22 @@ impl Controller for Vics {
             .iter()
             .any(|v| !self.warm.contains_key(&v.key));
         let (mut problem, warm) = self.problem_for(scene);
-        let mut x = std::mem::take(&mut self.x);
-        x.clear();
-        x.extend_from_slice(&warm);
-        let mut outcome = self.solve(&problem, &mut x, &deadline);
+        let mut solution = self.solve(&problem, warm, &deadline);
         // The either-or conditions were decided from the warm start. When it was not a
         // real plan (a vehicle without one got a constant-speed warm start), or when the
         // solution misses a condition (a vehicle with priority cannot keep a commitment
         // made earlier, e.g. because a condition of its own came later), decide them again
         // from the solution and solve again, while the decisions change and time is left.
         for pass in 0..MAX_BRANCH_PASSES {
-            let revise = (fresh && pass == 0) || outcome.max_violation > FEASIBILITY_TOL;
-            if !revise || outcome.budget_exhausted || self.config.exclusion.is_none() {
+            let revise = (fresh && pass == 0) || solution.max_violation > FEASIBILITY_TOL;
+            if !revise || solution.budget_exhausted() || self.config.exclusion.is_none() {
                 break;
             }
             let rebuilt = Problem::build_committed(
                 &self.config,
                 &self.start,
                 &self.ranks,
-                &x,
+                &solution.x,
                 scene.cycle,
                 &problem.commitments,
             );
@@ -359,12 +319,13 @@ impl Controller for Vics {
                 break;
             }
             problem = rebuilt;
-            let before = outcome;
-            outcome = self.solve(&problem, &mut x, &deadline);
-            outcome.iterations += before.iterations;
+            let before = solution.iterations;
+            solution = self.solve(&problem, solution.x, &deadline);
+            solution.iterations += before;
         }
         self.commitments = std::mem::take(&mut problem.commitments);
         let t_n = problem.horizon;
+        let x = std::mem::take(&mut solution.x);
         for (i, v) in scene.vehicles.iter().enumerate() {
             let plan = &x[i * t_n..(i + 1) * t_n];
             accel_mps2[i] = if plan[0].is_finite() { plan[0] } else { -5.0 };
@@ -376,17 +337,18 @@ impl Controller for Vics {
             warm.push(plan[t_n - 1]);
         }
         self.x = x;
-        self.last = outcome;
+        self.last = solution.summary();
         tracing::trace!(
             controller = self.config.name,
-            iterations = outcome.iterations,
-            objective = outcome.objective,
-            violation = outcome.max_violation,
+            iterations = solution.iterations,
+            objective = solution.objective,
+            violation = solution.max_violation,
+            termination = ?solution.termination,
             "vics solve"
         );
         Ok(DecisionInfo {
-            budget_exhausted: outcome.budget_exhausted,
-            iterations: outcome.iterations,
+            budget_exhausted: solution.budget_exhausted(),
+            iterations: solution.iterations,
         })
     }
 }

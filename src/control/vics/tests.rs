@@ -182,7 +182,7 @@ fn our_solver_reaches_the_slsqp_optimum() {
                     cmp.slsqp,
                     cmp
                 );
-                assert!(cmp.ours_violation <= auglag::FEASIBILITY_TOL, "{cmp:?}");
+                assert!(cmp.ours_violation <= solver::FEASIBILITY_TOL, "{cmp:?}");
             }
         }
         c.decide(&sc, &mut out[..scene.len()]).unwrap();

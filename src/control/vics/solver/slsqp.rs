@@ -12,10 +12,10 @@
 //! chunk is started that is expected to overrun it. Each chunk restarts from the best
 //! point of the last (NLopt keeps the best feasible point it has seen).
 
-use super::auglag::SolveOutcome;
-use super::clock::Deadline;
-use super::problem::{Prediction, Problem, Scratch};
+use super::{Limits, Solution, Termination};
 use crate::control::clock::Clock;
+use crate::control::vics::clock::Deadline;
+use crate::control::vics::problem::{Prediction, Problem, Scratch};
 use crate::scenario::params::ACCEL_MAX_MPS2;
 use std::cell::{Cell, RefCell};
 
@@ -54,34 +54,40 @@ impl SlsqpSolver {
     /// Measures the time per iteration on `problem` (two evaluations: one iteration) on
     /// `clock`, so that the first real solve can be sized.
     pub fn calibrate(&mut self, problem: &Problem, clock: &dyn Clock) {
-        let mut x = vec![0.0; problem.dim()];
+        let x = vec![0.0; problem.dim()];
         let far = Deadline::after_ms(clock, 60_000.0);
         self.iteration_s_per_unit = None;
-        self.run_chunks(problem, &mut x, 0.0, 2, &far, Some(2));
+        let limits = Limits {
+            tolerance: 0.0,
+            max_iterations: 2,
+        };
+        self.run_chunks(problem, x, limits, &far, Some(2));
     }
 
-    /// Solves `problem` from `x` with SLSQP; `tolerance` is SciPy's `ftol` (absolute change
-    /// of the objective), `max_evaluations` bounds the objective evaluations.
+    /// Solves `problem` from `x` with SLSQP; `limits.tolerance` is SciPy's `ftol` (absolute
+    /// change of the objective), `limits.max_iterations` bounds the objective evaluations.
     pub fn solve(
         &mut self,
         problem: &Problem,
-        x: &mut [f64],
-        tolerance: f64,
-        max_evaluations: u32,
+        x: Vec<f64>,
+        limits: Limits,
         deadline: &Deadline<'_>,
-    ) -> SolveOutcome {
-        self.run_chunks(problem, x, tolerance, max_evaluations, deadline, None)
+    ) -> Solution {
+        self.run_chunks(problem, x, limits, deadline, None)
     }
 
     fn run_chunks(
         &mut self,
         problem: &Problem,
-        x: &mut [f64],
-        tolerance: f64,
-        max_evaluations: u32,
+        mut x: Vec<f64>,
+        limits: Limits,
         deadline: &Deadline<'_>,
         forced_chunk: Option<u32>,
-    ) -> SolveOutcome {
+    ) -> Solution {
+        let Limits {
+            tolerance,
+            max_iterations: max_evaluations,
+        } = limits;
         let n = problem.dim();
         let bounds = vec![(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2); n];
         for v in x.iter_mut() {
@@ -141,10 +147,11 @@ impl SlsqpSolver {
             .collect();
         let cons: Vec<&dyn slsqp::Func<()>> = row_fns.iter().map(|f| f.as_ref()).collect();
         let units = work_units(problem);
-        let mut exhausted = false;
+        let mut termination = Termination::IterationLimit;
         loop {
             let used = evals.get();
             if used >= max_evaluations {
+                termination = Termination::IterationLimit;
                 break;
             }
             let remaining = deadline.remaining_s();
@@ -161,7 +168,7 @@ impl SlsqpSolver {
             };
             let chunk = chunk.min(max_evaluations - used);
             if chunk < 2 || remaining <= 0.0 {
-                exhausted = true;
+                termination = Termination::Deadline;
                 break;
             }
             let t0_s = deadline.elapsed_s();
@@ -170,8 +177,15 @@ impl SlsqpSolver {
                 ftol_abs: tolerance,
                 ..slsqp::StopTols::default()
             };
-            let result =
-                slsqp::minimize(objective, x, &bounds, &cons, (), chunk as usize, Some(stop));
+            let result = slsqp::minimize(
+                objective,
+                &x,
+                &bounds,
+                &cons,
+                (),
+                chunk as usize,
+                Some(stop),
+            );
             let iterations = evals.get().saturating_sub(before).saturating_sub(1);
             if iterations > 0 {
                 let per = (deadline.elapsed_s() - t0_s) / iterations as f64 / units;
@@ -183,8 +197,14 @@ impl SlsqpSolver {
             }
             let (more, xr) = match result {
                 Ok((slsqp::SuccessStatus::MaxEvalReached, xr, _)) => (true, xr),
-                Ok((_, xr, _)) => (false, xr),
-                Err((_, xr, _)) => (false, xr),
+                Ok((_, xr, _)) => {
+                    termination = Termination::Converged;
+                    (false, xr)
+                }
+                Err((_, xr, _)) => {
+                    termination = Termination::Stalled;
+                    (false, xr)
+                }
             };
             if xr.len() == n && xr.iter().all(|v| v.is_finite()) {
                 x.copy_from_slice(&xr);
@@ -194,15 +214,18 @@ impl SlsqpSolver {
             }
         }
         let mut sc = Scratch::default();
-        let objective_value = problem.objective(x, None, &mut sc);
+        let objective_value = problem.objective(&x, None, &mut sc);
         let max_violation = problem
             .rows
             .iter()
             .map(|r| problem.row(r, &sc.pred).value)
             .fold(0.0, f64::max);
-        SolveOutcome {
+        Solution {
+            x,
+            multipliers: Vec::new(),
+            penalty: None,
+            termination,
             iterations: evals.get(),
-            budget_exhausted: exhausted,
             objective: objective_value,
             max_violation,
         }

@@ -4,7 +4,7 @@
 //! Armijo backtracking search along the projection arc. The clock is checked before every
 //! function evaluation, so a solve stops within one evaluation of its deadline.
 
-use super::clock::Deadline;
+use crate::control::vics::clock::Deadline;
 
 /// A function minimised on the box.
 pub trait BoxObjective {

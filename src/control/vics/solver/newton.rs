@@ -1,6 +1,5 @@
-//! The fallback's solver: an augmented Lagrangian on the constraint rows whose inner
-//! problem (smooth, with the acceleration box) is minimised by block-coordinate projected
-//! Newton, one group of vehicles at a time.
+//! The fallback's inner solver: block-coordinate projected Newton on the augmented
+//! Lagrangian of one outer round ([`super::outer`]), one group of vehicles at a time.
 //!
 //! Why this structure: with the priority order, every row is a vehicle's own (speed
 //! limits, "past"/"before"/"can stop" conditions) or ties a follower to its leader (car
@@ -15,34 +14,28 @@
 //! curvature, plus `rho q q^T` for every active row (its gradient `q`), plus the curvature
 //! of the convex stopping rows. Box bounds are handled by Bertsekas' projected Newton
 //! (variables at a bound whose gradient points out are held; Armijo search along the
-//! projection arc). The clock is checked before every group iteration.
-//!
-//! Outer loop as in [`super::auglag`]: `mu <- max(0, mu + rho g)`, `rho` tenfold when the
-//! violation did not fall to a quarter; warm multipliers and penalty from the last cycle.
+//! projection arc). The clock is checked before every group iteration. Groups are formed
+//! again at the start of every outer round, as rows come and go with the iterate.
 
-use super::auglag::{warm_multipliers, SolveOutcome, FEASIBILITY_TOL};
-use super::clock::Deadline;
-use super::problem::{Prediction, Problem, Row};
+use super::best::BestIterate;
+use super::cholesky::cholesky_in_place;
+use super::judge;
+use super::outer::{InnerResult, InnerSolver, InnerStop, Subproblem};
+use crate::control::vics::clock::Deadline;
+use crate::control::vics::problem::{Prediction, Problem, Row};
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
 
-const RHO_START: f64 = 1e4;
-const RHO_MAX: f64 = 1e6;
-/// Highest penalty a warm start begins with.
-const RHO_WARM_MAX: f64 = 1e5;
-const MAX_OUTER: usize = 12;
+/// Most sweeps over the groups in one outer round.
 const MAX_SWEEPS: usize = 10;
+/// Most Newton iterations on one group in one sweep.
 const MAX_BLOCK_ITERATIONS: usize = 12;
-/// Violation (m or m/s) at which the outer loop counts as converged.
-const TARGET_VIOLATION: f64 = 1e-4;
+/// Sufficient-decrease constant of the Armijo search.
 const ARMIJO_C1: f64 = 1e-4;
 /// A car-following row within this much (m) of binding at the warm start, or with a
 /// positive multiplier, puts its two vehicles in one group.
 const NEAR_ACTIVE_M: f64 = 0.3;
 /// Largest distance to a bound (m/s^2) at which a variable pushed against it is held.
 const EPS_ACTIVE_MPS2: f64 = 0.1;
-/// Sweeps stop when no acceleration moved by more than this (m/s^2); the first outer
-/// round stops at 100 times this, each further round at a tenth of the last.
-const SWEEP_TOL_MPS2: f64 = 1e-4;
 
 /// Per-problem tables and buffers, kept between solves.
 #[derive(Debug, Clone, Default)]
@@ -76,21 +69,9 @@ pub struct BlockNewton {
     y: Vec<f64>,
     free_idx: Vec<usize>,
     nz: Vec<(usize, f64)>,
-    best_x: Vec<f64>,
-    last_x: Vec<f64>,
 }
 
 impl BlockNewton {
-    /// Multipliers of the rows after the last solve (same order as `problem.rows`).
-    pub fn multipliers(&self) -> &[f64] {
-        &self.mu
-    }
-
-    /// Penalty parameter at the end of the last solve.
-    pub fn penalty(&self) -> f64 {
-        self.rho
-    }
-
     /// The groups of the last solve (vehicle indices).
     pub fn groups(&self) -> &[Vec<usize>] {
         &self.groups
@@ -213,25 +194,9 @@ impl BlockNewton {
         self.h.resize(nv * nv, 0.0);
         self.chol.resize(nv * nv, 0.0);
     }
-
-    /// Solves `problem` from `x`, writing the result (clamped by the prior model) into
-    /// `x`. `initial_mu` / `initial_rho` warm-start the multipliers and the penalty;
-    /// `order` is the priority order of the vehicles; `tolerance` bounds the projected
-    /// gradient of a group (per acceleration) at convergence.
-    #[allow(clippy::too_many_arguments)]
-    pub fn solve(
-        &mut self,
-        problem: &Problem,
-        x: &mut [f64],
-        initial_mu: &[f64],
-        initial_rho: Option<f64>,
-        order: &[usize],
-        tolerance: f64,
-        max_iterations: u32,
-        deadline: &Deadline<'_>,
-    ) -> SolveOutcome {
-        let n = problem.start.len();
-        let t_n = problem.horizon;
+    /// Projects `x` into the box (non-finite entries: 0), predicts it and offers it as
+    /// the first candidate of the best iterate.
+    fn start(&mut self, problem: &Problem, x: &mut [f64], best: &mut BestIterate) {
         for v in x.iter_mut() {
             *v = if v.is_finite() {
                 v.clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)
@@ -239,95 +204,68 @@ impl BlockNewton {
                 0.0
             };
         }
-        warm_multipliers(initial_mu, problem.rows.len(), &mut self.mu);
-        self.rho = initial_rho
-            .filter(|r| r.is_finite() && *r > 0.0)
-            .unwrap_or(RHO_START)
-            .clamp(RHO_START, RHO_WARM_MAX);
-        let len = n * (t_n + 1);
+        let len = problem.start.len() * (problem.horizon + 1);
         self.pred.s_m.resize(len, 0.0);
         self.pred.v_mps.resize(len, 0.0);
         problem.predict(x, &mut self.pred);
-        self.prepare(problem, order);
-        self.best_x.clear();
-        self.best_x.extend_from_slice(x);
-        let mut best = judge(problem, &self.pred, x);
+        let (f, v) = judge(problem, &self.pred, x);
+        best.offer(f, v, x);
+    }
+
+    /// Symmetric Gauss-Seidel sweeps over the groups (priority order, then back) until no
+    /// acceleration moves by more than the round's tolerance; each sweep's point is offered
+    /// to `best`.
+    fn sweeps(
+        &mut self,
+        problem: &Problem,
+        x: &mut [f64],
+        sub: &Subproblem<'_>,
+        best: &mut BestIterate,
+        deadline: &Deadline<'_>,
+    ) -> InnerResult {
+        self.mu.clear();
+        self.mu.extend_from_slice(sub.mu);
+        self.rho = sub.rho;
+        if sub.round == 0 {
+            self.prepare(problem, &problem.order);
+        } else {
+            self.regroup(problem, &problem.order);
+        }
+        let ng = self.groups.len();
         let mut iterations = 0u32;
-        let mut exhausted = false;
-        let mut prev_violation = f64::INFINITY;
-        let mut sweep_tol = 100.0 * SWEEP_TOL_MPS2;
-        'outer: for round in 0..MAX_OUTER {
-            if round > 0 {
-                self.regroup(problem, order);
-            }
-            let ng = self.groups.len();
-            for sweep in 0..MAX_SWEEPS {
-                let mut moved = 0.0f64;
-                // Symmetric Gauss-Seidel: priority order, then back.
-                for idx in 0..ng {
-                    let g = if sweep % 2 == 0 {
-                        self.group_order[idx]
-                    } else {
-                        self.group_order[ng - 1 - idx]
+        for sweep in 0..MAX_SWEEPS {
+            let mut moved = 0.0f64;
+            for idx in 0..ng {
+                let g = if sweep % 2 == 0 {
+                    self.group_order[idx]
+                } else {
+                    self.group_order[ng - 1 - idx]
+                };
+                if deadline.expired() {
+                    return InnerResult {
+                        iterations,
+                        stop: InnerStop::Deadline,
                     };
-                    if deadline.expired() {
-                        exhausted = true;
-                        break 'outer;
-                    }
-                    let (step, its) = self.block(problem, x, g, tolerance, deadline);
-                    iterations += its;
-                    moved = moved.max(step);
                 }
-                let (f, v) = judge(problem, &self.pred, x);
-                if better(f, v, best) {
-                    best = (f, v);
-                    self.best_x.copy_from_slice(x);
-                }
-                if moved < sweep_tol || iterations >= max_iterations {
-                    break;
-                }
+                let (step, its) = self.block(problem, x, g, sub.final_tolerance, deadline);
+                iterations += its;
+                moved = moved.max(step);
             }
-            let mut violation = 0.0f64;
-            for (row, mu) in problem.rows.iter().zip(self.mu.iter_mut()) {
-                let g = problem.row(row, &self.pred).value;
-                violation = violation.max(g);
-                *mu = (*mu + self.rho * g).max(0.0);
+            let (f, v) = judge(problem, &self.pred, x);
+            best.offer(f, v, x);
+            if moved < sub.tolerance {
+                return InnerResult {
+                    iterations,
+                    stop: InnerStop::Converged,
+                };
             }
-            // Done when converged, or acceptable and no longer falling (a row left a
-            // little infeasible by noise, e.g. a commitment a vehicle at full speed misses
-            // by a centimetre, cannot be fixed by more iterations).
-            let stalled = violation <= FEASIBILITY_TOL && violation > 0.9 * prev_violation;
-            if violation <= TARGET_VIOLATION || stalled || iterations >= max_iterations {
+            if iterations >= sub.max_iterations {
                 break;
             }
-            // A stiffer penalty while the violation falls too slowly, up to RHO_MAX: beyond
-            // it, rows left a little infeasible by noise make the inner problem too stiff
-            // for the line search at the kinks of max(0, .)^2.
-            if violation > 0.25 * prev_violation {
-                self.rho = (self.rho * 10.0).min(RHO_MAX);
-            }
-            prev_violation = violation;
-            sweep_tol = (0.1 * sweep_tol).max(SWEEP_TOL_MPS2);
         }
-        // The last iterate against the best seen, each as the vehicles would drive it.
-        problem.clamp_to_prior(x);
-        problem.predict(x, &mut self.pred);
-        let (mut f, mut v) = judge(problem, &self.pred, x);
-        self.last_x.clear();
-        self.last_x.extend_from_slice(&self.best_x);
-        problem.clamp_to_prior(&mut self.last_x);
-        problem.predict(&self.last_x, &mut self.pred);
-        let (fb, vb) = judge(problem, &self.pred, &self.last_x);
-        // A converged last iterate stands; otherwise the better of the two.
-        if v > TARGET_VIOLATION && better(fb, vb, (f, v)) {
-            x.copy_from_slice(&self.last_x);
-            (f, v) = (fb, vb);
-        }
-        SolveOutcome {
+        InnerResult {
             iterations,
-            budget_exhausted: exhausted,
-            objective: f,
-            max_violation: v,
+            stop: InnerStop::IterationLimit,
         }
     }
 
@@ -688,67 +626,19 @@ fn quadratic_curvature(row: &Row, pred: &Prediction, problem: &Problem) -> Optio
     }
 }
 
-/// Cost and largest violation (>= 0) at the prediction of `x`.
-fn judge(problem: &Problem, pred: &Prediction, x: &[f64]) -> (f64, f64) {
-    let f = problem.cost(x, pred, None);
-    let v = problem
-        .rows
-        .iter()
-        .map(|r| problem.row(r, pred).value)
-        .fold(0.0, f64::max);
-    (f, v)
-}
+impl InnerSolver for BlockNewton {
+    fn begin(&mut self, problem: &Problem, x: &mut [f64], best: &mut BestIterate) {
+        self.start(problem, x, best);
+    }
 
-/// Feasible (within [`FEASIBILITY_TOL`]) beats infeasible; then lower cost, or lower
-/// violation among infeasible points.
-fn better(f: f64, v: f64, than: (f64, f64)) -> bool {
-    if !f.is_finite() || !v.is_finite() {
-        return false;
+    fn minimize(
+        &mut self,
+        problem: &Problem,
+        x: &mut [f64],
+        sub: &Subproblem<'_>,
+        best: &mut BestIterate,
+        deadline: &Deadline<'_>,
+    ) -> InnerResult {
+        self.sweeps(problem, x, sub, best, deadline)
     }
-    match (v <= FEASIBILITY_TOL, than.1 <= FEASIBILITY_TOL) {
-        (true, false) => true,
-        (false, true) => false,
-        (true, true) => f < than.0,
-        (false, false) => v < than.1,
-    }
-}
-
-/// In-place Cholesky of a symmetric `m x m` matrix (lower triangle `L`, row-major);
-/// false if not positive definite.
-fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
-    for j in 0..m {
-        let d = a[j * m + j] - dot4(&a[j * m..j * m + j], &a[j * m..j * m + j]);
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * m + j] = d;
-        for i in j + 1..m {
-            let (upper, lower) = a.split_at_mut(i * m);
-            let row_j = &upper[j * m..j * m + j];
-            let s = lower[j] - dot4(&lower[..j], row_j);
-            lower[j] = s / d;
-        }
-    }
-    true
-}
-
-/// Dot product with four independent accumulators (the one-accumulator loop is bound by
-/// the latency of the additions).
-#[inline]
-fn dot4(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len().min(y.len());
-    let (mut s0, mut s1, mut s2, mut s3) = (0.0, 0.0, 0.0, 0.0);
-    let chunks = n / 4;
-    for c in 0..chunks {
-        let k = 4 * c;
-        s0 += x[k] * y[k];
-        s1 += x[k + 1] * y[k + 1];
-        s2 += x[k + 2] * y[k + 2];
-        s3 += x[k + 3] * y[k + 3];
-    }
-    for k in 4 * chunks..n {
-        s0 += x[k] * y[k];
-    }
-    (s0 + s1) + (s2 + s3)
 }
