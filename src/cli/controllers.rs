@@ -68,6 +68,15 @@ impl OpenTrafficNeeds {
 }
 
 impl ControllerOptions {
+    /// The options as the command line gives them when no flag is passed: the defaults are
+    /// read from the clap definition above, so that they are written in one place.
+    pub fn defaults() -> anyhow::Result<Self> {
+        use clap::{Args, FromArgMatches};
+        let command = Self::augment_args(clap::Command::new("defaults"));
+        let matches = command.try_get_matches_from(["defaults"])?;
+        Ok(Self::from_arg_matches(&matches)?)
+    }
+
     /// The supervisor settings these options ask for.
     pub fn supervisor_config(&self) -> SupervisorConfig {
         SupervisorConfig {
@@ -256,4 +265,20 @@ pub fn controller_list() -> String {
         "  {SUPERVISED_PREFIX}NAME  any of the above behind the safety supervisor (--supervisor-k, --supervisor-noise)"
     ));
     lines.join("\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_the_command_lines() {
+        let o = ControllerOptions::defaults().expect("no flags parse");
+        assert!(o.policy.is_none() && o.supervisor_noise.is_none());
+        assert_eq!(o.vics_budget_ms, 50.0);
+        assert_eq!(
+            o.supervisor_k,
+            crossway::control::supervisor::K_SIGMA_DEFAULT
+        );
+    }
 }

@@ -66,8 +66,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     let options = ControllerOptions {
         policy: args.policy.clone(),
         vics_budget_ms: args.vics_budget_ms,
-        supervisor_k: crossway::control::supervisor::K_SIGMA_DEFAULT,
-        supervisor_noise: None,
+        ..ControllerOptions::defaults()?
     };
     let chain = build_chain(&args.chain, args.no_shield, &options, args.vics_budget_ms)?;
     let mut config = CoordinatorConfig::default();

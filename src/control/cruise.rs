@@ -19,13 +19,7 @@ impl Controller for Cruise {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
-        if accel_mps2.len() != scene.vehicles.len() {
-            return Err(ControlError::Failed(format!(
-                "{} commands for {} vehicles",
-                accel_mps2.len(),
-                scene.vehicles.len()
-            )));
-        }
+        crate::control::following::check_command_slots(scene, accel_mps2)?;
         // Full acceleration; the vehicles' speed limit turns it into holding 10 m/s.
         accel_mps2.iter_mut().for_each(|a| *a = ACCEL_MAX_MPS2);
         Ok(DecisionInfo::default())

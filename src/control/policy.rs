@@ -82,13 +82,7 @@ impl Controller for PolicyController {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
-        if accel_mps2.len() != scene.vehicles.len() {
-            return Err(ControlError::Failed(format!(
-                "{} commands requested for {} vehicles",
-                accel_mps2.len(),
-                scene.vehicles.len()
-            )));
-        }
+        crate::control::following::check_command_slots(scene, accel_mps2)?;
         guard::check_trained_envelope(scene.vehicles)?;
         observation::clear_slots(&mut self.obs);
         self.slot_of_vehicle.clear();

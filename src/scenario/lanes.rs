@@ -23,6 +23,8 @@
 //!   its gap to a leader (they share a lane, the leader is ahead, and their bodies can still
 //!   meet: on an approach until the leader has left the stretch where the two routes can
 //!   touch, on an exit once the follower has reached the stretch where it merges).
+//! - [`nearest_ahead_on_approach`]`(me, others)`: the vehicle directly ahead on the
+//!   approach lane, touching or not (the insertion rule's "vehicle ahead").
 //! - [`LaneLeaders`]: for any number of vehicles on any routes (several per route
 //!   included), each vehicle's [`Leader`]: the vehicle ahead in its lane that it is closest
 //!   to, the lead and the gap `lead_by - follow_gap` (m) it can still close before the
@@ -115,6 +117,22 @@ pub fn lead_by_m(lead: LanePlace, follow: LanePlace) -> Option<(SharedLane, f64)
     let by = lane_position_m(lead.route, lead.s_m, lane)
         - lane_position_m(follow.route, follow.s_m, lane);
     Some((lane, by))
+}
+
+/// The nearest of `others` strictly ahead of `me` on its approach lane: a vehicle of the
+/// same entrance (any route) with a larger arc length, the first of equals; by position in
+/// `others`, with its place. Whether the two can still touch does not matter here (that is
+/// [`in_contact`]): this is the "vehicle ahead" of the insertion rule, which open traffic
+/// and the drivers' desired-speed estimate both look at.
+pub fn nearest_ahead_on_approach(
+    me: LanePlace,
+    others: impl IntoIterator<Item = LanePlace>,
+) -> Option<(usize, LanePlace)> {
+    others
+        .into_iter()
+        .enumerate()
+        .filter(|(_, o)| share_approach(me.route, o.route) && o.s_m > me.s_m)
+        .min_by(|a, b| a.1.s_m.total_cmp(&b.1.s_m))
 }
 
 /// Whether a vehicle at `follow` has to keep its gap to one at `lead` (see the module doc):

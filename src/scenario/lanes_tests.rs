@@ -205,3 +205,22 @@ fn queues_list_an_approach_front_first() {
     assert!(leaders.approach_queue(Arm::L).is_empty());
     assert_eq!(leaders.leader(0).map(|l| l.index), Some(2));
 }
+
+#[test]
+fn the_vehicle_ahead_on_the_approach_is_the_nearest_of_the_entrance() {
+    let at = |route, s_m| LanePlace { route, s_m };
+    let me = at(Route::DL, 10.0);
+    let others = [
+        at(Route::DU, 40.0),
+        at(Route::LR, 12.0),
+        at(Route::DR, 25.0),
+        at(Route::DL, 10.0),
+        at(Route::DL, 5.0),
+    ];
+    // LR is of another entrance, the DL at 10 m is level (not ahead), the DL at 5 m behind.
+    assert_eq!(
+        nearest_ahead_on_approach(me, others).map(|(j, _)| j),
+        Some(2)
+    );
+    assert!(nearest_ahead_on_approach(at(Route::DU, 41.0), others).is_none());
+}

@@ -12,8 +12,8 @@
 //!   traffic, such as the paper's episodes, get their first-seen speed within that range).
 
 use crate::control::SceneVehicle;
+use crate::scenario::lanes::{nearest_ahead_on_approach, LanePlace};
 use crate::scenario::params::SPAWN_SPEED_RANGE_KMH;
-use crate::scenario::share_approach;
 use std::collections::HashMap;
 
 /// A vehicle ahead at or before this centre `s` (m) limits the entry speed in open traffic
@@ -64,12 +64,12 @@ impl DesiredSpeeds {
 fn first_sight_estimate_mps(scene: &[SceneVehicle], i: usize) -> f64 {
     let me = scene[i];
     let (lo, hi) = desired_speed_range_mps();
-    let ahead = scene
-        .iter()
-        .enumerate()
-        .filter(|&(j, o)| j != i && share_approach(me.route, o.route) && o.s_m > me.s_m)
-        .min_by(|a, b| a.1.s_m.total_cmp(&b.1.s_m))
-        .map(|(_, o)| *o);
+    let place = |v: &SceneVehicle| LanePlace {
+        route: v.route,
+        s_m: v.s_m,
+    };
+    let ahead =
+        nearest_ahead_on_approach(place(&me), scene.iter().map(place)).map(|(j, _)| scene[j]);
     let held = ahead.is_some_and(|o| {
         o.s_m <= ENTRY_LEADER_NEAR_S_M && (o.speed_mps - me.speed_mps).abs() <= SAME_SPEED_MPS
     });

@@ -272,13 +272,7 @@ impl Controller for Vics {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
-        if accel_mps2.len() != scene.vehicles.len() {
-            return Err(ControlError::Failed(format!(
-                "{} vehicles but {} command slots",
-                scene.vehicles.len(),
-                accel_mps2.len()
-            )));
-        }
+        crate::control::following::check_command_slots(scene, accel_mps2)?;
         self.warm
             .retain(|key, _| scene.vehicles.iter().any(|v| v.key == *key));
         if scene.vehicles.is_empty() {

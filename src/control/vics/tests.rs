@@ -356,3 +356,93 @@ fn the_budget_is_measured_on_the_clock_the_caller_gives() {
         "{out:?}"
     );
 }
+
+#[test]
+fn every_solver_says_why_it_stopped_and_returns_its_multipliers() {
+    use solver::{Limits, Solver, WarmStart};
+    let mut c = Vics::new(fallback_unhurried());
+    let vehicles = crowded_scene();
+    let scene = Scene {
+        vehicles: &vehicles,
+        cycle: 0,
+    };
+    let (problem, warm) = c.problem_for(&scene);
+    assert!(!problem.rows.is_empty());
+    let wall = crate::control::clock::WallClock::new();
+    let unbounded = Deadline::after_ms(&wall, 3_600_000.0);
+    let expired = Deadline::after_ms(&wall, 0.0);
+    let limits = Limits {
+        tolerance: 1e-4,
+        max_iterations: 5000,
+    };
+    for kind in [SolverKind::BlockNewton, SolverKind::AugLagLbfgs] {
+        let mut s = Solver::new(kind);
+        let done = s.solve(
+            &problem,
+            warm.clone(),
+            WarmStart::default(),
+            limits,
+            &unbounded,
+        );
+        assert_eq!(done.x.len(), problem.dim());
+        assert_eq!(done.multipliers.len(), problem.rows.len(), "{kind:?}");
+        assert!(done.multipliers.iter().all(|m| *m >= 0.0));
+        assert!(done.penalty.is_some_and(|r| r >= 1000.0));
+        assert!(
+            matches!(
+                done.termination,
+                Termination::Converged | Termination::Stalled
+            ),
+            "{kind:?}: {:?}",
+            done.termination
+        );
+        assert!(done.max_violation <= FEASIBILITY_TOL, "{kind:?}: {done:?}");
+        // Warm-started from that solution, the solve still converges.
+        let again = s.solve(
+            &problem,
+            done.x.clone(),
+            WarmStart {
+                multipliers: &done.multipliers,
+                penalty: done.penalty,
+            },
+            limits,
+            &unbounded,
+        );
+        assert!(!again.budget_exhausted() && again.max_violation <= FEASIBILITY_TOL);
+        let cut = s.solve(
+            &problem,
+            warm.clone(),
+            WarmStart::default(),
+            limits,
+            &expired,
+        );
+        assert_eq!(cut.termination, Termination::Deadline, "{kind:?}");
+        assert!(cut.budget_exhausted() && cut.x.iter().all(|a| a.is_finite()));
+        let one = Limits {
+            max_iterations: 1,
+            ..limits
+        };
+        let short = s.solve(
+            &problem,
+            warm.clone(),
+            WarmStart::default(),
+            one,
+            &unbounded,
+        );
+        assert_eq!(short.termination, Termination::IterationLimit, "{kind:?}");
+    }
+    // SLSQP on three of the vehicles (its iterations grow like n^3).
+    let t_n = problem.horizon;
+    let warm = warm[..3 * t_n].to_vec();
+    let paper = Problem::build(&VicsConfig::paper(), &problem.start[..3], &[], &warm, 0);
+    let mut s = Solver::new(SolverKind::Slsqp);
+    let sqp = Limits {
+        tolerance: 1e-9,
+        max_iterations: 2000,
+    };
+    let done = s.solve(&paper, warm.clone(), WarmStart::default(), sqp, &unbounded);
+    assert!(done.multipliers.is_empty() && done.penalty.is_none());
+    assert_eq!(done.termination, Termination::Converged);
+    let cut = s.solve(&paper, warm, WarmStart::default(), sqp, &expired);
+    assert_eq!(cut.termination, Termination::Deadline);
+}
