@@ -28,14 +28,6 @@ pub enum TrafficEvalError {
     /// Writing the trace failed.
     #[error(transparent)]
     Trace(#[from] crate::eval::TraceError),
-    /// Workers stopped before every run was made.
-    #[error("only {done} of {total} runs were made")]
-    Incomplete {
-        /// Runs finished.
-        done: usize,
-        /// Runs asked for.
-        total: usize,
-    },
 }
 
 #[cfg(test)]

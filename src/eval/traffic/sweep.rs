@@ -5,10 +5,9 @@ use super::runner::{run_traffic, TrafficRun, TrajectoryWindow};
 use super::trace::TrafficTraceWriter;
 use super::TrafficEvalError;
 use crate::control::{ControlError, Controller};
+use crate::parallel::map_ordered;
 use crate::scenario::traffic::TrafficConfig;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 /// First flow of the default sweep (veh/h).
 pub const SWEEP_FIRST_VPH: f64 = 300.0;
@@ -53,60 +52,28 @@ pub struct TrafficJob {
 pub type TrafficControllerFactory<'a> =
     dyn Fn(usize, &TrafficConfig) -> Result<Box<dyn Controller>, ControlError> + Sync + 'a;
 
-/// Runs every job on up to `threads` workers; `done` is called after each run (progress).
-/// Results come back in job order; each run is deterministic, so only the timing figures
-/// depend on the thread count.
+/// Runs every job on up to `threads` workers (the crate's one fan-out,
+/// [`crate::parallel::map_ordered`]); `done` is called with each run in job order
+/// (progress). Results come back in job order; each run is deterministic, so only the
+/// timing figures depend on the thread count.
 pub fn run_jobs(
     jobs: &[TrafficJob],
     factory: &TrafficControllerFactory<'_>,
     threads: usize,
     done: &(dyn Fn(&TrafficRun) + Sync),
 ) -> Result<Vec<TrafficRun>, TrafficEvalError> {
-    let threads = threads.clamp(1, jobs.len().max(1));
-    let next = AtomicUsize::new(0);
-    let stop = AtomicBool::new(false);
-    let results: Mutex<Vec<Option<Result<TrafficRun, TrafficEvalError>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| loop {
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(job) = jobs.get(i) else { break };
-                let result = run_job(job, factory);
-                if let Ok(run) = &result {
-                    done(run);
-                } else {
-                    stop.store(true, Ordering::Relaxed);
-                }
-                if let Ok(mut slots) = results.lock() {
-                    slots[i] = Some(result);
-                }
-            });
-        }
-    });
-    let slots = results
-        .into_inner()
-        .map_err(|_| TrafficEvalError::Incomplete {
-            done: 0,
-            total: jobs.len(),
-        })?;
-    let total = slots.len();
-    let mut runs = Vec::with_capacity(total);
-    for slot in slots {
-        match slot {
-            Some(Ok(run)) => runs.push(run),
-            Some(Err(e)) => return Err(e),
-            None => {
-                return Err(TrafficEvalError::Incomplete {
-                    done: runs.len(),
-                    total,
-                })
-            }
-        }
-    }
+    let mut runs = Vec::with_capacity(jobs.len());
+    map_ordered(
+        jobs,
+        threads,
+        || Ok(()),
+        |_, job| run_job(job, factory),
+        |_, run| {
+            done(&run);
+            runs.push(run);
+            Ok(())
+        },
+    )?;
     Ok(runs)
 }
 

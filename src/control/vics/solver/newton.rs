@@ -194,81 +194,6 @@ impl BlockNewton {
         self.h.resize(nv * nv, 0.0);
         self.chol.resize(nv * nv, 0.0);
     }
-    /// Projects `x` into the box (non-finite entries: 0), predicts it and offers it as
-    /// the first candidate of the best iterate.
-    fn start(&mut self, problem: &Problem, x: &mut [f64], best: &mut BestIterate) {
-        for v in x.iter_mut() {
-            *v = if v.is_finite() {
-                v.clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)
-            } else {
-                0.0
-            };
-        }
-        let len = problem.start.len() * (problem.horizon + 1);
-        self.pred.s_m.resize(len, 0.0);
-        self.pred.v_mps.resize(len, 0.0);
-        problem.predict(x, &mut self.pred);
-        let (f, v) = judge(problem, &self.pred, x);
-        best.offer(f, v, x);
-    }
-
-    /// Symmetric Gauss-Seidel sweeps over the groups (priority order, then back) until no
-    /// acceleration moves by more than the round's tolerance; each sweep's point is offered
-    /// to `best`.
-    fn sweeps(
-        &mut self,
-        problem: &Problem,
-        x: &mut [f64],
-        sub: &Subproblem<'_>,
-        best: &mut BestIterate,
-        deadline: &Deadline<'_>,
-    ) -> InnerResult {
-        self.mu.clear();
-        self.mu.extend_from_slice(sub.mu);
-        self.rho = sub.rho;
-        if sub.round == 0 {
-            self.prepare(problem, &problem.order);
-        } else {
-            self.regroup(problem, &problem.order);
-        }
-        let ng = self.groups.len();
-        let mut iterations = 0u32;
-        for sweep in 0..MAX_SWEEPS {
-            let mut moved = 0.0f64;
-            for idx in 0..ng {
-                let g = if sweep % 2 == 0 {
-                    self.group_order[idx]
-                } else {
-                    self.group_order[ng - 1 - idx]
-                };
-                if deadline.expired() {
-                    return InnerResult {
-                        iterations,
-                        stop: InnerStop::Deadline,
-                    };
-                }
-                let (step, its) = self.block(problem, x, g, sub.final_tolerance, deadline);
-                iterations += its;
-                moved = moved.max(step);
-            }
-            let (f, v) = judge(problem, &self.pred, x);
-            best.offer(f, v, x);
-            if moved < sub.tolerance {
-                return InnerResult {
-                    iterations,
-                    stop: InnerStop::Converged,
-                };
-            }
-            if iterations >= sub.max_iterations {
-                break;
-            }
-        }
-        InnerResult {
-            iterations,
-            stop: InnerStop::IterationLimit,
-        }
-    }
-
     /// Projected Newton on group `g`; returns the largest change of an acceleration and
     /// the iterations used. `self.pred` is kept current.
     fn block(
@@ -627,10 +552,27 @@ fn quadratic_curvature(row: &Row, pred: &Prediction, problem: &Problem) -> Optio
 }
 
 impl InnerSolver for BlockNewton {
+    /// Projects `x` into the box (non-finite entries: 0), predicts it and offers it as
+    /// the first candidate of the best iterate.
     fn begin(&mut self, problem: &Problem, x: &mut [f64], best: &mut BestIterate) {
-        self.start(problem, x, best);
+        for v in x.iter_mut() {
+            *v = if v.is_finite() {
+                v.clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)
+            } else {
+                0.0
+            };
+        }
+        let len = problem.start.len() * (problem.horizon + 1);
+        self.pred.s_m.resize(len, 0.0);
+        self.pred.v_mps.resize(len, 0.0);
+        problem.predict(x, &mut self.pred);
+        let (f, v) = judge(problem, &self.pred, x);
+        best.offer(f, v, x);
     }
 
+    /// Symmetric Gauss-Seidel sweeps over the groups (priority order, then back) until no
+    /// acceleration moves by more than the round's tolerance; each sweep's point is offered
+    /// to `best`.
     fn minimize(
         &mut self,
         problem: &Problem,
@@ -639,6 +581,49 @@ impl InnerSolver for BlockNewton {
         best: &mut BestIterate,
         deadline: &Deadline<'_>,
     ) -> InnerResult {
-        self.sweeps(problem, x, sub, best, deadline)
+        self.mu.clear();
+        self.mu.extend_from_slice(sub.mu);
+        self.rho = sub.rho;
+        if sub.round == 0 {
+            self.prepare(problem, &problem.order);
+        } else {
+            self.regroup(problem, &problem.order);
+        }
+        let ng = self.groups.len();
+        let mut iterations = 0u32;
+        for sweep in 0..MAX_SWEEPS {
+            let mut moved = 0.0f64;
+            for idx in 0..ng {
+                let g = if sweep % 2 == 0 {
+                    self.group_order[idx]
+                } else {
+                    self.group_order[ng - 1 - idx]
+                };
+                if deadline.expired() {
+                    return InnerResult {
+                        iterations,
+                        stop: InnerStop::Deadline,
+                    };
+                }
+                let (step, its) = self.block(problem, x, g, sub.final_tolerance, deadline);
+                iterations += its;
+                moved = moved.max(step);
+            }
+            let (f, v) = judge(problem, &self.pred, x);
+            best.offer(f, v, x);
+            if moved < sub.tolerance {
+                return InnerResult {
+                    iterations,
+                    stop: InnerStop::Converged,
+                };
+            }
+            if iterations >= sub.max_iterations {
+                break;
+            }
+        }
+        InnerResult {
+            iterations,
+            stop: InnerStop::IterationLimit,
+        }
     }
 }
