@@ -199,15 +199,15 @@ fn trace(config: VicsConfig, seed: u64, every: u32) {
                     use crossway::control::vics::problem::Row;
                     match row {
                         Row::Past { t, s_m, .. } => println!(
-                            "     key {} past {:.2} at t {} (for {})",
+                            "     key {} past {:.2} at t {} (for {:?})",
                             id.key, s_m, t, id.other
                         ),
                         Row::Before { t, s_m, .. } => println!(
-                            "     key {} before {:.2} at t {} (for {})",
+                            "     key {} before {:.2} at t {} (for {:?})",
                             id.key, s_m, t, id.other
                         ),
                         Row::StopBefore { s_m, .. } => println!(
-                            "     key {} stop before {:.2} (for {})",
+                            "     key {} stop before {:.2} (for {:?})",
                             id.key, s_m, id.other
                         ),
                         _ => {}

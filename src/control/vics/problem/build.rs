@@ -84,7 +84,9 @@ impl Problem {
         p.add_exclusion(config, ranks, &warm_pred, cycle);
         p
     }
-    /// Appends a row with its identity (kind, keys, absolute step).
+
+    /// Appends a row of a pair of vehicles with its identity (kind, the key of the vehicle
+    /// constrained and of the other, absolute step).
     pub(super) fn push_row(
         &mut self,
         row: Row,
@@ -98,10 +100,22 @@ impl Problem {
         self.row_ids.push(RowId {
             tag,
             key,
-            other,
+            other: Some(other),
             step: cycle + t as u64,
         });
     }
+
+    /// Appends a row of one vehicle with its identity.
+    fn push_own_row(&mut self, row: Row, tag: RowTag, key: usize, cycle: u64, t: usize) {
+        self.rows.push(row);
+        self.row_ids.push(RowId {
+            tag,
+            key,
+            other: None,
+            step: cycle + t as u64,
+        });
+    }
+
     /// Speed rows that the acceleration bounds do not already imply: `v(t) <= 10` can only
     /// bind once `v0 + 5 tau t > 10`, `v(t) >= 0` once `v0 - 5 tau t < 0`. Dropping the
     /// implied rows leaves the feasible set, hence the optimum, unchanged.
@@ -111,24 +125,10 @@ impl Problem {
             for t in 1..=self.horizon {
                 let reach = ACCEL_MAX_MPS2 * DT_S * t as f64;
                 if v.speed_mps + reach > SPEED_MAX_MPS + 1e-12 {
-                    self.push_row(
-                        Row::SpeedMax { i, t },
-                        RowTag::SpeedMax,
-                        v.key,
-                        usize::MAX,
-                        cycle,
-                        t,
-                    );
+                    self.push_own_row(Row::SpeedMax { i, t }, RowTag::SpeedMax, v.key, cycle, t);
                 }
                 if v.speed_mps - reach < -1e-12 {
-                    self.push_row(
-                        Row::SpeedMin { i, t },
-                        RowTag::SpeedMin,
-                        v.key,
-                        usize::MAX,
-                        cycle,
-                        t,
-                    );
+                    self.push_own_row(Row::SpeedMin { i, t }, RowTag::SpeedMin, v.key, cycle, t);
                 }
             }
         }

@@ -33,6 +33,7 @@ impl Problem {
             .find(|&t| pred.s_m[self.at(i, t)] >= s_m)
             .unwrap_or(self.horizon + 1)
     }
+
     /// The step (1..=T, or T + 1 for "not within the horizon") at which vehicle `first`
     /// is to be past `release_m` for the either-or condition `tag` with `second`, which
     /// waits before `entry_m` until then (`None`: no such wait, car following). It is the
@@ -68,6 +69,7 @@ impl Problem {
         }
         t_c
     }
+
     /// Whether vehicle `i`, braking at 5 m/s^2 from now, is still before `entry_m` at
     /// step `t_c - 1` (for `t_c > T`: stops before it).
     pub(super) fn can_wait(&self, i: usize, entry_m: f64, t_c: usize) -> bool {

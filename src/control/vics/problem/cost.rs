@@ -63,6 +63,7 @@ impl Problem {
         }
         f
     }
+
     /// Risk of one pair summed over the horizon at a prediction. With `grad = (v, gs, hs)`
     /// also adds, for vehicle `v` (`i` or `j` of the pair), `dR/ds_v(t)` into `gs[t]` and
     /// the positive part of `d^2R/ds_v(t)^2` into `hs[t]` (`t = 1..=T`; block Newton).
@@ -99,6 +100,7 @@ impl Problem {
         }
         f
     }
+
     /// Objective and its gradient (the paper's problem without constraints), for SLSQP and
     /// tests. `grad` is overwritten when given.
     pub fn objective(&self, x: &[f64], grad: Option<&mut [f64]>, scratch: &mut Scratch) -> f64 {

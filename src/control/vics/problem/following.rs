@@ -93,6 +93,7 @@ impl Problem {
             }
         }
     }
+
     /// The terminal following row of a pair whose gap rows reach `T`.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn push_follow_stop(

@@ -95,6 +95,7 @@ impl Problem {
     pub fn dim(&self) -> usize {
         self.start.len() * self.horizon
     }
+
     /// Index into the prediction of vehicle `i` at step `t`.
     #[inline]
     pub fn at(&self, i: usize, t: usize) -> usize {

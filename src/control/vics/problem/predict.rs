@@ -35,6 +35,7 @@ impl Problem {
         scratch.gs.resize(len, 0.0);
         scratch.gv.resize(len, 0.0);
     }
+
     /// Predicts positions and speeds for accelerations `x` (linear model, see module doc).
     pub fn predict(&self, x: &[f64], pred: &mut Prediction) {
         let t_n = self.horizon;
@@ -52,6 +53,7 @@ impl Problem {
             }
         }
     }
+
     /// Predicts with the prior model's clipping (`dynamics::step_prior`): the trajectory
     /// the vehicles would really follow under the commands `x` (missing entries: 0).
     pub fn predict_clipped(&self, x: &[f64], pred: &mut Prediction) {
@@ -72,6 +74,7 @@ impl Problem {
             }
         }
     }
+
     /// Replaces every acceleration of `x` by the one the prior model actually applies
     /// (`dynamics::applied_accel_mps2`: the command clipped so that the speed stays in
     /// [0, 10]). The result satisfies every speed row exactly and drives the same as `x`.
@@ -86,6 +89,7 @@ impl Problem {
             }
         }
     }
+
     /// Adds to `grad` (per acceleration) the effect of partials `gs`/`gv` (per predicted
     /// state) through the dynamics: the adjoint pass.
     pub fn backprop(&self, gs: &[f64], gv: &[f64], grad: &mut [f64]) {

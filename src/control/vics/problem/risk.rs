@@ -137,6 +137,7 @@ impl Problem {
             }
         }
     }
+
     /// Which of vehicles `a`, `b` (conflict `c` seen from `a`) goes first under the
     /// priority order: the one already inside its stretch, else the lower rank. `None`
     /// when either has already left its stretch (widened by `margin_m`).

@@ -77,6 +77,7 @@ impl Problem {
         }
         out
     }
+
     /// Dense gradient of one row (for SLSQP): writes `d g / d x` into `grad`.
     pub fn row_gradient(&self, value: &RowValue, grad: &mut [f64]) {
         grad.iter_mut().for_each(|g| *g = 0.0);
@@ -88,6 +89,7 @@ impl Problem {
             }
         }
     }
+
     /// Largest row value (constraint violation when positive) at the prediction of `x`.
     pub fn max_violation(&self, x: &[f64], scratch: &mut Scratch) -> f64 {
         self.prepare(scratch);

@@ -122,8 +122,8 @@ pub struct RowId {
     pub tag: RowTag,
     /// Key of the vehicle constrained.
     pub key: usize,
-    /// Key of the other vehicle of the pair (`usize::MAX` for single-vehicle rows).
-    pub other: usize,
+    /// Key of the other vehicle of the pair (`None` for single-vehicle rows).
+    pub other: Option<usize>,
     /// Absolute step.
     pub step: u64,
 }
