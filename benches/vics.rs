@@ -11,7 +11,8 @@
 //! `VICS_VERBOSE=1` (one line per episode). Experiments on the fallback's settings (see
 //! `fallback_with_overrides`), and the modes `VICS_TRACE=SEED` (print an episode),
 //! `VICS_STATS=1` (solver statistics in closed loop) and `VICS_GAP=1` (our solver against
-//! SLSQP on closed-loop states, `VICS_MAX_IT` iterations).
+//! SLSQP on closed-loop states, `VICS_MAX_IT` iterations; `VICS_BUDGET_MS` is the closed
+//! loop's budget there).
 //!
 //! `VICS_SCALE=1`: decision time against the number of vehicles in the scene, `vics`
 //! beside `fcfs`, on random scenes of `VICS_SCALE_SIZES` vehicles (default
@@ -271,7 +272,11 @@ fn gap(first: u64, episodes: u64, every: u32) {
     use crossway::control::simulator_scene;
     use crossway::control::vics::compare::compare_with_slsqp;
     use crossway::control::vics::problem::Problem;
-    let config = VicsConfig::fallback();
+    // The closed loop's budget (`VICS_BUDGET_MS`, default 50 ms): with the default, solves
+    // cut short on a loaded machine change the states met, and so the gap's median from
+    // run to run; a large budget makes the states independent of the machine.
+    let budget = env_or("VICS_BUDGET_MS", crossway::control::vics::DEFAULT_BUDGET_MS);
+    let config = VicsConfig::fallback().with_budget_ms(budget);
     let paper = VicsConfig::paper();
     let mut c = Vics::new(config);
     let mut sim = Simulator::new(WorldParams::default());
