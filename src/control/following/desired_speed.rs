@@ -85,14 +85,7 @@ mod tests {
     use super::*;
     use crate::scenario::Route;
 
-    fn v(key: usize, route: Route, s_m: f64, speed_mps: f64) -> SceneVehicle {
-        SceneVehicle {
-            key,
-            route,
-            s_m,
-            speed_mps,
-        }
-    }
+    use crate::control::following::test_vehicle as v;
 
     #[test]
     fn free_entries_are_exact_held_ones_get_the_conditional_mean() {

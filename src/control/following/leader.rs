@@ -69,14 +69,7 @@ mod tests {
     use super::*;
     use crate::scenario::Route;
 
-    fn v(key: usize, route: Route, s_m: f64, speed_mps: f64) -> SceneVehicle {
-        SceneVehicle {
-            key,
-            route,
-            s_m,
-            speed_mps,
-        }
-    }
+    use crate::control::following::test_vehicle as v;
 
     #[test]
     fn leaders_are_the_vehicles_ahead_in_the_lane() {

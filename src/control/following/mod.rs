@@ -98,6 +98,23 @@ impl FollowingRule {
     }
 }
 
+/// A scene vehicle from its key, route, arc length (m) and speed (m/s): the unit tests'
+/// shorthand.
+#[cfg(test)]
+pub(crate) fn test_vehicle(
+    key: usize,
+    route: crate::scenario::Route,
+    s_m: f64,
+    speed_mps: f64,
+) -> crate::control::SceneVehicle {
+    crate::control::SceneVehicle {
+        key,
+        route,
+        s_m,
+        speed_mps,
+    }
+}
+
 /// The check every reference controller makes first: one command slot per scene vehicle.
 pub fn check_command_slots(
     scene: &crate::control::Scene<'_>,
