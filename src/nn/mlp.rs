@@ -335,6 +335,25 @@ impl Mlp {
         }
     }
 
+    /// After [`Mlp::backward`] on `cache`: dL/d(input) (`batch x in`) into `out` (resized),
+    /// for networks fed by another network (the set network's head after its encoder).
+    /// Panics if no backward was run on `cache`.
+    pub fn input_grad(&self, cache: &ForwardCache, out: &mut DMatrix<f32>) {
+        let delta = &cache.deltas[0];
+        let (batch, n_in, n_out) = (delta.nrows(), self.sizes[0], self.sizes[1]);
+        ensure_shape(out, batch, n_in);
+        let (wr, _) = self.layer_ranges(0);
+        gemm(
+            1.0,
+            Operand::new(delta.as_slice(), batch, n_out),
+            Operand::new(&self.params[wr], n_out, n_in),
+            0.0,
+            out.as_mut_slice(),
+            batch,
+            n_in,
+        );
+    }
+
     /// Batched forward for inference only (e.g. 2048 model-rollout states at once): `input`
     /// is `batch x in`, `out` is resized to `batch x out`. Same numbers as [`Mlp::forward`],
     /// without keeping activations.

@@ -19,6 +19,7 @@ mod kernels;
 pub mod mlp;
 pub mod mlp_file;
 pub mod normalizer;
+pub mod set;
 
 #[cfg(test)]
 mod gradcheck_tests;
@@ -29,3 +30,4 @@ pub use gaussian::{PpoBatchStats, PpoLossConfig, PpoSampleLoss};
 pub use mlp::{BatchScratch, ForwardCache, InferenceScratch, Mlp, MlpGrads};
 pub use mlp_file::{LayerFile, MlpFile};
 pub use normalizer::{Normalizer, NormalizerFile};
+pub use set::{SetBatch, SetCache, SetGrads, SetNet, SetScratch, SetSizes};
