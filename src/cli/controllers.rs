@@ -99,7 +99,7 @@ pub struct ControllerEntry {
 pub const CONTROLLERS: &[ControllerEntry] = &[
     ControllerEntry {
         name: "policy",
-        help: "trained MA-PPO/PPO policy (--policy FILE), mean action",
+        help: "trained policy (--policy FILE), mean action: the paper's eight-slot MA-PPO/PPO network, or the set policy for any scene (the file's kind decides)",
         build: |i| {
             let o = i.options;
             let path = o
@@ -107,7 +107,7 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
                 .as_ref()
                 .ok_or_else(|| anyhow::anyhow!("--controller policy needs --policy FILE"))?;
             let world = crossway::scenario::WorldParams::default();
-            Ok(Box::new(crossway::control::policy::PolicyController::load(path, &world)?))
+            Ok(crossway::control::policy::set::load_policy_controller(path, &world)?)
         },
         open_traffic: OpenTrafficNeeds::STANDARD,
     },

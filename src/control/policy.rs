@@ -9,6 +9,7 @@
 pub mod file;
 pub mod guard;
 pub mod observation;
+pub mod set;
 
 pub use file::{
     EvalFigures, NetworkInfo, ObservationLayout, PolicyFile, PolicyFileError, Provenance,

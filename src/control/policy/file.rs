@@ -37,6 +37,9 @@ use std::path::Path;
 pub const POLICY_FORMAT: &str = "crossway-policy";
 /// Version of the layout written by this code (loading accepts exactly this one).
 pub const POLICY_FORMAT_VERSION: u32 = 1;
+/// Value of the optional `kind` field of the paper's eight-slot policy files (older files
+/// have no `kind`; a set policy's file says `"set"` and is refused here).
+pub const EIGHT_SLOT_KIND: &str = "eight-slot";
 /// Layer widths of the policy network (paper Section V-A).
 pub const POLICY_SIZES: [usize; 4] = [OBS_DIM, 128, 128, 2 * ACTION_DIM];
 /// Layer widths of the value network.
@@ -91,6 +94,32 @@ pub struct Provenance {
     pub virtual_samples: u64,
     /// Time the file was written (s since the Unix epoch, system clock).
     pub written_unix_s: u64,
+}
+
+impl Provenance {
+    /// Checks the recorded command, revision and wall time (`origin` names the file).
+    pub fn check(&self, origin: &str) -> Result<(), PolicyFileError> {
+        let invalid = |reason: String| PolicyFileError::Invalid {
+            path: origin.to_string(),
+            what: "provenance".to_string(),
+            reason,
+        };
+        if self.command.is_empty() {
+            return Err(invalid("empty command".into()));
+        }
+        let rev_ok = self.git_rev == "unknown"
+            || (self.git_rev.len() == 40 && self.git_rev.chars().all(|c| c.is_ascii_hexdigit()));
+        if !rev_ok {
+            return Err(invalid(format!(
+                "git_rev {:?} is not a commit id",
+                self.git_rev
+            )));
+        }
+        if !(self.wall_s.is_finite() && self.wall_s >= 0.0) {
+            return Err(invalid(format!("wall_s {}", self.wall_s)));
+        }
+        Ok(())
+    }
 }
 
 /// Figures of the policy (mean action) on an evaluation set.
@@ -241,6 +270,7 @@ impl PolicyFile {
         struct Header {
             format: Option<String>,
             format_version: Option<u32>,
+            kind: Option<String>,
         }
         let parse = |source| PolicyFileError::Parse {
             path: origin.to_string(),
@@ -265,6 +295,13 @@ impl PolicyFile {
                 "format_version",
                 format!("{:?}", header.format_version),
                 POLICY_FORMAT_VERSION.to_string(),
+            ));
+        }
+        if let Some(kind) = header.kind.filter(|k| k != EIGHT_SLOT_KIND) {
+            return Err(mismatch(
+                "kind",
+                format!("{kind:?}"),
+                format!("{EIGHT_SLOT_KIND:?} (a set policy loads with control::policy::set)"),
             ));
         }
         let file: PolicyFile = serde_json::from_str(text).map_err(parse)?;
@@ -324,21 +361,7 @@ impl PolicyFile {
                 OBS_DIM.to_string(),
             ));
         }
-        let pv = &self.provenance;
-        if pv.command.is_empty() {
-            return Err(invalid("provenance", "empty command".into()));
-        }
-        let rev_ok = pv.git_rev == "unknown"
-            || (pv.git_rev.len() == 40 && pv.git_rev.chars().all(|c| c.is_ascii_hexdigit()));
-        if !rev_ok {
-            return Err(invalid(
-                "provenance",
-                format!("git_rev {:?} is not a commit id", pv.git_rev),
-            ));
-        }
-        if !(pv.wall_s.is_finite() && pv.wall_s >= 0.0) {
-            return Err(invalid("provenance", format!("wall_s {}", pv.wall_s)));
-        }
+        self.provenance.check(origin)?;
         if let Some(e) = &self.evaluation {
             let rates = [e.success_rate, e.collision_rate, e.timeout_rate];
             if rates.iter().any(|r| !(0.0..=1.0).contains(r)) || !e.mean_episode_length.is_finite()

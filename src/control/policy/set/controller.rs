@@ -1,0 +1,154 @@
+//! The set policy as a [`Controller`]: features of the scene, one batched forward pass, the
+//! mean command of each vehicle. Serves any scene; buffers are kept between cycles.
+
+use super::{SetFeatures, SetPolicy};
+use crate::control::{ControlError, Controller, DecisionInfo, Scene};
+use crate::nn::SetScratch;
+use nalgebra::DMatrix;
+
+/// The real-time set-policy controller (`--controller policy` with a set policy file).
+#[derive(Debug, Clone)]
+pub struct SetPolicyController {
+    policy: SetPolicy,
+    features: SetFeatures,
+    scratch: SetScratch,
+    raw: DMatrix<f32>,
+    commands: Vec<f32>,
+}
+
+impl SetPolicyController {
+    /// The controller of a (validated) policy.
+    pub fn new(policy: SetPolicy) -> Self {
+        Self {
+            policy,
+            features: SetFeatures::default(),
+            scratch: SetScratch::default(),
+            raw: DMatrix::zeros(0, 0),
+            commands: Vec::new(),
+        }
+    }
+
+    /// The policy it runs.
+    pub fn policy(&self) -> &SetPolicy {
+        &self.policy
+    }
+}
+
+impl Controller for SetPolicyController {
+    fn name(&self) -> &str {
+        "policy"
+    }
+
+    fn decide(
+        &mut self,
+        scene: &Scene<'_>,
+        accel_mps2: &mut [f64],
+    ) -> Result<DecisionInfo, ControlError> {
+        if accel_mps2.len() != scene.vehicles.len() {
+            return Err(ControlError::Failed(format!(
+                "{} commands requested for {} vehicles",
+                accel_mps2.len(),
+                scene.vehicles.len()
+            )));
+        }
+        if let Some(v) = scene
+            .vehicles
+            .iter()
+            .find(|v| !(v.s_m.is_finite() && v.speed_mps.is_finite()))
+        {
+            return Err(ControlError::CannotServe(format!(
+                "vehicle {} has a non-finite state",
+                v.key
+            )));
+        }
+        if scene.vehicles.is_empty() {
+            return Ok(DecisionInfo::default());
+        }
+        self.features.build(scene.vehicles);
+        self.policy.mean_commands(
+            &self.features,
+            &mut self.scratch,
+            &mut self.raw,
+            &mut self.commands,
+        );
+        for (a, &c) in accel_mps2.iter_mut().zip(&self.commands) {
+            *a = f64::from(c);
+        }
+        Ok(DecisionInfo::default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::SceneVehicle;
+    use crate::scenario::Route;
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+
+    /// A policy with visible outputs (the shipped init makes the means tiny).
+    fn controller() -> SetPolicyController {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut policy = SetPolicy::new(0.0, &mut rng).expect("policy");
+        let sizes = policy.net.sizes();
+        policy.net = crate::nn::SetNet::new(sizes, 1.0, &mut rng).expect("net");
+        SetPolicyController::new(policy)
+    }
+
+    fn scene(seed: u64, n: usize) -> Vec<SceneVehicle> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|k| SceneVehicle {
+                key: 100 + k,
+                route: Route::ALL[rand::Rng::random_range(&mut rng, 0..12)],
+                s_m: rand::Rng::random_range(&mut rng, 0.0..70.0),
+                speed_mps: rand::Rng::random_range(&mut rng, 0.0..10.0),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn same_scene_in_any_order_gives_the_same_commands() {
+        let mut c = controller();
+        for seed in 0..20 {
+            let a = scene(seed, 3 + seed as usize);
+            let mut out_a = vec![0.0; a.len()];
+            c.decide(&Scene { vehicles: &a, cycle: 0 }, &mut out_a)
+                .expect("serves");
+            let mut b = a.clone();
+            b.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed + 99));
+            let mut out_b = vec![0.0; b.len()];
+            c.decide(&Scene { vehicles: &b, cycle: 0 }, &mut out_b)
+                .expect("serves");
+            for (i, v) in b.iter().enumerate() {
+                let j = a.iter().position(|w| w.key == v.key).expect("same vehicles");
+                assert!(
+                    (out_b[i] - out_a[j]).abs() < 1e-4,
+                    "seed {seed}: vehicle {} gets {} and {}",
+                    v.key,
+                    out_b[i],
+                    out_a[j]
+                );
+            }
+            // Not a constant: commands differ between vehicles.
+            assert!(out_a.iter().any(|&x| (x - out_a[0]).abs() > 1e-3));
+        }
+    }
+
+    #[test]
+    fn serves_any_scene_and_refuses_non_finite_states() {
+        let mut c = controller();
+        let many = scene(7, 40);
+        let mut out = vec![f64::NAN; many.len()];
+        c.decide(&Scene { vehicles: &many, cycle: 0 }, &mut out)
+            .expect("40 vehicles");
+        assert!(out.iter().all(|a| a.is_finite()));
+        let mut bad = scene(8, 3);
+        bad[1].speed_mps = f64::NAN;
+        let mut out = vec![0.0; 3];
+        let r = c.decide(&Scene { vehicles: &bad, cycle: 0 }, &mut out);
+        assert!(matches!(r, Err(ControlError::CannotServe(_))));
+        let r = c.decide(&Scene { vehicles: &many, cycle: 0 }, &mut out);
+        assert!(matches!(r, Err(ControlError::Failed(_))));
+    }
+}

@@ -1,0 +1,280 @@
+//! The set observation: per vehicle its own features and, for the at most
+//! [`NEIGHBOURS_MAX`] other vehicles that matter most to it, relative features
+//! (docs/set-policy.md has the table and the reasons).
+//!
+//! Own features (`OWN_DIM`): turn one-hot (left, straight, right); distance to the box
+//! entry and to the box exit along the route; speed; whether it has a leader in its lane,
+//! the gap it can still close to it and the leader's speed ([`LaneLeaders`]); its number of
+//! neighbours over [`NEIGHBOURS_MAX`].
+//!
+//! Pair features (`PAIR_DIM`), for another vehicle `j` whose route conflicts with `i`'s
+//! (`scenario::conflict`; same-route vehicles are only car following, carried by the leader
+//! features) and that neither has cleared (both still at or before the end of their
+//! stretch): conflict kind one-hot; the distances of `i` and of `j` to the start and the end
+//! of their stretches; both speeds; the times both need at their current speed to reach and
+//! to leave their stretch (capped). The `K` kept are those whose later arrival at the
+//! stretch is soonest (ties by key), so the cost per vehicle is bounded.
+//!
+//! Everything is scaled by hand to about unit range (distances /10 m, speeds /10 m/s, times
+//! /10 s), so the network needs no running normaliser. Nothing depends on the order the
+//! scene lists its vehicles in; the neighbour list of each vehicle is in a canonical order.
+
+use crate::control::SceneVehicle;
+use crate::scenario::lanes::{LaneLeaders, LanePlace};
+use crate::scenario::params::BOX_HALF_M;
+use crate::scenario::{conflict, ConflictKind, Route};
+
+/// Own features per vehicle.
+pub const OWN_DIM: usize = 10;
+/// Relative features per (vehicle, neighbour) pair.
+pub const PAIR_DIM: usize = 14;
+/// Most neighbours a vehicle sees (the soonest conflicts).
+pub const NEIGHBOURS_MAX: usize = 8;
+/// Scale of distances (m).
+const DIST_SCALE_M: f32 = 10.0;
+/// Scale of speeds (m/s).
+const SPEED_SCALE_MPS: f32 = 10.0;
+/// Cap and scale of times (s).
+const TIME_CAP_S: f64 = 10.0;
+/// Gap written when a vehicle has no leader (m).
+const NO_LEADER_GAP_M: f32 = 50.0;
+/// Speed under which time-to-conflict uses this floor (m/s).
+const SPEED_FLOOR_MPS: f64 = 0.5;
+
+/// Names of the own features, in order (recorded in the policy file).
+pub const OWN_FEATURES: [&str; OWN_DIM] = [
+    "turn_left",
+    "turn_straight",
+    "turn_right",
+    "to_box_entry_10m",
+    "to_box_exit_10m",
+    "speed_10mps",
+    "has_leader",
+    "leader_gap_10m",
+    "leader_speed_10mps",
+    "neighbours_over_k",
+];
+
+/// Names of the pair features, in order (recorded in the policy file).
+pub const PAIR_FEATURES: [&str; PAIR_DIM] = [
+    "crossing",
+    "merging",
+    "diverging",
+    "touching",
+    "own_to_stretch_start_10m",
+    "own_to_stretch_end_10m",
+    "other_to_stretch_start_10m",
+    "other_to_stretch_end_10m",
+    "own_speed_10mps",
+    "other_speed_10mps",
+    "own_time_to_stretch_10s",
+    "other_time_to_stretch_10s",
+    "own_time_to_clear_10s",
+    "other_time_to_clear_10s",
+];
+
+/// The set observation of one scene (or of many, appended: see [`SetFeatures::append`]).
+#[derive(Debug, Clone, Default)]
+pub struct SetFeatures {
+    /// Own features, row-major `vehicles x OWN_DIM`.
+    pub own: Vec<f32>,
+    /// Pair features, row-major `pairs x PAIR_DIM`.
+    pub pairs: Vec<f32>,
+    /// Row of `own` each pair belongs to.
+    pub owner: Vec<u32>,
+    leaders: LaneLeaders,
+    places: Vec<LanePlace>,
+    candidates: Vec<(f64, usize, usize)>,
+}
+
+impl SetFeatures {
+    /// Vehicles described.
+    pub fn vehicles(&self) -> usize {
+        self.own.len() / OWN_DIM
+    }
+
+    /// Forgets everything (keeps the buffers).
+    pub fn clear(&mut self) {
+        self.own.clear();
+        self.pairs.clear();
+        self.owner.clear();
+    }
+
+    /// The observation of `scene` alone (replaces what was there).
+    pub fn build(&mut self, scene: &[SceneVehicle]) {
+        self.clear();
+        self.append(scene);
+    }
+
+    /// Appends the observation of `scene`: its vehicles become the next rows, its pairs
+    /// point at them. Non-finite states are the caller's to refuse.
+    pub fn append(&mut self, scene: &[SceneVehicle]) {
+        let base = self.vehicles();
+        self.places.clear();
+        self.places.extend(scene.iter().map(|v| LanePlace {
+            route: v.route,
+            s_m: v.s_m,
+        }));
+        self.leaders.build(&self.places);
+        for (i, v) in scene.iter().enumerate() {
+            self.candidates.clear();
+            for (j, w) in scene.iter().enumerate() {
+                if let Some(urgency) = relevance(v, w).filter(|_| i != j) {
+                    self.candidates.push((urgency, w.key, j));
+                }
+            }
+            self.candidates
+                .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            self.candidates.truncate(NEIGHBOURS_MAX);
+            let leader = self.leaders.leader(i).map(|l| (l.gap_m, scene[l.index]));
+            push_own(&mut self.own, v, leader, self.candidates.len());
+            for &(_, _, j) in &self.candidates {
+                push_pair(&mut self.pairs, v, &scene[j]);
+                self.owner.push((base + i) as u32);
+            }
+        }
+    }
+}
+
+/// Whether `j` matters to `i` and how soon: the later of the two arrival times at their
+/// conflict stretches (s), `None` when the routes do not conflict or either has cleared.
+fn relevance(i: &SceneVehicle, j: &SceneVehicle) -> Option<f64> {
+    let c = conflict(i.route, j.route)?;
+    let (lo_i, hi_i) = c.stretch_m[0];
+    let (lo_j, hi_j) = c.stretch_m[1];
+    if i.s_m > hi_i || j.s_m > hi_j {
+        return None;
+    }
+    Some(time_to(lo_i - i.s_m, i.speed_mps).max(time_to(lo_j - j.s_m, j.speed_mps)))
+}
+
+/// Time (s, capped) to cover `dist_m` at `speed_mps` (0 once there).
+fn time_to(dist_m: f64, speed_mps: f64) -> f64 {
+    if dist_m <= 0.0 {
+        0.0
+    } else {
+        (dist_m / speed_mps.max(SPEED_FLOOR_MPS)).min(TIME_CAP_S)
+    }
+}
+
+/// Turn one-hot of a route: right turns are shorter in the box than the straight, left longer.
+fn turn_one_hot(route: Route) -> [f32; 3] {
+    let straight_m = 2.0 * BOX_HALF_M;
+    let len = route.in_box_length_m();
+    if (len - straight_m).abs() < 1e-6 {
+        [0.0, 1.0, 0.0]
+    } else if len < straight_m {
+        [0.0, 0.0, 1.0]
+    } else {
+        [1.0, 0.0, 0.0]
+    }
+}
+
+fn push_own(
+    out: &mut Vec<f32>,
+    v: &SceneVehicle,
+    leader: Option<(f64, SceneVehicle)>,
+    neighbours: usize,
+) {
+    let (has, gap, lead_speed) = match leader {
+        Some((gap_m, l)) => (1.0, gap_m as f32, l.speed_mps as f32),
+        None => (0.0, NO_LEADER_GAP_M, v.speed_mps as f32),
+    };
+    out.extend_from_slice(&turn_one_hot(v.route));
+    out.extend_from_slice(&[
+        (v.route.box_entry_s_m() - v.s_m) as f32 / DIST_SCALE_M,
+        (v.route.box_exit_s_m() - v.s_m) as f32 / DIST_SCALE_M,
+        v.speed_mps as f32 / SPEED_SCALE_MPS,
+        has,
+        gap.min(NO_LEADER_GAP_M) / DIST_SCALE_M,
+        lead_speed / SPEED_SCALE_MPS,
+        neighbours as f32 / NEIGHBOURS_MAX as f32,
+    ]);
+}
+
+fn push_pair(out: &mut Vec<f32>, i: &SceneVehicle, j: &SceneVehicle) {
+    let Some(c) = conflict(i.route, j.route) else {
+        return;
+    };
+    let kind = match c.kind {
+        ConflictKind::Crossing => [1.0, 0.0, 0.0, 0.0],
+        ConflictKind::Merging => [0.0, 1.0, 0.0, 0.0],
+        ConflictKind::Diverging => [0.0, 0.0, 1.0, 0.0],
+        ConflictKind::Touching => [0.0, 0.0, 0.0, 1.0],
+    };
+    let (lo_i, hi_i) = c.stretch_m[0];
+    let (lo_j, hi_j) = c.stretch_m[1];
+    let d = |x: f64| x as f32 / DIST_SCALE_M;
+    let t = |dist: f64, v: f64| (time_to(dist, v) / TIME_CAP_S) as f32;
+    out.extend_from_slice(&kind);
+    out.extend_from_slice(&[
+        d(lo_i - i.s_m),
+        d(hi_i - i.s_m),
+        d(lo_j - j.s_m),
+        d(hi_j - j.s_m),
+        i.speed_mps as f32 / SPEED_SCALE_MPS,
+        j.speed_mps as f32 / SPEED_SCALE_MPS,
+        t(lo_i - i.s_m, i.speed_mps),
+        t(lo_j - j.s_m, j.speed_mps),
+        t(hi_i - i.s_m, i.speed_mps),
+        t(hi_j - j.s_m, j.speed_mps),
+    ]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn veh(key: usize, route: Route, s_m: f64, speed_mps: f64) -> SceneVehicle {
+        SceneVehicle {
+            key,
+            route,
+            s_m,
+            speed_mps,
+        }
+    }
+
+    #[test]
+    fn features_have_their_widths_and_neighbours_are_conflicting_uncleared_vehicles() {
+        let scene = [
+            veh(0, Route::DU, 30.0, 8.0),
+            veh(1, Route::LR, 35.0, 6.0),
+            veh(2, Route::DU, 20.0, 8.0),
+            // Far past its stretch: matters to no one.
+            veh(3, Route::RL, 70.0, 9.0),
+        ];
+        let mut f = SetFeatures::default();
+        f.build(&scene);
+        assert_eq!(f.vehicles(), 4);
+        assert_eq!(f.pairs.len(), f.owner.len() * PAIR_DIM);
+        assert_eq!(OWN_FEATURES.len(), OWN_DIM);
+        // DU crosses LR: vehicles 0 and 2 see 1, and 1 sees both; 3 sees nobody, nobody sees 3.
+        let seen_by = |i: u32| f.owner.iter().filter(|&&o| o == i).count();
+        assert_eq!(
+            (seen_by(0), seen_by(1), seen_by(2), seen_by(3)),
+            (1, 2, 1, 0)
+        );
+        // Vehicle 2 follows vehicle 0 in its lane.
+        let own2 = &f.own[2 * OWN_DIM..3 * OWN_DIM];
+        assert_eq!(own2[6], 1.0);
+        assert!(own2[7] < 1.0 && own2[7] > 0.0);
+        assert_eq!(&own2[0..3], &[0.0, 1.0, 0.0]);
+        assert!(f.pairs.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn at_most_k_neighbours_soonest_first() {
+        let mut scene = vec![veh(0, Route::DU, 35.0, 5.0)];
+        for k in 0..12 {
+            scene.push(veh(1 + k, Route::LR, 30.0 - 2.0 * k as f64, 5.0));
+        }
+        let mut f = SetFeatures::default();
+        f.build(&scene);
+        let mine: Vec<usize> = (0..f.owner.len()).filter(|&p| f.owner[p] == 0).collect();
+        assert_eq!(mine.len(), NEIGHBOURS_MAX);
+        // Kept in order of the other's time to its stretch (feature 11), soonest first.
+        let times: Vec<f32> = mine.iter().map(|&p| f.pairs[p * PAIR_DIM + 11]).collect();
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+        assert_eq!(f.own[9], 1.0);
+    }
+}

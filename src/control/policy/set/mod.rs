@@ -1,0 +1,106 @@
+//! The set policy: a learned coordinator for any scene (issue 15). Any number of vehicles on
+//! any of the twelve routes, several per lane, in any order: each vehicle's command comes
+//! from one shared network over its own features and those of the vehicles that matter to it
+//! ([`features`]), pooled (Deep Sets, [`crate::nn::set`]). The same scene listed in any order
+//! gets the same commands.
+//!
+//! - [`features`]: the set observation;
+//! - [`SetPolicy`]: the network and the Gaussian head (one shared log-std);
+//! - [`SetPolicyController`]: the real-time controller (mean action, no allocation once warm);
+//! - [`file`]: the policy file with `kind: "set"`, and [`load_policy_controller`], which loads
+//!   either kind of file.
+
+pub mod controller;
+pub mod features;
+pub mod file;
+
+pub use controller::SetPolicyController;
+pub use features::{SetFeatures, NEIGHBOURS_MAX, OWN_DIM, PAIR_DIM};
+pub use file::{load_policy_controller, SetEvaluation, SetPolicyFile, TrafficFigures, SET_KIND};
+
+use crate::nn::{NnError, SetBatch, SetNet, SetScratch, SetSizes};
+use crate::scenario::params::ACCEL_MAX_MPS2;
+use nalgebra::DMatrix;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Network sizes of the shipped set policy (docs/set-policy.md).
+pub const POLICY_SET_SIZES: SetSizes = SetSizes {
+    own_dim: OWN_DIM,
+    pair_dim: PAIR_DIM,
+    encoder_hidden: 64,
+    embed: 32,
+    head_hidden: 64,
+    out_dim: 1,
+};
+
+/// The network output is the mean command over this (m/s^2): outputs near +-1 span the range.
+pub const MEAN_SCALE_MPS2: f32 = ACCEL_MAX_MPS2 as f32;
+
+/// Log-std range of the shared exploration noise (of the command in m/s^2).
+pub const LOG_STD_RANGE: [f32; 2] = [-3.0, 1.5];
+
+/// The set policy: per-vehicle Gaussian with mean `MEAN_SCALE_MPS2 * net(vehicle)` and one
+/// shared log standard deviation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetPolicy {
+    /// The network (one output per vehicle).
+    pub net: SetNet,
+    /// Shared log standard deviation of the command (m/s^2), in [`LOG_STD_RANGE`].
+    pub log_std: f32,
+}
+
+impl SetPolicy {
+    /// A fresh policy: small initial means, log-std `log_std`.
+    pub fn new<R: Rng + ?Sized>(log_std: f32, rng: &mut R) -> Result<Self, NnError> {
+        Ok(Self {
+            net: SetNet::new(POLICY_SET_SIZES, 0.01, rng)?,
+            log_std,
+        })
+    }
+
+    /// Checks sizes and the log-std of a loaded policy.
+    pub fn validate(&self) -> Result<(), NnError> {
+        let s = self.net.sizes();
+        if (s.own_dim, s.pair_dim, s.out_dim) != (OWN_DIM, PAIR_DIM, 1) {
+            return Err(NnError::Invalid {
+                what: "set policy".into(),
+                reason: format!(
+                    "network sizes {s:?} do not fit the observation ({OWN_DIM} own, {PAIR_DIM} pair features, 1 output)"
+                ),
+            });
+        }
+        if !(self.log_std.is_finite()
+            && (LOG_STD_RANGE[0]..=LOG_STD_RANGE[1]).contains(&self.log_std))
+        {
+            return Err(NnError::Invalid {
+                what: "set policy".into(),
+                reason: format!("log_std {} outside {LOG_STD_RANGE:?}", self.log_std),
+            });
+        }
+        Ok(())
+    }
+
+    /// Mean commands (m/s^2), one per vehicle of `features`, into `out` (resized).
+    pub fn mean_commands(
+        &self,
+        features: &SetFeatures,
+        scratch: &mut SetScratch,
+        raw: &mut DMatrix<f32>,
+        out: &mut Vec<f32>,
+    ) {
+        self.net
+            .forward_inference(batch_of(features), scratch, raw);
+        out.clear();
+        out.extend(raw.iter().map(|&m| MEAN_SCALE_MPS2 * m));
+    }
+}
+
+/// The network batch of a set observation.
+pub fn batch_of(features: &SetFeatures) -> SetBatch<'_> {
+    SetBatch {
+        own: &features.own,
+        pairs: &features.pairs,
+        owner: &features.owner,
+    }
+}
