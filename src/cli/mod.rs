@@ -12,6 +12,7 @@ mod report;
 mod serve;
 mod traffic;
 mod train;
+mod train_traffic;
 mod vehicles;
 use std::process::ExitCode;
 

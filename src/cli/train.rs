@@ -16,6 +16,14 @@ pub struct TrainArgs {
     /// The training configuration (the paper's settings by default).
     #[command(flatten)]
     config: TrainConfig,
+    /// What to train: `paper` (the eight-slot policy on the paper's episodes, PPO/MA-PPO)
+    /// or `traffic` (the set policy for any scene, docs/set-policy.md; `--algo` is then
+    /// recorded but the method is DAgger behaviour cloning of supervised fcfs).
+    #[arg(long, value_enum, default_value_t = World::Paper, help_heading = "Run")]
+    world: World,
+    /// Settings of `--world traffic`.
+    #[command(flatten)]
+    traffic: crossway::learn::traffic::TrafficTrainConfig,
     /// Noise gain c1 of the simulator (default 1/30).
     #[arg(long, help_heading = "Run")]
     noise: Option<f64>,
@@ -45,6 +53,15 @@ pub struct TrainArgs {
     /// No progress bar (one log line per iteration on stderr instead).
     #[arg(long, help_heading = "Run")]
     no_progress: bool,
+}
+
+/// The workload `crossway train` trains for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum World {
+    /// The paper's eight-vehicle episode, eight-slot policy.
+    Paper,
+    /// Open traffic and the paper's waves, set policy.
+    Traffic,
 }
 
 /// The ids of the arguments of `crossway train` that the command line gave explicitly.
@@ -95,6 +112,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let git_rev = git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
     let git_dirty =
         git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    if args.world == World::Traffic {
+        return super::train_traffic::run(
+            &args.traffic,
+            args.config.seed,
+            world,
+            args.threads,
+            &args.out,
+            args.resume.as_deref(),
+            args.no_progress,
+            (git_rev, git_dirty),
+        );
+    }
     let opts = TrainOptions {
         hp: args.config.clone(),
         world,

@@ -22,6 +22,7 @@ pub mod noise;
 pub mod ppo;
 pub mod rollout;
 pub mod seeds;
+pub mod traffic;
 pub mod trainer;
 pub mod yield_guide;
 

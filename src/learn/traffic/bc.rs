@@ -1,0 +1,98 @@
+//! The regression step of behaviour cloning: the policy's mean (over the mean scale) towards
+//! the teacher's command, squared error, Adam, global gradient-norm clipping.
+
+use super::dataset::{Dataset, Minibatch};
+use crate::control::policy::set::SetPolicy;
+use crate::nn::{clip_global_norm, Adam, AdamConfig, SetBatch, SetCache, SetGrads};
+use nalgebra::DMatrix;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Largest global gradient norm of one update.
+pub const MAX_GRAD_NORM: f32 = 1.0;
+
+/// Optimiser state of the set network (encoder, head).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetAdam {
+    /// Encoder's moments.
+    pub encoder: Adam,
+    /// Head's moments.
+    pub head: Adam,
+}
+
+impl SetAdam {
+    /// Fresh moments for `policy`'s network.
+    pub fn new(policy: &SetPolicy) -> Self {
+        Self {
+            encoder: Adam::for_mlp(policy.net.encoder(), AdamConfig::default()),
+            head: Adam::for_mlp(policy.net.head(), AdamConfig::default()),
+        }
+    }
+
+    /// One step on `policy` with `grads` (clipped in place first); returns the norm before
+    /// clipping. A non-finite gradient is skipped.
+    pub fn step(&mut self, policy: &mut SetPolicy, grads: &mut SetGrads, lr: f32) -> f32 {
+        let norm = clip_global_norm(
+            &mut [grads.encoder.as_mut_slice(), grads.head.as_mut_slice()],
+            MAX_GRAD_NORM,
+        );
+        if norm.is_finite() {
+            let (enc, head) = policy.net.parts_mut();
+            self.encoder.step_mlp(enc, &grads.encoder, lr);
+            self.head.step_mlp(head, &grads.head, lr);
+        }
+        norm
+    }
+}
+
+/// Buffers of the regression.
+#[derive(Debug, Clone, Default)]
+pub struct BcWorkspace {
+    batch: Minibatch,
+    cache: SetCache,
+    d_out: DMatrix<f32>,
+}
+
+/// `updates` minibatch steps of `size` rows; returns the mean squared error (in mean-scale
+/// units) over them.
+pub fn regress<R: Rng + ?Sized>(
+    policy: &mut SetPolicy,
+    adam: &mut SetAdam,
+    data: &Dataset,
+    updates: usize,
+    size: usize,
+    lr: f32,
+    rng: &mut R,
+    ws: &mut BcWorkspace,
+) -> f64 {
+    let mut loss_sum = 0.0;
+    let mut grads = policy.net.grads();
+    for _ in 0..updates {
+        data.sample(size, rng, &mut ws.batch);
+        let n = ws.batch.target.len();
+        if n == 0 {
+            return 0.0;
+        }
+        let batch = SetBatch {
+            own: &ws.batch.own,
+            pairs: &ws.batch.pairs,
+            owner: &ws.batch.owner,
+        };
+        let y = policy.net.forward(batch, &mut ws.cache);
+        ws.d_out = DMatrix::zeros(n, 1);
+        let mut loss = 0.0f64;
+        for (i, &t) in ws.batch.target.iter().enumerate() {
+            let e = y[(i, 0)] - t;
+            loss += f64::from(e * e);
+            ws.d_out[(i, 0)] = 2.0 * e / n as f32;
+        }
+        loss_sum += loss / n as f64;
+        grads.encoder.zero();
+        grads.head.zero();
+        policy
+            .net
+            .backward(batch, &mut ws.cache, &ws.d_out, &mut grads);
+        adam.step(policy, &mut grads, lr);
+    }
+    loss_sum / updates.max(1) as f64
+}

@@ -1,0 +1,197 @@
+//! Collecting states: one episode (a stretch of open traffic at one flow, or one of the
+//! paper's waves) driven by the teacher or by the learner (bare or supervised), with the
+//! teacher deciding every visited scene as well (DAgger: the learner is trained on the
+//! states it reaches, labelled with what the teacher would do there).
+
+use super::dataset::Chunk;
+use super::TrafficTrainError;
+use crate::control::fcfs::Fcfs;
+use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
+use crate::control::supervisor::{Supervised, SupervisorConfig};
+use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
+use crate::eval::traffic::scene_of;
+use crate::scenario::params::ACCEL_MAX_MPS2;
+use crate::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
+use crate::scenario::{EpisodeSpec, Simulator, WorldParams};
+
+/// What an episode is.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub enum Source {
+    /// Open traffic at a total flow (veh/h) for a duration (s), starting from an empty road.
+    Traffic {
+        /// Total flow (veh/h).
+        flow_vph: f64,
+        /// Simulated time (s).
+        duration_s: f64,
+    },
+    /// One of the paper's eight-vehicle waves.
+    Wave,
+}
+
+/// Who drives an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Driver {
+    /// The teacher (supervised fcfs).
+    Teacher,
+    /// The learner's mean action, bare.
+    Learner,
+    /// The learner's mean action behind the supervisor.
+    SupervisedLearner,
+}
+
+/// One episode to collect.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EpisodePlan {
+    /// Workload.
+    pub source: Source,
+    /// Driver.
+    pub driver: Driver,
+    /// Seed (a training seed: arrivals and noise, or the wave).
+    pub seed: u64,
+}
+
+/// What an episode gave.
+#[derive(Debug, Clone, Default)]
+pub struct Collected {
+    /// Labelled rows.
+    pub chunk: Chunk,
+    /// Steps simulated.
+    pub steps: u64,
+    /// Vehicle-steps on the road (the delay cost's main part).
+    pub vehicle_steps: u64,
+    /// Collisions (pairs).
+    pub collisions: u64,
+    /// Vehicles that passed.
+    pub passed: u64,
+}
+
+/// The teacher: fcfs behind the supervisor.
+pub fn teacher(world: &WorldParams) -> Result<Supervised, TrafficTrainError> {
+    Ok(Supervised::new(
+        Box::new(Fcfs::default()),
+        SupervisorConfig::for_world(world),
+    )?)
+}
+
+struct Runner {
+    teacher: Supervised,
+    driver: Option<Box<dyn Controller>>,
+    features: SetFeatures,
+    label: Vec<f64>,
+    accel: Vec<f64>,
+    target: Vec<f32>,
+    stride: u64,
+    out: Collected,
+}
+
+impl Runner {
+    /// Decides one scene: the teacher labels it (every `stride`-th step is recorded), the
+    /// driver's commands go to `accel`.
+    fn decide(&mut self, scene: &[SceneVehicle], step: u64) {
+        let n = scene.len();
+        self.label.clear();
+        self.label.resize(n, 0.0);
+        self.accel.clear();
+        self.accel.resize(n, 0.0);
+        if n == 0 {
+            return;
+        }
+        let view = Scene {
+            vehicles: scene,
+            cycle: step,
+        };
+        if self.teacher.decide(&view, &mut self.label).is_err() {
+            self.label.fill(-ACCEL_MAX_MPS2);
+        }
+        if step % self.stride == 0 {
+            self.features.build(scene);
+            self.target.clear();
+            self.target.extend(
+                self.label
+                    .iter()
+                    .map(|&a| (a as f32 / MEAN_SCALE_MPS2).clamp(-1.0, 1.0)),
+            );
+            self.out.chunk.push_scene(&self.features, &self.target);
+        }
+        match self.driver.as_mut() {
+            None => self.accel.copy_from_slice(&self.label),
+            Some(d) => {
+                if d.decide(&view, &mut self.accel).is_err() {
+                    self.accel.fill(-ACCEL_MAX_MPS2);
+                }
+            }
+        }
+        self.out.steps += 1;
+        self.out.vehicle_steps += n as u64;
+    }
+}
+
+/// Runs one episode of `plan` and returns its labelled rows (every `stride`-th step).
+pub fn collect(
+    plan: &EpisodePlan,
+    policy: &SetPolicy,
+    world: &WorldParams,
+    stride: u64,
+) -> Result<Collected, TrafficTrainError> {
+    let learner = || Box::new(SetPolicyController::new(policy.clone())) as Box<dyn Controller>;
+    let driver: Option<Box<dyn Controller>> = match plan.driver {
+        Driver::Teacher => None,
+        Driver::Learner => Some(learner()),
+        Driver::SupervisedLearner => Some(Box::new(Supervised::new(
+            learner(),
+            SupervisorConfig::for_world(world),
+        )?)),
+    };
+    let mut r = Runner {
+        teacher: teacher(world)?,
+        driver,
+        features: SetFeatures::default(),
+        label: Vec::new(),
+        accel: Vec::new(),
+        target: Vec::new(),
+        stride: stride.max(1),
+        out: Collected::default(),
+    };
+    let mut scene = Vec::new();
+    match plan.source {
+        Source::Traffic {
+            flow_vph,
+            duration_s,
+        } => {
+            let mut config = TrafficConfig::new(Demand::new(flow_vph)?, plan.seed);
+            config.world = *world;
+            config.warmup_s = 0.0;
+            config.window_s = duration_s;
+            config.drain_s = 0.0;
+            let mut sim = TrafficSim::new(config);
+            while !sim.finished() {
+                scene_of(sim.vehicles(), &mut scene);
+                r.decide(&scene, sim.step_index());
+                let events = sim.step(&r.accel);
+                r.out.collisions += events.collided.len() as u64 / 2;
+                r.out.passed += events.passed.len() as u64;
+            }
+        }
+        Source::Wave => {
+            let mut sim = Simulator::new(*world);
+            sim.reset(&EpisodeSpec::generate(plan.seed));
+            let mut step = 0;
+            let mut full = Vec::new();
+            while sim.outcome().is_none() {
+                simulator_scene(sim.vehicles(), &mut scene);
+                r.decide(&scene, step);
+                // The simulator takes one command per vehicle slot; the scene's keys are slots.
+                full.clear();
+                full.resize(sim.vehicles().len(), 0.0);
+                for (v, &a) in scene.iter().zip(&r.accel) {
+                    full[v.key] = a;
+                }
+                let report = sim.step(&full);
+                r.out.collisions += sim.collisions().len() as u64;
+                r.out.passed += u64::from(report.passed_mask.count_ones());
+                step += 1;
+            }
+        }
+    }
+    Ok(r.out)
+}

@@ -1,0 +1,112 @@
+//! Training the set policy (`control::policy::set`) for any traffic: `crossway train
+//! --world traffic`. The eight-slot trainer (`learn::trainer`) is untouched.
+//!
+//! What runs (docs/set-policy.md has the reasons and the figures): behaviour cloning of
+//! supervised `fcfs` with DAgger rounds. Each round collects episodes (open traffic at flows
+//! drawn from the sweep's grid, and the paper's waves) driven by the teacher, the bare
+//! learner or the supervised learner; the teacher labels every visited state; the network
+//! regresses its mean onto the labels over the aggregated data. After every round a small
+//! validation run picks the round to ship; at the end the shipped policy is run on test
+//! seeds and those figures go into the file.
+//!
+//! - [`dataset`]: labelled rows and minibatches;
+//! - [`collect`]: one episode with a driver and the teacher;
+//! - [`bc`]: the regression step and the optimiser state;
+//! - [`evaluate`]: open-traffic and episode figures of a policy;
+//! - [`trainer`]: rounds, log, checkpoint, validation, the policy file.
+
+pub mod bc;
+pub mod collect;
+pub mod dataset;
+pub mod evaluate;
+pub mod trainer;
+
+pub use trainer::{TrafficTrainOptions, TrafficTrainer};
+
+use serde::{Deserialize, Serialize};
+
+/// Settings of a set-policy training run (`crossway train --world traffic`), recorded in the
+/// checkpoint and, as provenance, in the policy file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+#[command(next_help_heading = "Set policy for any traffic (--world traffic)")]
+pub struct TrafficTrainConfig {
+    /// DAgger rounds (collect, then regress).
+    #[arg(long, value_name = "N", default_value_t = 30)]
+    pub bc_rounds: u32,
+    /// Episodes collected per round.
+    #[arg(long, value_name = "N", default_value_t = 6)]
+    pub bc_episodes: usize,
+    /// Simulated time of one open-traffic episode (s), from an empty road.
+    #[arg(long, value_name = "S", default_value_t = 120.0)]
+    pub bc_episode_s: f64,
+    /// Record every N-th step of an episode.
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub bc_stride: u64,
+    /// Minibatch updates per round.
+    #[arg(long, value_name = "N", default_value_t = 1500)]
+    pub bc_updates: usize,
+    /// Vehicle rows per minibatch.
+    #[arg(long, value_name = "N", default_value_t = 256)]
+    pub bc_minibatch: usize,
+    /// Learning rate at the first round (falls linearly to a tenth at the last).
+    #[arg(long, value_name = "LR", default_value_t = 1e-3)]
+    pub bc_lr: f32,
+    /// Most vehicle rows kept (the oldest episodes go first).
+    #[arg(long, value_name = "N", default_value_t = 400_000)]
+    pub bc_buffer_rows: usize,
+    /// Share of episodes that are the paper's waves (the rest: open traffic).
+    #[arg(long, value_name = "P", default_value_t = 0.25)]
+    pub wave_share: f64,
+    /// Highest flow drawn for open-traffic episodes (veh/h); flows are drawn from 300 to
+    /// this in steps of 300 (the sweep's grid).
+    #[arg(long, value_name = "VPH", default_value_t = 4800.0)]
+    pub train_flow_max_vph: f64,
+    /// Window of the per-round validation runs (s).
+    #[arg(long, value_name = "S", default_value_t = 120.0)]
+    pub val_window_s: f64,
+    /// Window of each test-set run written into the file (s).
+    #[arg(long, value_name = "S", default_value_t = 600.0)]
+    pub test_window_s: f64,
+}
+
+/// Errors of set-policy training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrafficTrainError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// A checkpoint is not valid JSON of the expected layout.
+    #[error("checkpoint {path}: {source}")]
+    Checkpoint {
+        /// File path.
+        path: String,
+        /// Cause.
+        source: serde_json::Error,
+    },
+    /// A setting is out of range.
+    #[error("invalid setting: {0}")]
+    Config(String),
+    /// The supervisor could not be made.
+    #[error(transparent)]
+    Supervisor(#[from] crate::control::supervisor::SupervisorError),
+    /// A flow was refused.
+    #[error(transparent)]
+    Demand(#[from] crate::scenario::traffic::DemandError),
+    /// An open-traffic run failed.
+    #[error(transparent)]
+    Traffic(#[from] crate::eval::traffic::TrafficEvalError),
+    /// An episode evaluation failed.
+    #[error(transparent)]
+    Eval(#[from] crate::eval::EvalError),
+    /// Writing or checking the policy file failed.
+    #[error(transparent)]
+    Policy(#[from] crate::control::policy::PolicyFileError),
+    /// A network failed its checks.
+    #[error("network: {0}")]
+    Network(#[from] crate::nn::NnError),
+}

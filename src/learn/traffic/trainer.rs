@@ -1,0 +1,493 @@
+//! The set-policy training loop: DAgger rounds of collection and regression, a validation
+//! run per round (the best round is shipped), a JSON Lines log, a checkpoint per round
+//! (`--resume` continues from it; the data set starts empty again), and at the end the
+//! policy file with test-set figures.
+
+use super::bc::{regress, BcWorkspace, SetAdam};
+use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
+use super::dataset::Dataset;
+use super::evaluate::{episodes, traffic_run};
+use super::{TrafficTrainConfig, TrafficTrainError};
+use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, TrafficFigures};
+use crate::control::policy::{EvalFigures, Provenance};
+use crate::eval::{evaluation_set, test_set, TEST_FIRST_SEED, VALIDATION_FIRST_SEED};
+use crate::learn::seeds::stream_rng;
+use crate::scenario::WorldParams;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Purpose tag of the round's random stream (episode draws and minibatches).
+const ROUND_STREAM: u64 = 0x5e7;
+/// Training seeds are below this (docs/training.md: the training range).
+const TRAIN_SEED_LIMIT: u64 = 1_000_000;
+/// Warm-up of validation and test runs (s).
+const EVAL_WARMUP_S: f64 = 60.0;
+/// Flows of the validation runs (veh/h).
+const VAL_FLOWS_VPH: [f64; 2] = [1800.0, 3600.0];
+/// Paper episodes of the per-round validation.
+const VAL_EPISODES: usize = 200;
+/// Flows of the test-set runs written into the file (veh/h).
+pub const TEST_FLOWS_VPH: [f64; 4] = [600.0, 1800.0, 3000.0, 4200.0];
+/// Initial log-std of the shipped policy's exploration noise (m/s^2; unused by the mean
+/// action, kept for a later PPO stage).
+const LOG_STD_INIT: f32 = -0.7;
+
+/// How to run: the recorded settings plus where and how.
+#[derive(Debug, Clone)]
+pub struct TrafficTrainOptions {
+    /// Run seed.
+    pub seed: u64,
+    /// The recorded settings.
+    pub config: TrafficTrainConfig,
+    /// The world (noise).
+    pub world: WorldParams,
+    /// Threads for collection and evaluation.
+    pub threads: usize,
+    /// Policy file to write (log `NAME.log.jsonl`, checkpoint `NAME.ckpt.json` beside it).
+    pub out: PathBuf,
+    /// Command line.
+    pub command: Vec<String>,
+    /// Code revision.
+    pub git_rev: String,
+    /// Uncommitted changes.
+    pub git_dirty: bool,
+}
+
+impl TrafficTrainOptions {
+    fn sibling(&self, ext: &str) -> PathBuf {
+        self.out.with_extension(ext)
+    }
+
+    /// The log's path.
+    pub fn log_path(&self) -> PathBuf {
+        self.sibling("log.jsonl")
+    }
+
+    /// The checkpoint's path.
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.sibling("ckpt.json")
+    }
+}
+
+/// Validation figures of one round.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Validation {
+    /// Bare runs at [`VAL_FLOWS_VPH`].
+    pub bare: Vec<TrafficFigures>,
+    /// Supervised run at the highest validation flow.
+    pub supervised: TrafficFigures,
+    /// Bare policy on the first validation episodes.
+    pub waves: EvalFigures,
+    /// The score the shipped round is chosen by (lower is better).
+    pub score: f64,
+}
+
+/// One line of the log.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RoundRecord {
+    /// Round (from 1).
+    pub round: u32,
+    /// Rows in the data set after collection.
+    pub rows: usize,
+    /// Rows added this round.
+    pub new_rows: usize,
+    /// Vehicle-steps simulated this round (real samples).
+    pub vehicle_steps: u64,
+    /// Collisions in this round's collection episodes.
+    pub collisions: u64,
+    /// Mean squared error of the regression (mean-scale units).
+    pub loss: f64,
+    /// Learning rate.
+    pub lr: f32,
+    /// Validation figures.
+    pub validation: Validation,
+    /// Wall time so far (s).
+    pub wall_s: f64,
+}
+
+/// What a checkpoint holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Checkpoint {
+    seed: u64,
+    config: TrafficTrainConfig,
+    rounds_done: u32,
+    policy: SetPolicy,
+    adam: SetAdam,
+    best: Option<(f64, u32, SetPolicy)>,
+    wall_s: f64,
+    real_samples: u64,
+    earlier_commands: Vec<Vec<String>>,
+}
+
+/// The trainer.
+pub struct TrafficTrainer {
+    opts: TrafficTrainOptions,
+    ck: Checkpoint,
+    data: Dataset,
+    ws: BcWorkspace,
+    started: Instant,
+    wall_at_start: f64,
+}
+
+impl TrafficTrainer {
+    /// A fresh run.
+    pub fn new(opts: TrafficTrainOptions) -> Result<Self, TrafficTrainError> {
+        check(&opts.config)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
+        let policy = SetPolicy::new(LOG_STD_INIT, &mut rng)?;
+        let ck = Checkpoint {
+            seed: opts.seed,
+            config: opts.config.clone(),
+            rounds_done: 0,
+            adam: SetAdam::new(&policy),
+            policy,
+            best: None,
+            wall_s: 0.0,
+            real_samples: 0,
+            earlier_commands: Vec::new(),
+        };
+        // A fresh run starts a fresh log.
+        let _ = std::fs::remove_file(opts.log_path());
+        Ok(Self::with(opts, ck))
+    }
+
+    /// Continues from a checkpoint; `rounds` (when given) replaces its round count.
+    pub fn resume(
+        mut opts: TrafficTrainOptions,
+        path: &Path,
+        rounds: Option<u32>,
+    ) -> Result<Self, TrafficTrainError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| TrafficTrainError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let mut ck: Checkpoint = serde_json::from_str(&text)
+            .map_err(|source| TrafficTrainError::Checkpoint { path: p, source })?;
+        ck.policy.validate()?;
+        if let Some(r) = rounds {
+            ck.config.bc_rounds = r;
+        }
+        ck.earlier_commands.push(opts.command.clone());
+        opts.seed = ck.seed;
+        opts.config = ck.config.clone();
+        Ok(Self::with(opts, ck))
+    }
+
+    fn with(opts: TrafficTrainOptions, ck: Checkpoint) -> Self {
+        let data = Dataset::new(ck.config.bc_buffer_rows);
+        let wall_at_start = ck.wall_s;
+        Self {
+            opts,
+            ck,
+            data,
+            ws: BcWorkspace::default(),
+            started: Instant::now(),
+            wall_at_start,
+        }
+    }
+
+    /// Rounds done so far.
+    pub fn rounds_done(&self) -> u32 {
+        self.ck.rounds_done
+    }
+
+    /// Rounds of the run.
+    pub fn rounds(&self) -> u32 {
+        self.ck.config.bc_rounds
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &TrafficTrainOptions {
+        &self.opts
+    }
+
+    fn wall_s(&self) -> f64 {
+        self.wall_at_start + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The episodes of round `round` (0-based).
+    fn plans(&self, round: u32, rng: &mut impl Rng) -> Vec<EpisodePlan> {
+        let c = &self.ck.config;
+        let flows = (c.train_flow_max_vph / 300.0).floor().max(1.0) as u32;
+        (0..c.bc_episodes)
+            .map(|k| {
+                let source = if rng.random_bool(c.wave_share.clamp(0.0, 1.0)) {
+                    Source::Wave
+                } else {
+                    Source::Traffic {
+                        flow_vph: 300.0 * f64::from(rng.random_range(1..=flows)),
+                        duration_s: c.bc_episode_s,
+                    }
+                };
+                let driver = match (round, k % 3) {
+                    (0, _) | (_, 2) => Driver::Teacher,
+                    (_, 0) => Driver::Learner,
+                    _ => Driver::SupervisedLearner,
+                };
+                EpisodePlan {
+                    source,
+                    driver,
+                    seed: rng.random_range(0..TRAIN_SEED_LIMIT),
+                }
+            })
+            .collect()
+    }
+
+    /// One round: collect, regress, validate, log, checkpoint.
+    pub fn round(&mut self) -> Result<RoundRecord, TrafficTrainError> {
+        let round = self.ck.rounds_done;
+        let mut rng = stream_rng(self.ck.seed, ROUND_STREAM, u64::from(round), 0);
+        let plans = self.plans(round, &mut rng);
+        let threads = self.opts.threads.max(1);
+        let share = crate::parallel::share_len(plans.len(), threads);
+        let (policy, world) = (&self.ck.policy, self.opts.world);
+        let stride = self.ck.config.bc_stride;
+        let results = crate::parallel::run_parts(plans.chunks(share), |_, part| {
+            part.iter()
+                .map(|p| collect(p, policy, &world, stride))
+                .collect::<Result<Vec<Collected>, _>>()
+        });
+        let (mut new_rows, mut vehicle_steps, mut collisions) = (0, 0, 0);
+        for part in results {
+            for c in part? {
+                new_rows += c.chunk.rows();
+                vehicle_steps += c.vehicle_steps;
+                collisions += c.collisions;
+                self.data.push(c.chunk);
+            }
+        }
+        self.ck.real_samples += vehicle_steps;
+        let c = &self.ck.config;
+        let progress = f64::from(round) / f64::from(c.bc_rounds.max(1));
+        let lr = c.bc_lr * (1.0 - 0.9 * progress as f32);
+        let loss = regress(
+            &mut self.ck.policy,
+            &mut self.ck.adam,
+            &self.data,
+            c.bc_updates,
+            c.bc_minibatch,
+            lr,
+            &mut rng,
+            &mut self.ws,
+        );
+        let validation = self.validate()?;
+        self.ck.rounds_done += 1;
+        if self
+            .ck
+            .best
+            .as_ref()
+            .is_none_or(|(score, _, _)| validation.score < *score)
+        {
+            self.ck.best = Some((validation.score, round + 1, self.ck.policy.clone()));
+        }
+        self.ck.wall_s = self.wall_s();
+        let record = RoundRecord {
+            round: round + 1,
+            rows: self.data.rows(),
+            new_rows,
+            vehicle_steps,
+            collisions,
+            loss,
+            lr,
+            validation,
+            wall_s: self.ck.wall_s,
+        };
+        self.append_log(&record)?;
+        self.save_checkpoint()?;
+        Ok(record)
+    }
+
+    /// Validation runs of the current policy (validation seeds only).
+    fn validate(&self) -> Result<Validation, TrafficTrainError> {
+        let (policy, world) = (&self.ck.policy, &self.opts.world);
+        let window = self.ck.config.val_window_s;
+        let threads = self.opts.threads.max(1);
+        let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
+        jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
+        let share = crate::parallel::share_len(jobs.len(), threads);
+        let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
+            part.iter()
+                .map(|&(sup, q)| {
+                    traffic_run(
+                        policy,
+                        world,
+                        sup,
+                        q,
+                        VALIDATION_FIRST_SEED,
+                        EVAL_WARMUP_S,
+                        window,
+                    )
+                })
+                .collect::<Result<Vec<_>, _>>()
+        });
+        let mut all = Vec::new();
+        for r in runs {
+            all.extend(r?);
+        }
+        let supervised = all.pop().ok_or_else(|| {
+            TrafficTrainError::Config("validation produced no supervised run".into())
+        })?;
+        let specs = evaluation_set(VALIDATION_FIRST_SEED, VAL_EPISODES);
+        let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
+        let bare_collisions: u64 = all.iter().map(|f| f.collisions).sum();
+        let delay = if supervised.delay_mean_s.is_finite() {
+            supervised.delay_mean_s
+        } else {
+            1e3
+        };
+        let score = delay
+            + 10.0 * bare_collisions as f64
+            + 100.0 * waves.collision_rate
+            + if supervised.deadlock { 1e3 } else { 0.0 };
+        Ok(Validation {
+            bare: all,
+            supervised,
+            waves,
+            score,
+        })
+    }
+
+    fn append_log(&self, record: &RoundRecord) -> Result<(), TrafficTrainError> {
+        let path = self.opts.log_path();
+        let io = |source| TrafficTrainError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(io)?;
+        let line = serde_json::to_string(record).map_err(|source| TrafficTrainError::Checkpoint {
+            path: path.display().to_string(),
+            source,
+        })?;
+        writeln!(f, "{line}").map_err(io)
+    }
+
+    fn save_checkpoint(&self) -> Result<(), TrafficTrainError> {
+        let path = self.opts.checkpoint_path();
+        let p = path.display().to_string();
+        let text = serde_json::to_string(&self.ck).map_err(|source| TrafficTrainError::Checkpoint {
+            path: p.clone(),
+            source,
+        })?;
+        crate::control::policy::file::write_atomic(&path, text.as_bytes())
+            .map_err(|source| TrafficTrainError::Io { path: p, source })
+    }
+
+    /// Runs the remaining rounds, calling `progress` after each.
+    pub fn run(
+        &mut self,
+        mut progress: impl FnMut(&RoundRecord),
+    ) -> Result<(), TrafficTrainError> {
+        while self.ck.rounds_done < self.ck.config.bc_rounds {
+            let r = self.round()?;
+            progress(&r);
+        }
+        Ok(())
+    }
+
+    /// The policy to ship: the best validated round's (the last one if none validated).
+    pub fn shipped(&self) -> (u32, &SetPolicy) {
+        match &self.ck.best {
+            Some((_, round, p)) => (*round, p),
+            None => (self.ck.rounds_done, &self.ck.policy),
+        }
+    }
+
+    /// Test-set figures of the shipped policy: open traffic at [`TEST_FLOWS_VPH`] on the
+    /// first test seed, bare and supervised, and the paper's test set, bare and supervised.
+    pub fn test_figures(&self) -> Result<SetEvaluation, TrafficTrainError> {
+        let (_, policy) = self.shipped();
+        let world = &self.opts.world;
+        let threads = self.opts.threads.max(1);
+        let window = self.ck.config.test_window_s;
+        let jobs: Vec<(bool, f64)> = [false, true]
+            .iter()
+            .flat_map(|&s| TEST_FLOWS_VPH.iter().map(move |&q| (s, q)))
+            .collect();
+        let share = crate::parallel::share_len(jobs.len(), threads);
+        let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
+            part.iter()
+                .map(|&(sup, q)| {
+                    traffic_run(policy, world, sup, q, TEST_FIRST_SEED, EVAL_WARMUP_S, window)
+                })
+                .collect::<Result<Vec<_>, _>>()
+        });
+        let mut traffic = Vec::new();
+        for r in runs {
+            traffic.extend(r?);
+        }
+        let specs = test_set();
+        Ok(SetEvaluation {
+            set: "test".into(),
+            traffic,
+            episodes: Some(episodes(policy, world, false, &specs, TEST_FIRST_SEED, threads)?),
+            supervised_episodes: Some(episodes(
+                policy,
+                world,
+                true,
+                &specs,
+                TEST_FIRST_SEED,
+                threads,
+            )?),
+        })
+    }
+
+    /// The policy file of the shipped policy, with `evaluation` as its figures.
+    pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
+        let (round, policy) = self.shipped();
+        let mut config = serde_json::to_value(&self.ck.config).unwrap_or_default();
+        if let Some(obj) = config.as_object_mut() {
+            obj.insert("seed".into(), self.ck.seed.into());
+            obj.insert("shipped_round".into(), round.into());
+            obj.insert("method".into(), "dagger-bc of supervised:fcfs".into());
+        }
+        let provenance = Provenance {
+            command: self.opts.command.clone(),
+            earlier_commands: self.ck.earlier_commands.clone(),
+            git_rev: self.opts.git_rev.clone(),
+            git_dirty: self.opts.git_dirty,
+            threads: self.opts.threads,
+            wall_s: self.wall_s(),
+            iterations_done: self.ck.rounds_done,
+            real_samples: self.ck.real_samples,
+            virtual_samples: 0,
+            written_unix_s: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0),
+        };
+        let mut file = SetPolicyFile::new(policy.clone(), self.opts.world, config, provenance);
+        file.evaluation = evaluation;
+        file
+    }
+}
+
+fn check(c: &TrafficTrainConfig) -> Result<(), TrafficTrainError> {
+    let bad = |what: &str| Err(TrafficTrainError::Config(what.to_string()));
+    if c.bc_episodes == 0 || c.bc_minibatch == 0 || c.bc_buffer_rows == 0 {
+        return bad("--bc-episodes, --bc-minibatch and --bc-buffer-rows must be at least 1");
+    }
+    if !(c.bc_episode_s.is_finite() && c.bc_episode_s > 0.0) {
+        return bad("--bc-episode-s must be positive");
+    }
+    if !(c.bc_lr.is_finite() && c.bc_lr > 0.0) {
+        return bad("--bc-lr must be positive");
+    }
+    if !(0.0..=1.0).contains(&c.wave_share) {
+        return bad("--wave-share must be in [0, 1]");
+    }
+    if !(c.train_flow_max_vph.is_finite() && c.train_flow_max_vph >= 300.0) {
+        return bad("--train-flow-max-vph must be at least 300");
+    }
+    if !(c.val_window_s > 0.0 && c.test_window_s > 0.0) {
+        return bad("--val-window-s and --test-window-s must be positive");
+    }
+    Ok(())
+}
