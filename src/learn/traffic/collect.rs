@@ -103,8 +103,9 @@ impl Runner {
         if self.teacher.decide(&view, &mut self.label).is_err() {
             self.label.fill(-ACCEL_MAX_MPS2);
         }
+        // Built every step so the priority times see each vehicle when it first appears.
+        self.features.build(scene, step);
         if step % self.stride == 0 {
-            self.features.build(scene);
             self.target.clear();
             self.target.extend(
                 self.label

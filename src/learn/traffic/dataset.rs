@@ -155,7 +155,7 @@ mod tests {
             },
         ];
         let mut f = SetFeatures::default();
-        f.build(&scene);
+        f.build(&scene, 0);
         let mut chunk = Chunk::default();
         chunk.push_scene(&f, &[0.1, 0.2, 0.3]);
         assert_eq!(chunk.pair_start.len(), 4);

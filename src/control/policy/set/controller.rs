@@ -39,6 +39,10 @@ impl Controller for SetPolicyController {
         "policy"
     }
 
+    fn reset(&mut self) {
+        self.features.reset();
+    }
+
     fn decide(
         &mut self,
         scene: &Scene<'_>,
@@ -64,7 +68,7 @@ impl Controller for SetPolicyController {
         if scene.vehicles.is_empty() {
             return Ok(DecisionInfo::default());
         }
-        self.features.build(scene.vehicles);
+        self.features.build(scene.vehicles, scene.cycle);
         self.policy.mean_commands(
             &self.features,
             &mut self.scratch,

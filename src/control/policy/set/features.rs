@@ -12,8 +12,14 @@
 //! features) and that neither has cleared (both still at or before the end of their
 //! stretch): conflict kind one-hot; the distances of `i` and of `j` to the start and the end
 //! of their stretches; both speeds; the times both need at their current speed to reach and
-//! to leave their stretch (capped). The `K` kept are those whose later arrival at the
+//! to leave their stretch (capped); and the difference of their *priority times* (below).
+//! The `K` kept are those whose later arrival at the
 //! stretch is soonest (ties by key), so the cost per vehicle is bounded.
+//!
+//! A vehicle's priority time is fixed when it is first seen: the time then plus the time it
+//! would need alone to pass (full acceleration, [`free_flow_steps`]). It says who came first
+//! (what a reservation order uses), which the present state alone does not show; it is the
+//! only state the observation keeps between cycles (per key, dropped once a key is gone).
 //!
 //! Everything is scaled by hand to about unit range (distances /10 m, speeds /10 m/s, times
 //! /10 s), so the network needs no running normaliser. Nothing depends on the order the
@@ -22,12 +28,14 @@
 use crate::control::SceneVehicle;
 use crate::scenario::lanes::{LaneLeaders, LanePlace};
 use crate::scenario::params::BOX_HALF_M;
-use crate::scenario::{conflict, ConflictKind, Route};
+use crate::scenario::params::DT_S;
+use crate::scenario::{conflict, free_flow_steps, ConflictKind, Route};
+use std::collections::HashMap;
 
 /// Own features per vehicle.
 pub const OWN_DIM: usize = 10;
 /// Relative features per (vehicle, neighbour) pair.
-pub const PAIR_DIM: usize = 14;
+pub const PAIR_DIM: usize = 15;
 /// Most neighbours a vehicle sees (the soonest conflicts).
 pub const NEIGHBOURS_MAX: usize = 8;
 /// Scale of distances (m).
@@ -71,6 +79,7 @@ pub const PAIR_FEATURES: [&str; PAIR_DIM] = [
     "other_time_to_stretch_10s",
     "own_time_to_clear_10s",
     "other_time_to_clear_10s",
+    "other_priority_minus_own_10s",
 ];
 
 /// The set observation of one scene (or of many, appended: see [`SetFeatures::append`]).
@@ -85,6 +94,9 @@ pub struct SetFeatures {
     leaders: LaneLeaders,
     places: Vec<LanePlace>,
     candidates: Vec<(f64, usize, usize)>,
+    /// Priority time (s) and last cycle seen, per key.
+    priority: HashMap<usize, (f64, u64)>,
+    scene_priority: Vec<f64>,
 }
 
 impl SetFeatures {
@@ -93,23 +105,45 @@ impl SetFeatures {
         self.own.len() / OWN_DIM
     }
 
-    /// Forgets everything (keeps the buffers).
+    /// Forgets the priority times (a new episode or session).
+    pub fn reset(&mut self) {
+        self.priority.clear();
+        self.clear();
+    }
+
+    /// Forgets the rows (keeps the buffers and the priority times).
     pub fn clear(&mut self) {
         self.own.clear();
         self.pairs.clear();
         self.owner.clear();
     }
 
-    /// The observation of `scene` alone (replaces what was there).
-    pub fn build(&mut self, scene: &[SceneVehicle]) {
+    /// The observation of `scene` at control cycle `cycle` alone (replaces the rows).
+    pub fn build(&mut self, scene: &[SceneVehicle], cycle: u64) {
         self.clear();
-        self.append(scene);
+        self.append(scene, cycle);
+    }
+
+    /// Updates the priority times for `scene` seen at `cycle` (new keys get theirs, keys no
+    /// longer in the scene are dropped).
+    fn update_priorities(&mut self, scene: &[SceneVehicle], cycle: u64) {
+        self.scene_priority.clear();
+        for v in scene {
+            let entry = self.priority.entry(v.key).or_insert_with(|| {
+                let alone_s = f64::from(free_flow_steps(v.route, v.s_m, v.speed_mps)) * DT_S;
+                (cycle as f64 * DT_S + alone_s, cycle)
+            });
+            entry.1 = cycle;
+            self.scene_priority.push(entry.0);
+        }
+        self.priority.retain(|_, (_, seen)| *seen == cycle);
     }
 
     /// Appends the observation of `scene`: its vehicles become the next rows, its pairs
     /// point at them. Non-finite states are the caller's to refuse.
-    pub fn append(&mut self, scene: &[SceneVehicle]) {
+    pub fn append(&mut self, scene: &[SceneVehicle], cycle: u64) {
         let base = self.vehicles();
+        self.update_priorities(scene, cycle);
         self.places.clear();
         self.places.extend(scene.iter().map(|v| LanePlace {
             route: v.route,
@@ -129,7 +163,8 @@ impl SetFeatures {
             let leader = self.leaders.leader(i).map(|l| (l.gap_m, scene[l.index]));
             push_own(&mut self.own, v, leader, self.candidates.len());
             for &(_, _, j) in &self.candidates {
-                push_pair(&mut self.pairs, v, &scene[j]);
+                let gap_s = self.scene_priority[j] - self.scene_priority[i];
+                push_pair(&mut self.pairs, v, &scene[j], gap_s);
                 self.owner.push((base + i) as u32);
             }
         }
@@ -192,7 +227,7 @@ fn push_own(
     ]);
 }
 
-fn push_pair(out: &mut Vec<f32>, i: &SceneVehicle, j: &SceneVehicle) {
+fn push_pair(out: &mut Vec<f32>, i: &SceneVehicle, j: &SceneVehicle, priority_gap_s: f64) {
     let Some(c) = conflict(i.route, j.route) else {
         return;
     };
@@ -218,6 +253,7 @@ fn push_pair(out: &mut Vec<f32>, i: &SceneVehicle, j: &SceneVehicle) {
         t(lo_j - j.s_m, j.speed_mps),
         t(hi_i - i.s_m, i.speed_mps),
         t(hi_j - j.s_m, j.speed_mps),
+        (priority_gap_s.clamp(-TIME_CAP_S, TIME_CAP_S) / TIME_CAP_S) as f32,
     ]);
 }
 
@@ -244,7 +280,7 @@ mod tests {
             veh(3, Route::RL, 70.0, 9.0),
         ];
         let mut f = SetFeatures::default();
-        f.build(&scene);
+        f.build(&scene, 0);
         assert_eq!(f.vehicles(), 4);
         assert_eq!(f.pairs.len(), f.owner.len() * PAIR_DIM);
         assert_eq!(OWN_FEATURES.len(), OWN_DIM);
@@ -263,13 +299,39 @@ mod tests {
     }
 
     #[test]
+    fn priority_times_say_who_was_seen_first_and_are_kept_per_key() {
+        let early = veh(5, Route::DU, 20.0, 8.0);
+        let late = veh(9, Route::LR, 20.0, 8.0);
+        let mut f = SetFeatures::default();
+        f.build(&[early], 0);
+        // Seen 3 s later in the same place: its priority time is 3 s later.
+        f.build(&[early, late], 30);
+        let gap_of = |f: &SetFeatures, owner: u32| {
+            let p = f.owner.iter().position(|&o| o == owner).expect("a pair");
+            f.pairs[p * PAIR_DIM + PAIR_DIM - 1]
+        };
+        assert!((gap_of(&f, 0) - 0.3).abs() < 1e-6, "{}", gap_of(&f, 0));
+        assert!((gap_of(&f, 1) + 0.3).abs() < 1e-6);
+        // Listed in the other order, the same numbers.
+        f.build(&[late, early], 31);
+        assert!((gap_of(&f, 1) - 0.3).abs() < 1e-6);
+        // A key that left is forgotten; after a reset everyone is new.
+        f.build(&[late], 32);
+        f.build(&[late, early], 33);
+        assert!(gap_of(&f, 0) > 0.0, "key 5 came back later than key 9");
+        f.reset();
+        f.build(&[early, late], 40);
+        assert!((gap_of(&f, 0)).abs() < 1e-6);
+    }
+
+    #[test]
     fn at_most_k_neighbours_soonest_first() {
         let mut scene = vec![veh(0, Route::DU, 35.0, 5.0)];
         for k in 0..12 {
             scene.push(veh(1 + k, Route::LR, 30.0 - 2.0 * k as f64, 5.0));
         }
         let mut f = SetFeatures::default();
-        f.build(&scene);
+        f.build(&scene, 0);
         let mine: Vec<usize> = (0..f.owner.len()).filter(|&p| f.owner[p] == 0).collect();
         assert_eq!(mine.len(), NEIGHBOURS_MAX);
         // Kept in order of the other's time to its stretch (feature 11), soonest first.
