@@ -9,7 +9,8 @@
 //!
 //! Pair features (`PAIR_DIM`), for another vehicle `j` whose route conflicts with `i`'s
 //! (`scenario::conflict`; same-route vehicles are only car following, carried by the leader
-//! features) and that neither has cleared (both still at or before the end of their
+//! features, and so are routes of one entrance, which diverge: they share the approach lane)
+//! and that neither has cleared (both still at or before the end of their
 //! stretch): conflict kind one-hot; the distances of `i` and of `j` to the start and the end
 //! of their stretches; both speeds; the times both need at their current speed to reach and
 //! to leave their stretch (capped); and the difference of their *priority times* (below).
@@ -174,7 +175,9 @@ impl SetFeatures {
 /// Whether `j` matters to `i` and how soon: the later of the two arrival times at their
 /// conflict stretches (s), `None` when the routes do not conflict or either has cleared.
 fn relevance(i: &SceneVehicle, j: &SceneVehicle) -> Option<f64> {
-    let c = conflict(i.route, j.route)?;
+    // Diverging pairs share the approach lane: only car following, carried by the leader
+    // features (kept as neighbours they would crowd out the crossing traffic).
+    let c = conflict(i.route, j.route).filter(|c| c.kind != ConflictKind::Diverging)?;
     let (lo_i, hi_i) = c.stretch_m[0];
     let (lo_j, hi_j) = c.stretch_m[1];
     if i.s_m > hi_i || j.s_m > hi_j {
