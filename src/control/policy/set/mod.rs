@@ -28,9 +28,9 @@ use serde::{Deserialize, Serialize};
 pub const POLICY_SET_SIZES: SetSizes = SetSizes {
     own_dim: OWN_DIM,
     pair_dim: PAIR_DIM,
-    encoder_hidden: 64,
-    embed: 32,
-    head_hidden: 64,
+    encoder_hidden: 32,
+    embed: 24,
+    head_hidden: 48,
     out_dim: 1,
 };
 

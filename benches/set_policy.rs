@@ -1,0 +1,176 @@
+//! Benchmark of the set policy's real-time path: one whole decision (features + batched
+//! forward + commands) for scenes of 30 vehicles taken from open traffic, beside the
+//! eight-slot policy's decision on its eight-vehicle scenes in the same run (the reference
+//! for a loaded machine). Run with `cargo bench --bench set_policy`.
+//!
+//! The set policy is the shipped `policies/traffic.json` when it loads, else a freshly
+//! initialised one of the same sizes (the cost does not depend on the weights).
+
+use crossway::control::fcfs::Fcfs;
+use crossway::control::policy::set::{SetPolicy, SetPolicyController, SetPolicyFile};
+use crossway::control::policy::PolicyController;
+use crossway::control::{initial_scene, Controller, Scene, SceneVehicle};
+use crossway::eval::traffic::scene_of;
+use crossway::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
+use crossway::scenario::{Arm, EpisodeSpec, Route, WorldParams};
+use rand::{Rng, SeedableRng};
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+/// Vehicles per benchmarked scene.
+const SCENE_VEHICLES: usize = 30;
+/// Scenes collected.
+const SCENES: usize = 200;
+/// Timed decisions per controller.
+const DECISIONS: usize = 20_000;
+
+fn report(name: &str, mut samples_us: Vec<f64>) {
+    crossway::stats::sort(&mut samples_us);
+    let q = |p| crossway::stats::nearest_rank(&samples_us, p);
+    println!(
+        "{name:<52} p50 {:>8.2} us   p99 {:>8.2} us   max {:>9.2} us   (n = {})",
+        q(0.5),
+        q(0.99),
+        samples_us.last().copied().unwrap_or(0.0),
+        samples_us.len()
+    );
+}
+
+/// Dense scenes of exactly `SCENE_VEHICLES` vehicles: on each approach six vehicles 7 m
+/// apart (routes of that entrance drawn at random), and six more past the box, random speeds.
+/// Open traffic on this road rarely holds more than about 26 vehicles at once.
+fn dense_scenes() -> Vec<Vec<SceneVehicle>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    (0..SCENES)
+        .map(|_| {
+            let mut scene = Vec::with_capacity(SCENE_VEHICLES);
+            for (e, arm) in Arm::ALL.iter().enumerate() {
+                let routes: Vec<Route> =
+                    Route::ALL.iter().copied().filter(|r| r.entrance() == *arm).collect();
+                for k in 0..6 {
+                    scene.push(SceneVehicle {
+                        key: scene.len(),
+                        route: routes[rng.random_range(0..routes.len())],
+                        s_m: 42.0 - 7.0 * k as f64,
+                        speed_mps: rng.random_range(0.0..10.0),
+                    });
+                }
+                if e < 3 {
+                    for _ in 0..2 {
+                        let route = Route::ALL[rng.random_range(0..12)];
+                        scene.push(SceneVehicle {
+                            key: scene.len(),
+                            route,
+                            s_m: route.box_exit_s_m() + rng.random_range(0.0..25.0),
+                            speed_mps: rng.random_range(5.0..10.0),
+                        });
+                    }
+                }
+            }
+            scene
+        })
+        .collect()
+}
+
+/// The largest scenes (at least 12 vehicles) of an fcfs run at a high flow.
+fn traffic_scenes() -> Vec<Vec<SceneVehicle>> {
+    let demand = Demand::new(6000.0).unwrap_or_else(|e| panic!("{e}"));
+    let mut config = TrafficConfig::new(demand, 3);
+    config.warmup_s = 0.0;
+    config.window_s = 1800.0;
+    let mut sim = TrafficSim::new(config);
+    let mut fcfs = Fcfs::default();
+    let (mut scene, mut accel, mut out) = (Vec::new(), Vec::new(), Vec::new());
+    while !sim.finished() && out.len() < SCENES {
+        scene_of(sim.vehicles(), &mut scene);
+        accel.clear();
+        accel.resize(scene.len(), 0.0);
+        if !scene.is_empty() {
+            let view = Scene {
+                vehicles: &scene,
+                cycle: sim.step_index(),
+            };
+            if fcfs.decide(&view, &mut accel).is_err() {
+                accel.fill(-5.0);
+            }
+        }
+        if scene.len() >= 12 && sim.step_index() % 5 == 0 {
+            out.push(scene.clone());
+        }
+        sim.step(&accel);
+    }
+    out
+}
+
+fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Vec<f64> {
+    let mut accel = vec![0.0; 64];
+    for (k, s) in scenes.iter().cycle().take(2_000).enumerate() {
+        let view = Scene {
+            vehicles: s,
+            cycle: k as u64,
+        };
+        let _ = ctrl.decide(&view, &mut accel[..s.len()]);
+    }
+    let mut samples = Vec::with_capacity(DECISIONS);
+    for (k, s) in scenes.iter().cycle().take(DECISIONS).enumerate() {
+        let view = Scene {
+            vehicles: s,
+            cycle: 2_000 + k as u64,
+        };
+        let t = Instant::now();
+        let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
+        black_box((&r, &accel));
+        samples.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    samples
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let world = WorldParams::default();
+    let policy = match SetPolicyFile::load(&root.join("policies/traffic.json"), &world) {
+        Ok(f) => {
+            println!("set policy: policies/traffic.json");
+            f.policy
+        }
+        Err(e) => {
+            println!("set policy: freshly initialised ({e})");
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            SetPolicy::new(-0.7, &mut rng).unwrap_or_else(|e| panic!("{e}"))
+        }
+    };
+    let scenes = dense_scenes();
+    let real = traffic_scenes();
+    let real_mean = real.iter().map(|s| s.len()).sum::<usize>() as f64 / real.len().max(1) as f64;
+    let eight: Vec<Vec<SceneVehicle>> = (0..SCENES as u64)
+        .map(|k| initial_scene(&EpisodeSpec::generate(2_000_000 + k)))
+        .collect();
+    let mut eight_slot = PolicyController::load(&root.join("policies/ma-ppo.json"), &world)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut set = SetPolicyController::new(policy);
+    // Interleave the two so both see the same machine load.
+    let mut set_us = Vec::new();
+    let mut slot_us = Vec::new();
+    let mut set_on_eight_us = Vec::new();
+    let mut set_real_us = Vec::new();
+    for _ in 0..3 {
+        set_us.extend(time_decisions(&mut set, &scenes));
+        set_real_us.extend(time_decisions(&mut set, &real));
+        slot_us.extend(time_decisions(&mut eight_slot, &eight));
+        set_on_eight_us.extend(time_decisions(&mut set, &eight));
+    }
+    report(
+        &format!("set policy decide, dense {SCENE_VEHICLES}-vehicle scenes"),
+        set_us,
+    );
+    report(
+        &format!(
+            "set policy decide, open traffic (mean {real_mean:.1} veh, {} scenes)",
+            real.len()
+        ),
+        set_real_us,
+    );
+    report("set policy decide, paper's 8-vehicle scenes", set_on_eight_us);
+    report("eight-slot policy decide, paper's 8-vehicle scenes", slot_us);
+}
