@@ -7,7 +7,7 @@
 //! initialised one of the same sizes (the cost does not depend on the weights).
 
 use crossway::control::fcfs::Fcfs;
-use crossway::control::policy::set::{SetPolicy, SetPolicyController, SetPolicyFile};
+use crossway::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, SetPolicyFile};
 use crossway::control::policy::PolicyController;
 use crossway::control::{initial_scene, Controller, Scene, SceneVehicle};
 use crossway::eval::traffic::scene_of;
@@ -172,5 +172,17 @@ fn main() {
         set_real_us,
     );
     report("set policy decide, paper's 8-vehicle scenes", set_on_eight_us);
+    let mut features = SetFeatures::default();
+    let mut features_us = Vec::with_capacity(DECISIONS);
+    for (k, s) in scenes.iter().cycle().take(DECISIONS).enumerate() {
+        let t = Instant::now();
+        features.build(black_box(s), k as u64);
+        black_box(&features);
+        features_us.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    report(
+        &format!("  of which features, dense {SCENE_VEHICLES}-vehicle scenes"),
+        features_us,
+    );
     report("eight-slot policy decide, paper's 8-vehicle scenes", slot_us);
 }

@@ -21,6 +21,9 @@ pub mod dataset;
 pub mod evaluate;
 pub mod trainer;
 
+#[cfg(test)]
+mod tests;
+
 pub use trainer::{TrafficTrainOptions, TrafficTrainer};
 
 use serde::{Deserialize, Serialize};

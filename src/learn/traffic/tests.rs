@@ -1,0 +1,65 @@
+//! Tests of set-policy training: collection labels what the teacher does, and the
+//! regression fits the labels.
+
+use super::bc::{regress, BcWorkspace, SetAdam};
+use super::collect::{collect, Driver, EpisodePlan, Source};
+use super::dataset::Dataset;
+use crate::control::policy::set::SetPolicy;
+use crate::scenario::WorldParams;
+use rand::SeedableRng;
+
+fn policy() -> SetPolicy {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    SetPolicy::new(-0.7, &mut rng).expect("policy")
+}
+
+#[test]
+fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_recorded_vehicle() {
+    let world = WorldParams::default();
+    let p = policy();
+    for source in [
+        Source::Wave,
+        Source::Traffic {
+            flow_vph: 2400.0,
+            duration_s: 30.0,
+        },
+    ] {
+        let plan = EpisodePlan {
+            source,
+            driver: Driver::Teacher,
+            seed: 11,
+        };
+        let c = collect(&plan, &p, &world, 2).expect("collects");
+        assert_eq!(c.collisions, 0, "{source:?}");
+        assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
+        assert!(c.chunk.target.iter().all(|t| (-1.0..=1.0).contains(t)));
+        // Every second step recorded: about half the vehicle-steps.
+        let rows = c.chunk.rows() as u64;
+        assert!(rows * 2 >= c.vehicle_steps - 40 && rows * 2 <= c.vehicle_steps + 40);
+    }
+}
+
+#[test]
+fn regression_fits_the_teachers_commands() {
+    let world = WorldParams::default();
+    let mut p = policy();
+    let mut data = Dataset::new(100_000);
+    for seed in 0..3 {
+        let plan = EpisodePlan {
+            source: Source::Traffic {
+                flow_vph: 1800.0,
+                duration_s: 40.0,
+            },
+            driver: Driver::Teacher,
+            seed,
+        };
+        data.push(collect(&plan, &p, &world, 1).expect("collects").chunk);
+    }
+    let mut adam = SetAdam::new(&p);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut ws = BcWorkspace::default();
+    let first = regress(&mut p, &mut adam, &data, 20, 256, 1e-3, &mut rng, &mut ws);
+    regress(&mut p, &mut adam, &data, 400, 256, 1e-3, &mut rng, &mut ws);
+    let last = regress(&mut p, &mut adam, &data, 20, 256, 1e-3, &mut rng, &mut ws);
+    assert!(last < 0.7 * first, "loss {first} -> {last}");
+}
