@@ -46,8 +46,11 @@ fn dense_scenes() -> Vec<Vec<SceneVehicle>> {
         .map(|_| {
             let mut scene = Vec::with_capacity(SCENE_VEHICLES);
             for (e, arm) in Arm::ALL.iter().enumerate() {
-                let routes: Vec<Route> =
-                    Route::ALL.iter().copied().filter(|r| r.entrance() == *arm).collect();
+                let routes: Vec<Route> = Route::ALL
+                    .iter()
+                    .copied()
+                    .filter(|r| r.entrance() == *arm)
+                    .collect();
                 for k in 0..6 {
                     scene.push(SceneVehicle {
                         key: scene.len(),
@@ -95,7 +98,7 @@ fn traffic_scenes() -> Vec<Vec<SceneVehicle>> {
                 accel.fill(-5.0);
             }
         }
-        if scene.len() >= 12 && sim.step_index() % 5 == 0 {
+        if scene.len() >= 12 && sim.step_index().is_multiple_of(5) {
             out.push(scene.clone());
         }
         sim.step(&accel);
@@ -171,7 +174,10 @@ fn main() {
         ),
         set_real_us,
     );
-    report("set policy decide, paper's 8-vehicle scenes", set_on_eight_us);
+    report(
+        "set policy decide, paper's 8-vehicle scenes",
+        set_on_eight_us,
+    );
     let mut features = SetFeatures::default();
     let mut features_us = Vec::with_capacity(DECISIONS);
     for (k, s) in scenes.iter().cycle().take(DECISIONS).enumerate() {
@@ -184,5 +190,8 @@ fn main() {
         &format!("  of which features, dense {SCENE_VEHICLES}-vehicle scenes"),
         features_us,
     );
-    report("eight-slot policy decide, paper's 8-vehicle scenes", slot_us);
+    report(
+        "eight-slot policy decide, paper's 8-vehicle scenes",
+        slot_us,
+    );
 }

@@ -54,7 +54,12 @@ pub fn run(
         let bare: Vec<String> = v
             .bare
             .iter()
-            .map(|f| format!("{:.0}: {:.2}s {}c", f.flow_vph, f.delay_mean_s, f.collisions))
+            .map(|f| {
+                format!(
+                    "{:.0}: {:.2}s {}c",
+                    f.flow_vph, f.delay_mean_s, f.collisions
+                )
+            })
             .collect();
         let msg = format!(
             "rows {} loss {:.4} | bare {} | sup {:.0}: {:.2}s | waves succ {:.1}% | score {:.2}",

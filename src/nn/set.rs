@@ -222,7 +222,8 @@ impl SetNet {
             what: "set batch".into(),
             reason,
         };
-        if batch.own.len() % s.own_dim != 0 || batch.pairs.len() != batch.owner.len() * s.pair_dim
+        if !batch.own.len().is_multiple_of(s.own_dim)
+            || batch.pairs.len() != batch.owner.len() * s.pair_dim
         {
             return Err(invalid(format!(
                 "own {} values (rows of {}), pairs {} values for {} owners (rows of {})",
@@ -512,7 +513,10 @@ mod tests {
         );
         for (i, &pi) in perm.iter().enumerate() {
             for j in 0..2 {
-                assert!((y[(pi, j)] - y2[(i, j)]).abs() < 1e-5, "element {pi} out {j}");
+                assert!(
+                    (y[(pi, j)] - y2[(i, j)]).abs() < 1e-5,
+                    "element {pi} out {j}"
+                );
             }
         }
         // Pairs matter: dropping element 0's pairs changes its output, not element 2's.

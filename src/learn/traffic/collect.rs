@@ -105,7 +105,7 @@ impl Runner {
         }
         // Built every step so the priority times see each vehicle when it first appears.
         self.features.build(scene, step);
-        if step % self.stride == 0 {
+        if step.is_multiple_of(self.stride) {
             self.target.clear();
             self.target.extend(
                 self.label

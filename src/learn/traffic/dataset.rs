@@ -117,7 +117,10 @@ impl Dataset {
             out.own
                 .extend_from_slice(&chunk.own[k * OWN_DIM..(k + 1) * OWN_DIM]);
             out.target.push(chunk.target[k]);
-            let (lo, hi) = (chunk.pair_start[k] as usize, chunk.pair_start[k + 1] as usize);
+            let (lo, hi) = (
+                chunk.pair_start[k] as usize,
+                chunk.pair_start[k + 1] as usize,
+            );
             out.pairs
                 .extend_from_slice(&chunk.pairs[lo * PAIR_DIM..hi * PAIR_DIM]);
             out.owner.extend(std::iter::repeat_n(b as u32, hi - lo));

@@ -362,29 +362,28 @@ impl TrafficTrainer {
             .append(true)
             .open(&path)
             .map_err(io)?;
-        let line = serde_json::to_string(record).map_err(|source| TrafficTrainError::Checkpoint {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let line =
+            serde_json::to_string(record).map_err(|source| TrafficTrainError::Checkpoint {
+                path: path.display().to_string(),
+                source,
+            })?;
         writeln!(f, "{line}").map_err(io)
     }
 
     fn save_checkpoint(&self) -> Result<(), TrafficTrainError> {
         let path = self.opts.checkpoint_path();
         let p = path.display().to_string();
-        let text = serde_json::to_string(&self.ck).map_err(|source| TrafficTrainError::Checkpoint {
-            path: p.clone(),
-            source,
-        })?;
+        let text =
+            serde_json::to_string(&self.ck).map_err(|source| TrafficTrainError::Checkpoint {
+                path: p.clone(),
+                source,
+            })?;
         crate::control::policy::file::write_atomic(&path, text.as_bytes())
             .map_err(|source| TrafficTrainError::Io { path: p, source })
     }
 
     /// Runs the remaining rounds, calling `progress` after each.
-    pub fn run(
-        &mut self,
-        mut progress: impl FnMut(&RoundRecord),
-    ) -> Result<(), TrafficTrainError> {
+    pub fn run(&mut self, mut progress: impl FnMut(&RoundRecord)) -> Result<(), TrafficTrainError> {
         while self.ck.rounds_done < self.ck.config.bc_rounds {
             let r = self.round()?;
             progress(&r);
@@ -415,7 +414,15 @@ impl TrafficTrainer {
         let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
             part.iter()
                 .map(|&(sup, q)| {
-                    traffic_run(policy, world, sup, q, TEST_FIRST_SEED, EVAL_WARMUP_S, window)
+                    traffic_run(
+                        policy,
+                        world,
+                        sup,
+                        q,
+                        TEST_FIRST_SEED,
+                        EVAL_WARMUP_S,
+                        window,
+                    )
                 })
                 .collect::<Result<Vec<_>, _>>()
         });
@@ -427,7 +434,14 @@ impl TrafficTrainer {
         Ok(SetEvaluation {
             set: "test".into(),
             traffic,
-            episodes: Some(episodes(policy, world, false, &specs, TEST_FIRST_SEED, threads)?),
+            episodes: Some(episodes(
+                policy,
+                world,
+                false,
+                &specs,
+                TEST_FIRST_SEED,
+                threads,
+            )?),
             supervised_episodes: Some(episodes(
                 policy,
                 world,

@@ -117,15 +117,30 @@ mod tests {
         for seed in 0..20 {
             let a = scene(seed, 3 + seed as usize);
             let mut out_a = vec![0.0; a.len()];
-            c.decide(&Scene { vehicles: &a, cycle: 0 }, &mut out_a)
-                .expect("serves");
+            c.decide(
+                &Scene {
+                    vehicles: &a,
+                    cycle: 0,
+                },
+                &mut out_a,
+            )
+            .expect("serves");
             let mut b = a.clone();
             b.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed + 99));
             let mut out_b = vec![0.0; b.len()];
-            c.decide(&Scene { vehicles: &b, cycle: 0 }, &mut out_b)
-                .expect("serves");
+            c.decide(
+                &Scene {
+                    vehicles: &b,
+                    cycle: 0,
+                },
+                &mut out_b,
+            )
+            .expect("serves");
             for (i, v) in b.iter().enumerate() {
-                let j = a.iter().position(|w| w.key == v.key).expect("same vehicles");
+                let j = a
+                    .iter()
+                    .position(|w| w.key == v.key)
+                    .expect("same vehicles");
                 assert!(
                     (out_b[i] - out_a[j]).abs() < 1e-4,
                     "seed {seed}: vehicle {} gets {} and {}",
@@ -144,15 +159,33 @@ mod tests {
         let mut c = controller();
         let many = scene(7, 40);
         let mut out = vec![f64::NAN; many.len()];
-        c.decide(&Scene { vehicles: &many, cycle: 0 }, &mut out)
-            .expect("40 vehicles");
+        c.decide(
+            &Scene {
+                vehicles: &many,
+                cycle: 0,
+            },
+            &mut out,
+        )
+        .expect("40 vehicles");
         assert!(out.iter().all(|a| a.is_finite()));
         let mut bad = scene(8, 3);
         bad[1].speed_mps = f64::NAN;
         let mut out = vec![0.0; 3];
-        let r = c.decide(&Scene { vehicles: &bad, cycle: 0 }, &mut out);
+        let r = c.decide(
+            &Scene {
+                vehicles: &bad,
+                cycle: 0,
+            },
+            &mut out,
+        );
         assert!(matches!(r, Err(ControlError::CannotServe(_))));
-        let r = c.decide(&Scene { vehicles: &many, cycle: 0 }, &mut out);
+        let r = c.decide(
+            &Scene {
+                vehicles: &many,
+                cycle: 0,
+            },
+            &mut out,
+        );
         assert!(matches!(r, Err(ControlError::Failed(_))));
     }
 }

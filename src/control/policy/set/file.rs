@@ -230,7 +230,8 @@ impl SetPolicyFile {
             path: p.clone(),
             source,
         })?;
-        write_atomic(path, text.as_bytes()).map_err(|source| PolicyFileError::Io { path: p, source })
+        write_atomic(path, text.as_bytes())
+            .map_err(|source| PolicyFileError::Io { path: p, source })
     }
 }
 
@@ -272,7 +273,12 @@ mod tests {
             virtual_samples: 0,
             written_unix_s: 0,
         };
-        SetPolicyFile::new(policy, WorldParams::default(), serde_json::json!({}), provenance)
+        SetPolicyFile::new(
+            policy,
+            WorldParams::default(),
+            serde_json::json!({}),
+            provenance,
+        )
     }
 
     #[test]

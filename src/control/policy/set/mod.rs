@@ -89,8 +89,7 @@ impl SetPolicy {
         raw: &mut DMatrix<f32>,
         out: &mut Vec<f32>,
     ) {
-        self.net
-            .forward_inference(batch_of(features), scratch, raw);
+        self.net.forward_inference(batch_of(features), scratch, raw);
         out.clear();
         out.extend(raw.iter().map(|&m| MEAN_SCALE_MPS2 * m));
     }
