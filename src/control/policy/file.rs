@@ -330,13 +330,7 @@ impl PolicyFile {
                 format!("{layout:?}"),
             ));
         }
-        if self.world != *world {
-            return Err(mismatch(
-                "scenario parameters",
-                format!("{:?}", self.world),
-                format!("{world:?}"),
-            ));
-        }
+        check_world(&self.world, world, origin)?;
         let net = NetworkInfo::current();
         if self.network.hidden_activation != net.hidden_activation
             || self.network.log_std_range != net.log_std_range
@@ -375,14 +369,36 @@ impl PolicyFile {
     /// Writes the file (pretty JSON) via a temporary file and a rename, so a reader never sees
     /// half a file.
     pub fn save(&self, path: &Path) -> Result<(), PolicyFileError> {
-        let p = path.display().to_string();
-        let text = serde_json::to_string_pretty(self).map_err(|source| PolicyFileError::Parse {
-            path: p.clone(),
-            source,
-        })?;
-        write_atomic(path, text.as_bytes())
-            .map_err(|source| PolicyFileError::Io { path: p, source })
+        save_json(self, path)
     }
+}
+
+/// Writes `value` as pretty JSON to `path` atomically ([`write_atomic`]): how every policy
+/// file is saved.
+pub fn save_json<T: Serialize>(value: &T, path: &Path) -> Result<(), PolicyFileError> {
+    let p = path.display().to_string();
+    let text = serde_json::to_string_pretty(value).map_err(|source| PolicyFileError::Parse {
+        path: p.clone(),
+        source,
+    })?;
+    write_atomic(path, text.as_bytes()).map_err(|source| PolicyFileError::Io { path: p, source })
+}
+
+/// Refuses a file trained on another world than the running one (`origin` names the file).
+pub fn check_world(
+    file: &WorldParams,
+    running: &WorldParams,
+    origin: &str,
+) -> Result<(), PolicyFileError> {
+    if file == running {
+        return Ok(());
+    }
+    Err(PolicyFileError::Mismatch {
+        path: origin.to_string(),
+        what: "scenario parameters".to_string(),
+        file: format!("{file:?}"),
+        expected: format!("{running:?}"),
+    })
 }
 
 /// Writes `bytes` to `path` through `path.tmp` and a rename, durably: the temporary file is

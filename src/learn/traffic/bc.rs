@@ -1,7 +1,7 @@
 //! The regression step of behaviour cloning: the policy's mean (over the mean scale) towards
 //! the teacher's command, squared error, Adam, global gradient-norm clipping.
 
-use super::dataset::{Dataset, Minibatch};
+use super::dataset::{Dataset, Rows};
 use crate::control::policy::set::SetPolicy;
 use crate::nn::{clip_global_norm, Adam, AdamConfig, SetBatch, SetCache, SetGrads};
 use nalgebra::DMatrix;
@@ -48,7 +48,7 @@ impl SetAdam {
 /// Buffers of the regression.
 #[derive(Debug, Clone, Default)]
 pub struct BcWorkspace {
-    batch: Minibatch,
+    batch: Rows,
     cache: SetCache,
     d_out: DMatrix<f32>,
 }

@@ -5,23 +5,32 @@
 use crate::control::policy::set::{SetFeatures, OWN_DIM, PAIR_DIM};
 use rand::Rng;
 
-/// One collected episode's rows.
+/// Labelled vehicle rows in the network's layout (a minibatch, or a chunk's contents).
 #[derive(Debug, Clone, Default)]
-pub struct Chunk {
+pub struct Rows {
     /// Own features, row-major.
     pub own: Vec<f32>,
-    /// Pair features, row-major.
+    /// Pair features, row-major, grouped by owner.
     pub pairs: Vec<f32>,
-    /// First pair of each row, plus the end (`rows + 1` entries).
-    pub pair_start: Vec<u32>,
+    /// Owner row of each pair.
+    pub owner: Vec<u32>,
     /// Teacher command of each row over the mean scale (in [-1, 1]).
     pub target: Vec<f32>,
+}
+
+/// One collected episode's rows, with each row's first pair (plus the end) for sampling.
+#[derive(Debug, Clone, Default)]
+pub struct Chunk {
+    /// The rows.
+    pub data: Rows,
+    /// First pair of each row, plus the end (`rows + 1` entries).
+    pub pair_start: Vec<u32>,
 }
 
 impl Chunk {
     /// Rows held.
     pub fn rows(&self) -> usize {
-        self.target.len()
+        self.data.target.len()
     }
 
     /// Appends the vehicles of a scene's observation with their targets.
@@ -31,17 +40,19 @@ impl Chunk {
         }
         let n = features.vehicles();
         debug_assert_eq!(targets.len(), n);
-        let base = self.pairs.len() / PAIR_DIM;
-        self.own.extend_from_slice(&features.own);
-        self.pairs.extend_from_slice(&features.pairs);
-        self.target.extend_from_slice(targets);
+        let (row_base, pair_base) = (self.rows() as u32, self.data.owner.len());
+        let d = &mut self.data;
+        d.own.extend_from_slice(&features.own);
+        d.pairs.extend_from_slice(&features.pairs);
+        d.owner.extend(features.owner.iter().map(|&o| row_base + o));
+        d.target.extend_from_slice(targets);
         // Pairs come grouped by owner in increasing order (SetFeatures::append).
         let mut p = 0;
         for i in 0..n {
             while p < features.owner.len() && features.owner[p] as usize == i {
                 p += 1;
             }
-            self.pair_start.push((base + p) as u32);
+            self.pair_start.push((pair_base + p) as u32);
         }
     }
 }
@@ -52,19 +63,6 @@ pub struct Dataset {
     chunks: std::collections::VecDeque<Chunk>,
     rows: usize,
     capacity_rows: usize,
-}
-
-/// A minibatch in the network's layout.
-#[derive(Debug, Clone, Default)]
-pub struct Minibatch {
-    /// Own features, row-major.
-    pub own: Vec<f32>,
-    /// Pair features, row-major.
-    pub pairs: Vec<f32>,
-    /// Owner row of each pair.
-    pub owner: Vec<u32>,
-    /// Target of each row.
-    pub target: Vec<f32>,
 }
 
 impl Dataset {
@@ -94,7 +92,7 @@ impl Dataset {
     }
 
     /// Draws `size` rows uniformly (with replacement) into `out`.
-    pub fn sample<R: Rng + ?Sized>(&self, size: usize, rng: &mut R, out: &mut Minibatch) {
+    pub fn sample<R: Rng + ?Sized>(&self, size: usize, rng: &mut R, out: &mut Rows) {
         out.own.clear();
         out.pairs.clear();
         out.owner.clear();
@@ -114,15 +112,16 @@ impl Dataset {
             }) else {
                 continue;
             };
+            let d = &chunk.data;
             out.own
-                .extend_from_slice(&chunk.own[k * OWN_DIM..(k + 1) * OWN_DIM]);
-            out.target.push(chunk.target[k]);
+                .extend_from_slice(&d.own[k * OWN_DIM..(k + 1) * OWN_DIM]);
+            out.target.push(d.target[k]);
             let (lo, hi) = (
                 chunk.pair_start[k] as usize,
                 chunk.pair_start[k + 1] as usize,
             );
             out.pairs
-                .extend_from_slice(&chunk.pairs[lo * PAIR_DIM..hi * PAIR_DIM]);
+                .extend_from_slice(&d.pairs[lo * PAIR_DIM..hi * PAIR_DIM]);
             out.owner.extend(std::iter::repeat_n(b as u32, hi - lo));
         }
     }
@@ -168,7 +167,7 @@ mod tests {
         data.push(chunk.clone());
         assert_eq!(data.rows(), 3, "the older chunk went");
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut mb = Minibatch::default();
+        let mut mb = Rows::default();
         data.sample(50, &mut rng, &mut mb);
         assert_eq!(mb.target.len(), 50);
         assert_eq!(mb.pairs.len(), mb.owner.len() * PAIR_DIM);

@@ -75,22 +75,9 @@ pub struct TrafficTrainConfig {
 /// Errors of set-policy training.
 #[derive(Debug, thiserror::Error)]
 pub enum TrafficTrainError {
-    /// A file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// File path.
-        path: String,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// A checkpoint is not valid JSON of the expected layout.
-    #[error("checkpoint {path}: {source}")]
-    Checkpoint {
-        /// File path.
-        path: String,
-        /// Cause.
-        source: serde_json::Error,
-    },
+    /// A log or checkpoint could not be read, parsed or written (path, then the cause).
+    #[error("{0}: {1}")]
+    File(String, String),
     /// A setting is out of range.
     #[error("invalid setting: {0}")]
     Config(String),

@@ -32,7 +32,7 @@ fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_reco
         let c = collect(&plan, &p, &world, 2).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
         assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
-        assert!(c.chunk.target.iter().all(|t| (-1.0..=1.0).contains(t)));
+        assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
         // Every second step recorded: about half the vehicle-steps.
         let rows = c.chunk.rows() as u64;
         assert!(rows * 2 >= c.vehicle_steps - 40 && rows * 2 <= c.vehicle_steps + 40);

@@ -161,12 +161,10 @@ impl TrafficTrainer {
         rounds: Option<u32>,
     ) -> Result<Self, TrafficTrainError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| TrafficTrainError::Io {
-            path: p.clone(),
-            source,
-        })?;
-        let mut ck: Checkpoint = serde_json::from_str(&text)
-            .map_err(|source| TrafficTrainError::Checkpoint { path: p, source })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| TrafficTrainError::File(p.clone(), e.to_string()))?;
+        let mut ck: Checkpoint =
+            serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
         ck.policy.validate()?;
         if let Some(r) = rounds {
             ck.config.bc_rounds = r;
@@ -308,26 +306,7 @@ impl TrafficTrainer {
         let threads = self.opts.threads.max(1);
         let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
         jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
-        let share = crate::parallel::share_len(jobs.len(), threads);
-        let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
-            part.iter()
-                .map(|&(sup, q)| {
-                    traffic_run(
-                        policy,
-                        world,
-                        sup,
-                        q,
-                        VALIDATION_FIRST_SEED,
-                        EVAL_WARMUP_S,
-                        window,
-                    )
-                })
-                .collect::<Result<Vec<_>, _>>()
-        });
-        let mut all = Vec::new();
-        for r in runs {
-            all.extend(r?);
-        }
+        let mut all = traffic_jobs(policy, world, &jobs, VALIDATION_FIRST_SEED, window, threads)?;
         let supervised = all.pop().ok_or_else(|| {
             TrafficTrainError::Config("validation produced no supervised run".into())
         })?;
@@ -353,33 +332,22 @@ impl TrafficTrainer {
 
     fn append_log(&self, record: &RoundRecord) -> Result<(), TrafficTrainError> {
         let path = self.opts.log_path();
-        let io = |source| TrafficTrainError::Io {
-            path: path.display().to_string(),
-            source,
-        };
+        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
+        let line = serde_json::to_string(record).map_err(|e| fail(e.to_string()))?;
         let mut f = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
             .open(&path)
-            .map_err(io)?;
-        let line =
-            serde_json::to_string(record).map_err(|source| TrafficTrainError::Checkpoint {
-                path: path.display().to_string(),
-                source,
-            })?;
-        writeln!(f, "{line}").map_err(io)
+            .map_err(|e| fail(e.to_string()))?;
+        writeln!(f, "{line}").map_err(|e| fail(e.to_string()))
     }
 
     fn save_checkpoint(&self) -> Result<(), TrafficTrainError> {
         let path = self.opts.checkpoint_path();
-        let p = path.display().to_string();
-        let text =
-            serde_json::to_string(&self.ck).map_err(|source| TrafficTrainError::Checkpoint {
-                path: p.clone(),
-                source,
-            })?;
+        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
+        let text = serde_json::to_string(&self.ck).map_err(|e| fail(e.to_string()))?;
         crate::control::policy::file::write_atomic(&path, text.as_bytes())
-            .map_err(|source| TrafficTrainError::Io { path: p, source })
+            .map_err(|e| fail(e.to_string()))
     }
 
     /// Runs the remaining rounds, calling `progress` after each.
@@ -410,26 +378,7 @@ impl TrafficTrainer {
             .iter()
             .flat_map(|&s| TEST_FLOWS_VPH.iter().map(move |&q| (s, q)))
             .collect();
-        let share = crate::parallel::share_len(jobs.len(), threads);
-        let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
-            part.iter()
-                .map(|&(sup, q)| {
-                    traffic_run(
-                        policy,
-                        world,
-                        sup,
-                        q,
-                        TEST_FIRST_SEED,
-                        EVAL_WARMUP_S,
-                        window,
-                    )
-                })
-                .collect::<Result<Vec<_>, _>>()
-        });
-        let mut traffic = Vec::new();
-        for r in runs {
-            traffic.extend(r?);
-        }
+        let traffic = traffic_jobs(policy, world, &jobs, TEST_FIRST_SEED, window, threads)?;
         let specs = test_set();
         Ok(SetEvaluation {
             set: "test".into(),
@@ -481,6 +430,29 @@ impl TrafficTrainer {
         file.evaluation = evaluation;
         file
     }
+}
+
+/// Open-traffic runs of `policy`, one per `(supervised, flow)` job, on `seed` with the
+/// evaluation warm-up and `window_s`, over `threads`; figures in job order.
+fn traffic_jobs(
+    policy: &SetPolicy,
+    world: &WorldParams,
+    jobs: &[(bool, f64)],
+    seed: u64,
+    window_s: f64,
+    threads: usize,
+) -> Result<Vec<TrafficFigures>, TrafficTrainError> {
+    let share = crate::parallel::share_len(jobs.len(), threads);
+    let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
+        part.iter()
+            .map(|&(sup, q)| traffic_run(policy, world, sup, q, seed, EVAL_WARMUP_S, window_s))
+            .collect::<Result<Vec<_>, _>>()
+    });
+    let mut all = Vec::with_capacity(jobs.len());
+    for r in runs {
+        all.extend(r?);
+    }
+    Ok(all)
 }
 
 fn check(c: &TrafficTrainConfig) -> Result<(), TrafficTrainError> {

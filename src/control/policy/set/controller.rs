@@ -10,22 +10,23 @@ use nalgebra::DMatrix;
 #[derive(Debug, Clone)]
 pub struct SetPolicyController {
     policy: SetPolicy,
+    buffers: Buffers,
+}
+
+/// What a decision reuses from one cycle to the next.
+#[derive(Debug, Clone, Default)]
+struct Buffers {
     features: SetFeatures,
     scratch: SetScratch,
-    raw: DMatrix<f32>,
+    raw: Option<DMatrix<f32>>,
     commands: Vec<f32>,
 }
 
 impl SetPolicyController {
     /// The controller of a (validated) policy.
     pub fn new(policy: SetPolicy) -> Self {
-        Self {
-            policy,
-            features: SetFeatures::default(),
-            scratch: SetScratch::default(),
-            raw: DMatrix::zeros(0, 0),
-            commands: Vec::new(),
-        }
+        let buffers = Buffers::default();
+        Self { policy, buffers }
     }
 
     /// The policy it runs.
@@ -40,7 +41,7 @@ impl Controller for SetPolicyController {
     }
 
     fn reset(&mut self) {
-        self.features.reset();
+        self.buffers.features.reset();
     }
 
     fn decide(
@@ -68,16 +69,16 @@ impl Controller for SetPolicyController {
         if scene.vehicles.is_empty() {
             return Ok(DecisionInfo::default());
         }
-        self.features.build(scene.vehicles, scene.cycle);
-        self.policy.mean_commands(
-            &self.features,
-            &mut self.scratch,
-            &mut self.raw,
-            &mut self.commands,
-        );
-        for (a, &c) in accel_mps2.iter_mut().zip(&self.commands) {
-            *a = f64::from(c);
-        }
+        let b = &mut self.buffers;
+        b.features.build(scene.vehicles, scene.cycle);
+        let raw = b.raw.get_or_insert_with(|| DMatrix::zeros(0, 0));
+        self.policy
+            .mean_commands(&b.features, &mut b.scratch, raw, &mut b.commands);
+        let commands = b.commands.iter().map(|&c| f64::from(c));
+        accel_mps2
+            .iter_mut()
+            .zip(commands)
+            .for_each(|(a, c)| *a = c);
         Ok(DecisionInfo::default())
     }
 }

@@ -7,7 +7,8 @@
 use super::features::{NEIGHBOURS_MAX, OWN_FEATURES, PAIR_FEATURES};
 use super::{SetPolicy, SetPolicyController};
 use crate::control::policy::file::{
-    write_atomic, EvalFigures, PolicyFileError, Provenance, POLICY_FORMAT, POLICY_FORMAT_VERSION,
+    check_world, save_json, EvalFigures, PolicyFileError, Provenance, POLICY_FORMAT,
+    POLICY_FORMAT_VERSION,
 };
 use crate::control::policy::{PolicyController, PolicyFile};
 use crate::control::Controller;
@@ -200,19 +201,14 @@ impl SetPolicyFile {
         }
         let layout = SetObservationLayout::current();
         if file.observation != layout {
+            let found = format!("{:?}", file.observation);
             return Err(mismatch(
                 "set observation layout",
-                format!("{:?}", file.observation),
+                found,
                 format!("{layout:?}"),
             ));
         }
-        if file.world != *world {
-            return Err(mismatch(
-                "scenario parameters",
-                format!("{:?}", file.world),
-                format!("{world:?}"),
-            ));
-        }
+        check_world(&file.world, world, origin)?;
         file.policy
             .validate()
             .map_err(|source| PolicyFileError::Network {
@@ -225,13 +221,7 @@ impl SetPolicyFile {
 
     /// Writes the file (pretty JSON) atomically.
     pub fn save(&self, path: &Path) -> Result<(), PolicyFileError> {
-        let p = path.display().to_string();
-        let text = serde_json::to_string_pretty(self).map_err(|source| PolicyFileError::Parse {
-            path: p.clone(),
-            source,
-        })?;
-        write_atomic(path, text.as_bytes())
-            .map_err(|source| PolicyFileError::Io { path: p, source })
+        save_json(self, path)
     }
 }
 
