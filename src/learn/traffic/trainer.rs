@@ -119,6 +119,10 @@ struct Checkpoint {
     best: Option<(f64, u32, SetPolicy)>,
     wall_s: f64,
     real_samples: u64,
+    /// The command line of the segment that wrote the checkpoint (absent in checkpoints
+    /// written before it was recorded).
+    #[serde(default)]
+    command: Vec<String>,
     earlier_commands: Vec<Vec<String>>,
 }
 
@@ -147,6 +151,7 @@ impl TrafficTrainer {
             best: None,
             wall_s: 0.0,
             real_samples: 0,
+            command: opts.command.clone(),
             earlier_commands: Vec::new(),
         };
         // A fresh run starts a fresh log.
@@ -169,7 +174,10 @@ impl TrafficTrainer {
         if let Some(r) = rounds {
             ck.config.bc_rounds = r;
         }
-        ck.earlier_commands.push(opts.command.clone());
+        let earlier = std::mem::replace(&mut ck.command, opts.command.clone());
+        if !earlier.is_empty() {
+            ck.earlier_commands.push(earlier);
+        }
         opts.seed = ck.seed;
         opts.config = ck.config.clone();
         Ok(Self::with(opts, ck))
