@@ -303,6 +303,11 @@ fn shipped_policies_load_and_give_their_recorded_figures() {
         if !name.ends_with(".json") || name.ends_with(".ckpt.json") {
             continue;
         }
+        // Set policies have their own check (learn::traffic::tests).
+        let text = std::fs::read_to_string(&path).unwrap();
+        if text.contains("\"kind\": \"set\"") {
+            continue;
+        }
         let world = WorldParams::default();
         let file = PolicyFile::load(&path, &world).unwrap_or_else(|e| panic!("{name}: {e}"));
         let recorded = file.evaluation.clone().expect("evaluated");

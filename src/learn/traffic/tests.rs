@@ -63,3 +63,43 @@ fn regression_fits_the_teachers_commands() {
     let last = regress(&mut p, &mut adam, &data, 20, 256, 1e-3, &mut rng, &mut ws);
     assert!(last < 0.7 * first, "loss {first} -> {last}");
 }
+
+/// The shipped set policy loads, and its recorded test-set figures come out again: the
+/// paper's test set bare, and the supervised open-traffic run at 1800 veh/h.
+#[test]
+fn the_shipped_set_policy_gives_its_recorded_test_figures() {
+    use crate::control::policy::set::SetPolicyFile;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    let world = WorldParams::default();
+    let file = SetPolicyFile::load(&path, &world).expect("the shipped set policy loads");
+    let recorded = file.evaluation.clone().expect("evaluated");
+    assert_eq!(recorded.set, "test");
+    let specs = crate::eval::test_set();
+    let now = super::evaluate::episodes(
+        &file.policy,
+        &world,
+        false,
+        &specs,
+        crate::eval::TEST_FIRST_SEED,
+        2,
+    )
+    .expect("runs");
+    assert_eq!(Some(now), recorded.episodes);
+    let run = recorded
+        .traffic
+        .iter()
+        .find(|f| f.controller == "supervised:policy" && f.flow_vph == 1800.0)
+        .expect("a supervised run at 1800 veh/h");
+    let again = super::evaluate::traffic_run(
+        &file.policy,
+        &world,
+        true,
+        run.flow_vph,
+        run.seed,
+        60.0,
+        run.window_s,
+    )
+    .expect("runs");
+    assert_eq!((again.served, again.collisions), (run.served, run.collisions));
+    assert!((again.delay_mean_s - run.delay_mean_s).abs() < 1e-9);
+}
