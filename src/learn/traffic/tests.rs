@@ -100,6 +100,9 @@ fn the_shipped_set_policy_gives_its_recorded_test_figures() {
         run.window_s,
     )
     .expect("runs");
-    assert_eq!((again.served, again.collisions), (run.served, run.collisions));
+    assert_eq!(
+        (again.served, again.collisions),
+        (run.served, run.collisions)
+    );
     assert!((again.delay_mean_s - run.delay_mean_s).abs() < 1e-9);
 }
