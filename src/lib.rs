@@ -4,6 +4,7 @@
 //!
 //! Layers, each depending only on those before it: `scenario` (the world) <- `nn` (networks)
 //! <- `control` (controllers) <- `learn`, `eval` <- `ros`, `record`, `report` <- the CLI.
+//! `experiment` (grids of training runs, e.g. the paper's Fig. 9) sits on `learn` and `eval`.
 //! `stats` (the one percentile rule) depends on nothing and serves every layer.
 
 // Numerical code indexes several arrays with one loop variable, and solver and training entry
@@ -17,6 +18,7 @@
 
 pub mod control;
 pub mod eval;
+pub mod experiment;
 pub mod learn;
 pub mod nn;
 pub mod parallel;

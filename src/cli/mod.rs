@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod controllers;
 mod demo;
 mod eval;
+mod experiment;
 mod faults;
 mod plot;
 mod replay;
@@ -44,6 +45,8 @@ enum Command {
     Vehicles(vehicles::VehiclesArgs),
     /// Open traffic: controllers against a flow sweep (delay, throughput, capacity).
     Traffic(traffic::TrafficArgs),
+    /// Grids of training runs: `noise-depth` is the paper's Fig. 9 (noise against depth).
+    Experiment(experiment::ExperimentArgs),
 }
 
 /// Parses the command line, runs the subcommand, and maps errors to a non-zero exit code.
@@ -60,6 +63,7 @@ pub fn run() -> ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Vehicles(args) => vehicles::run(args),
         Command::Traffic(args) => traffic::run(args),
+        Command::Experiment(args) => experiment::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -69,7 +69,8 @@ fn explicit_ids(matches: &ArgMatches) -> Vec<String> {
         .collect()
 }
 
-fn git(args: &[&str]) -> Option<String> {
+/// Output of `git ARGS` in the current directory, `None` when it fails.
+pub(super) fn git(args: &[&str]) -> Option<String> {
     let out = std::process::Command::new("git").args(args).output().ok()?;
     out.status
         .success()
