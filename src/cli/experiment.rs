@@ -3,7 +3,8 @@
 
 use anyhow::Context;
 use crossway::experiment::noise_depth::{
-    c1_label, parse_c1, run_grid, summary_path, Budget, GridEvent, GridSpec, RunSettings,
+    c1_label, parse_c1, run_grid, summarise_dir, summary_path, Budget, GridEvent, GridSpec,
+    RunSettings,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -49,7 +50,7 @@ struct NoiseDepthArgs {
     #[arg(long)]
     no_ppo: bool,
     /// Iterations per cell (the paper: 1525 at 16 x 2048 steps).
-    #[arg(long, default_value_t = 100, help_heading = "Budget of every cell")]
+    #[arg(long, default_value_t = 60, help_heading = "Budget of every cell")]
     iterations: u32,
     /// Parallel environments per cell (paper: 16).
     #[arg(long, default_value_t = 4, help_heading = "Budget of every cell")]
@@ -91,6 +92,10 @@ struct NoiseDepthArgs {
     /// Cells trained at once (each with --threads; the figures do not depend on it).
     #[arg(long, default_value_t = 1, help_heading = "Run")]
     jobs: usize,
+    /// Train nothing: write summary.json from the cells the directory holds (a grid stopped
+    /// early, or run in parts).
+    #[arg(long, help_heading = "Run")]
+    summary_only: bool,
     /// No progress bar (one line per finished cell on stderr).
     #[arg(long, help_heading = "Run")]
     no_progress: bool,
@@ -122,6 +127,17 @@ fn noise_depth(a: NoiseDepthArgs) -> anyhow::Result<()> {
             noise_correlation: a.noise_correlation,
         },
     };
+    if a.summary_only {
+        let s = summarise_dir(&a.dir, &grid)
+            .with_context(|| format!("experiment in {}", a.dir.display()))?;
+        tracing::info!(
+            "{} of {} cells done; summary {}",
+            s.cells_done,
+            s.cells_total,
+            summary_path(&a.dir).display()
+        );
+        return Ok(());
+    }
     let git = super::train::git;
     let settings = RunSettings {
         threads: a.threads,
@@ -165,7 +181,7 @@ fn noise_depth(a: NoiseDepthArgs) -> anyhow::Result<()> {
                 c1_label(result.cell.noise_c1),
                 result.wall_s
             );
-            if quiet {
+            if quiet || bar.is_hidden() {
                 eprintln!("{line}");
             } else {
                 bar.println(line);

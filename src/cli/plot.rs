@@ -1,15 +1,20 @@
-//! `crossway plot`: figures of one traced episode (the paper's Fig. 5/6) or training curves
-//! (Fig. 8), as PNG files.
+//! `crossway plot`: figures of one traced episode (the paper's Fig. 5/6), training curves
+//! (Fig. 8) or a noise-depth summary (Fig. 9, `crossway plot noise-depth`), as PNG files.
 
 use anyhow::Context;
 use crossway::eval::read_trace;
-use crossway::plot::{plot_episode, plot_training, read_training_log};
+use crossway::experiment::noise_depth::NoiseDepthSummary;
+use crossway::plot::{plot_episode, plot_noise_depth, plot_training, read_training_log};
 use std::path::PathBuf;
 
 /// Arguments of `crossway plot`.
 #[derive(Debug, clap::Args)]
 #[command(group = clap::ArgGroup::new("input").required(true).args(["trace", "training"]))]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct PlotArgs {
+    /// A figure of an experiment's summary instead of a trace or training logs.
+    #[command(subcommand)]
+    pub figure: Option<PlotFigure>,
     /// Trace written by `crossway eval --trace`.
     #[arg(long, value_name = "PATH", requires = "episode")]
     pub trace: Option<PathBuf>,
@@ -20,12 +25,38 @@ pub struct PlotArgs {
     #[arg(long = "training", value_name = "LOG.jsonl")]
     pub training: Vec<PathBuf>,
     /// Output: a directory for --trace, a PNG file for --training.
-    #[arg(long, value_name = "PATH")]
-    pub out: PathBuf,
+    #[arg(long, value_name = "PATH", required = true)]
+    pub out: Option<PathBuf>,
+}
+
+/// Figures of experiment summaries.
+#[derive(Debug, clap::Subcommand)]
+pub enum PlotFigure {
+    /// The paper's Fig. 9 from `crossway experiment noise-depth`'s summary.json: final mean
+    /// episode reward and validation success per noise level c1, one bar per algorithm and
+    /// depth (mean over seeds, whisker from the lowest to the highest seed, a dot per seed).
+    NoiseDepth {
+        /// The experiment's summary.json.
+        #[arg(value_name = "SUMMARY.json")]
+        summary: PathBuf,
+        /// PNG file to write.
+        #[arg(long, value_name = "PATH")]
+        out: PathBuf,
+    },
 }
 
 /// Runs `crossway plot`.
 pub fn run(args: PlotArgs) -> anyhow::Result<()> {
+    if let Some(PlotFigure::NoiseDepth { summary, out }) = &args.figure {
+        let s = NoiseDepthSummary::load(summary)?;
+        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        plot_noise_depth(&s, out)?;
+        println!("{}", out.display());
+        return Ok(());
+    }
+    let out = args.out.context("--out is required")?;
     if let Some(trace) = &args.trace {
         if !args.training.is_empty() {
             anyhow::bail!("give either --trace or --training, not both");
@@ -40,7 +71,7 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
                 episodes.len()
             )
         })?;
-        for f in plot_episode(ep, k, &args.out)? {
+        for f in plot_episode(ep, k, &out)? {
             println!("{}", f.display());
         }
         return Ok(());
@@ -50,7 +81,7 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| read_training_log(p))
         .collect::<Result<Vec<_>, _>>()?;
-    plot_training(&logs, &args.out)?;
-    println!("{}", args.out.display());
+    plot_training(&logs, &out)?;
+    println!("{}", out.display());
     Ok(())
 }

@@ -6,10 +6,12 @@
 mod chart;
 pub mod episode;
 pub mod font;
+pub mod noise_depth;
 pub mod traffic;
 pub mod training;
 
 pub use episode::plot_episode;
+pub use noise_depth::plot_noise_depth;
 pub use traffic::{plot_throughput_delay, plot_time_space};
 pub use training::{plot_training, read_training_log, TrainingLog, TrainingRecord};
 

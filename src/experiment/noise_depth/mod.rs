@@ -53,6 +53,32 @@ pub fn summary_path(dir: &Path) -> PathBuf {
     dir.join("summary.json")
 }
 
+/// The results of the cells of `grid` that `dir` holds, and the cells it does not.
+fn split_done(
+    dir: &Path,
+    grid: &GridSpec,
+) -> Result<(Vec<CellResult>, Vec<Cell>), ExperimentError> {
+    let mut done = Vec::new();
+    let mut pending = Vec::new();
+    for cell in grid.cells() {
+        match existing_result(&CellPaths::new(dir, &cell), &cell, &grid.budget)? {
+            Some(r) => done.push(r),
+            None => pending.push(cell),
+        }
+    }
+    Ok((done, pending))
+}
+
+/// Writes `dir/summary.json` for `grid` from the cells `dir` holds, training nothing (a
+/// grid stopped early, or run in parts with fewer noise levels or seeds).
+pub fn summarise_dir(dir: &Path, grid: &GridSpec) -> Result<NoiseDepthSummary, ExperimentError> {
+    grid.validate()?;
+    let (done, _) = split_done(dir, grid)?;
+    let summary = summarise(grid, &done);
+    write_json(&summary_path(dir), &summary)?;
+    Ok(summary)
+}
+
 /// Runs every cell of `grid` that `dir` does not hold a result for, `jobs` at once, and
 /// writes `dir/summary.json` after each cell and at the end. Returns the summary.
 pub fn run_grid(
@@ -67,14 +93,7 @@ pub fn run_grid(
         path: dir.display().to_string(),
         source,
     })?;
-    let mut done = Vec::new();
-    let mut pending = Vec::new();
-    for cell in grid.cells() {
-        match existing_result(&CellPaths::new(dir, &cell), &cell, &grid.budget)? {
-            Some(r) => done.push(r),
-            None => pending.push(cell),
-        }
-    }
+    let (mut done, pending) = split_done(dir, grid)?;
     progress(GridEvent::Planned {
         done: done.len(),
         pending: pending.len(),

@@ -81,6 +81,13 @@ pub struct NoiseDepthSummary {
     pub cells: Vec<CellResult>,
 }
 
+impl NoiseDepthSummary {
+    /// Reads a summary file (`summary.json` of an experiment directory).
+    pub fn load(path: &std::path::Path) -> Result<Self, crate::experiment::ExperimentError> {
+        crate::experiment::read_json(path)
+    }
+}
+
 /// Groups the results of `done` cells of `grid`.
 pub fn summarise(grid: &GridSpec, done: &[CellResult]) -> NoiseDepthSummary {
     let ppo = grid.ppo.then_some((Algo::Ppo, None));

@@ -90,6 +90,12 @@ fn a_done_cell_is_not_run_again_and_another_budget_is_refused() {
     assert_eq!(events, vec!["planned 2 0".to_string()]);
     assert_eq!(second, first);
 
+    // Fewer seeds than the directory holds: the summary of the ones asked for, nothing run.
+    let mut part = grid.clone();
+    part.seeds = vec![5, 6];
+    let s = summarise_dir(&dir, &part).expect("summary only");
+    assert_eq!((s.cells_done, s.cells_total), (2, 4));
+
     // Another budget in the same directory is refused, naming the cell's file.
     let mut other = grid.clone();
     other.budget.iterations = 2;
