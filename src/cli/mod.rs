@@ -31,7 +31,7 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate controllers side by side on one evaluation set (the paper's Table IV).
     Eval(eval::EvalArgs),
-    /// Draw an episode of a trace (top view, d, v, a) or training curves, as PNG.
+    /// Draw a traced episode (top view, d, v, a), training curves or an experiment's figure (PNG).
     Plot(plot::PlotArgs),
     /// The whole product on this host: coordinator and simulated vehicles over DDS, then the report.
     Demo(demo::DemoArgs),

@@ -33,8 +33,9 @@ pub struct PlotArgs {
 #[derive(Debug, clap::Subcommand)]
 pub enum PlotFigure {
     /// The paper's Fig. 9 from `crossway experiment noise-depth`'s summary.json: final mean
-    /// episode reward and validation success per noise level c1, one bar per algorithm and
-    /// depth (mean over seeds, whisker from the lowest to the highest seed, a dot per seed).
+    /// episode reward and validation success per noise level c1, one mark per algorithm and
+    /// depth (a tick at the mean over seeds, a whisker from the lowest to the highest seed, a dot
+    /// per seed).
     NoiseDepth {
         /// The experiment's summary.json.
         #[arg(value_name = "SUMMARY.json")]
