@@ -35,7 +35,7 @@ pub fn plot_noise_depth(summary: &NoiseDepthSummary, out: &Path) -> Result<(), P
     root.fill(&WHITE).map_err(&err)?;
     let b = &summary.grid.budget;
     let title = format!(
-        "asymptotic performance under noise: {} iterations x {} workers x {} steps per cell, {} of {} cells",
+        "performance after a reduced budget, by noise (the paper's Fig. 9): {} iterations x {} workers x {} steps per cell, {} of {} cells",
         b.iterations, b.workers, b.steps_per_worker, summary.cells_done, summary.cells_total
     );
     let (top, body) = root.split_vertically(40);
