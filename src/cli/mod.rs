@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod controllers;
 mod demo;
 mod eval;
+mod experiment;
 mod faults;
 mod plot;
 mod replay;
@@ -31,7 +32,7 @@ enum Command {
     Train(train::TrainArgs),
     /// Evaluate controllers side by side on one evaluation set (the paper's Table IV).
     Eval(eval::EvalArgs),
-    /// Draw an episode of a trace (top view, d, v, a) or training curves, as PNG.
+    /// Draw a traced episode (top view, d, v, a), training curves or an experiment's figure (PNG).
     Plot(plot::PlotArgs),
     /// The whole product on this host: coordinator and simulated vehicles over DDS, then the report.
     Demo(demo::DemoArgs),
@@ -45,6 +46,8 @@ enum Command {
     Vehicles(vehicles::VehiclesArgs),
     /// Open traffic: controllers against a flow sweep (delay, throughput, capacity).
     Traffic(traffic::TrafficArgs),
+    /// Grids of training runs: `noise-depth` is the paper's Fig. 9 (noise against depth).
+    Experiment(experiment::ExperimentArgs),
 }
 
 /// Parses the command line, runs the subcommand, and maps errors to a non-zero exit code.
@@ -61,6 +64,7 @@ pub fn run() -> ExitCode {
         Command::Serve(args) => serve::run(args),
         Command::Vehicles(args) => vehicles::run(args),
         Command::Traffic(args) => traffic::run(args),
+        Command::Experiment(args) => experiment::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
