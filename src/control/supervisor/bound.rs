@@ -4,19 +4,19 @@
 
 use super::envelope::ENVELOPE_LEN;
 use super::order::OrderedPair;
+use super::pairs::PairGeometry;
 
 /// Bound on the follower's position `t` steps ahead, given the leader's lower envelope
 /// value `leader_low_m` at that step.
 #[inline]
 pub fn follower_bound_m(pair: &OrderedPair, leader_low_m: f64) -> f64 {
-    bound_with_lo_m(pair, leader_low_m, pair.geometry.follower_lo_m)
+    geometry_bound_m(pair.geometry, leader_low_m, pair.geometry.follower_lo_m)
 }
 
-/// [`follower_bound_m`] with the follower's stretch start replaced by `lo_m` (the
-/// supervisor's stricter "do not block the box" bound uses an earlier one).
+/// The bound of a follower behind a leader whose lower envelope is at `leader_low_m`, for
+/// geometry `g`, with the follower's stretch start taken as `lo_m`.
 #[inline]
-pub fn bound_with_lo_m(pair: &OrderedPair, leader_low_m: f64, lo_m: f64) -> f64 {
-    let g = pair.geometry;
+pub fn geometry_bound_m(g: &PairGeometry, leader_low_m: f64, lo_m: f64) -> f64 {
     if leader_low_m > g.leader_hi_m {
         return f64::INFINITY;
     }
@@ -26,17 +26,15 @@ pub fn bound_with_lo_m(pair: &OrderedPair, leader_low_m: f64, lo_m: f64) -> f64 
     lo_m.max(lane)
 }
 
-/// Lowers `bound[t]` to the pair's bound `t` steps ahead, for every `t`, with the
-/// follower's stretch start moved back to `first_lo_m` if that is earlier.
+/// Lowers `bound[t]` to the pair's bound `t` steps ahead, for every `t`.
 #[inline]
 pub fn tighten(
     bound: &mut [f64; ENVELOPE_LEN],
     pair: &OrderedPair,
     leader_low: &[f64; ENVELOPE_LEN],
-    first_lo_m: f64,
 ) {
-    let lo = pair.geometry.follower_lo_m.min(first_lo_m);
+    let g = pair.geometry;
     for (b, &low) in bound.iter_mut().zip(leader_low) {
-        *b = b.min(bound_with_lo_m(pair, low, lo));
+        *b = b.min(geometry_bound_m(g, low, g.follower_lo_m));
     }
 }

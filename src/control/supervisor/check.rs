@@ -39,10 +39,10 @@ impl fmt::Display for Violation {
 
 impl Supervisor {
     /// Every pair of `vehicles` breaking the property, with the orders the supervisor would
-    /// assign them now (its stored orders are not changed).
+    /// assign them now (its stored priority list is not changed).
     pub fn violations(&mut self, vehicles: &[SceneVehicle]) -> Vec<Violation> {
         self.prepare(vehicles);
-        self.order(vehicles, false);
+        self.order(vehicles, false, false);
         let mut out = Vec::new();
         for p in &self.pairs {
             let (up, low) = (&self.up[p.follower], &self.low[p.leader]);

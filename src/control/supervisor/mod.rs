@@ -7,21 +7,20 @@
 //! yields to do within the limits, as long as each step's position noise stays within
 //! `k` standard deviations.
 //!
-//! Clearance is a per-pair order ([`order`]): the leader of a pair is cleared into the
-//! stretch; the follower must be able to stop before its own stretch (or a lane gap behind
-//! the leader) until the leader's lower braking envelope ([`envelope`]) is past the leader's
-//! stretch, that is until the leader can no longer be inside it whatever it does. Commands
-//! are replaced by the largest acceleration not above the proposed one that keeps the
-//! property ([`choose`]); full braking always does from a state that has it.
+//! Clearance comes from one priority list of the vehicles ([`order`]): in a pair whose
+//! bodies can meet, the one earlier in the list is cleared into the stretch; the follower
+//! must be able to stop before its own stretch (or a lane gap behind the leader) until the
+//! leader's lower braking envelope ([`envelope`]) is past the leader's stretch, that is
+//! until the leader can no longer be inside it whatever it does. One strict total order
+//! means waits never form a cycle (no deadlock); the list changes only by moves that keep
+//! the property. Commands are replaced by the largest acceleration not above the proposed
+//! one that keeps the property ([`choose`]); full braking always does from a state that has
+//! it.
 //!
-//! For liveness, not safety, a vehicle that must yield somewhere on its route is held
-//! before the first stretch it can still stop before (it does not enter the box to wait
-//! inside it, blocking others: waits could then form a cycle), whenever full braking can
-//! keep that stricter bound.
-//!
-//! Any number of vehicles on any routes, several per lane, keys unique but arbitrary, new
-//! vehicles any cycle. The cost per cycle is quadratic in the vehicles only through a table
-//! look-up per pair.
+//! Any number of vehicles on any routes, several per lane, keys unique (a repeated key is
+//! treated as a broken state and braked), new vehicles any cycle. The cost per cycle is
+//! quadratic in the vehicles only through a table look-up per pair; pairs a follower cannot
+//! reach this cycle even at full acceleration are skipped.
 
 pub mod bound;
 pub mod check;
@@ -35,11 +34,11 @@ pub mod supervised;
 mod tests;
 
 use super::SceneVehicle;
-use crate::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
+use crate::scenario::params::{ACCEL_MAX_MPS2, NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
-use envelope::{braking_envelope, NoiseBound, ENVELOPE_LEN};
-use order::{arrival_keys, assign_orders, Candidate, OrderInputs, OrderedPair, PairOrders};
+use envelope::{braking_envelope, NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
+use order::{assign_orders, OrderInputs, OrderScratch, OrderedPair, PriorityList};
 
 pub use check::Violation;
 pub use supervised::Supervised;
@@ -95,21 +94,20 @@ pub enum SupervisorError {
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     config: SupervisorConfig,
-    /// Orders of the last supervised cycle.
-    orders: PairOrders,
-    scratch_orders: PairOrders,
+    /// The priority list after the last supervised cycle (keys, first = highest priority).
+    orders: PriorityList,
+    scratch_orders: PriorityList,
+    order_scratch: OrderScratch,
     valid: Vec<bool>,
     low: Vec<[f64; ENVELOPE_LEN]>,
     up: Vec<[f64; ENVELOPE_LEN]>,
-    keys: Vec<f64>,
-    by_s: Vec<usize>,
-    candidates: Vec<Candidate>,
     pairs: Vec<OrderedPair>,
     bound: Vec<[f64; ENVELOPE_LEN]>,
     has_leader: Vec<bool>,
-    first_lo: Vec<f64>,
-    strict: Vec<[f64; ENVELOPE_LEN]>,
     proposed_stop: Vec<f64>,
+    /// Upper stopping point of each vehicle one cycle on at full acceleration: a pair whose
+    /// stretch starts beyond it cannot constrain the follower this cycle.
+    reach_stop: Vec<f64>,
     interventions: Interventions,
 }
 
@@ -123,20 +121,17 @@ impl Supervisor {
         let _ = pairs::pair_geometry(crate::scenario::Route::DR, crate::scenario::Route::DL);
         Ok(Self {
             config,
-            orders: PairOrders::new(),
-            scratch_orders: PairOrders::new(),
+            orders: PriorityList::new(),
+            scratch_orders: PriorityList::new(),
+            order_scratch: OrderScratch::default(),
             valid: Vec::new(),
             low: Vec::new(),
             up: Vec::new(),
-            keys: Vec::new(),
-            by_s: Vec::new(),
-            candidates: Vec::new(),
             pairs: Vec::new(),
             bound: Vec::new(),
             has_leader: Vec::new(),
-            first_lo: Vec::new(),
-            strict: Vec::new(),
             proposed_stop: Vec::new(),
+            reach_stop: Vec::new(),
             interventions: Interventions::default(),
         })
     }
@@ -151,13 +146,18 @@ impl Supervisor {
         &self.interventions
     }
 
-    /// Forgets the pair orders and counts (a new episode).
+    /// Keys in priority order after the last supervised cycle (first = cleared first).
+    pub fn priority_keys(&self) -> &[usize] {
+        &self.orders
+    }
+
+    /// Forgets the priority list and counts (a new episode).
     pub fn reset(&mut self) {
         self.orders.clear();
         self.interventions.clear();
     }
 
-    /// Envelopes, validity and arrival keys of the scene's vehicles.
+    /// Envelopes and validity of the scene's vehicles.
     fn prepare(&mut self, vehicles: &[SceneVehicle]) {
         let n = vehicles.len();
         let noise = self.config.noise;
@@ -167,6 +167,8 @@ impl Supervisor {
                 .iter()
                 .map(|v| v.s_m.is_finite() && v.speed_mps.is_finite()),
         );
+        self.order_scratch
+            .mark_repeated_keys(vehicles, &mut self.valid);
         self.low.resize(n, [0.0; ENVELOPE_LEN]);
         self.up.resize(n, [0.0; ENVELOPE_LEN]);
         for (i, v) in vehicles.iter().enumerate() {
@@ -175,26 +177,50 @@ impl Supervisor {
                 braking_envelope(v.s_m, v.speed_mps, &noise, 1.0, &mut self.up[i]);
             }
         }
-        arrival_keys(vehicles, &self.valid, &mut self.keys, &mut self.by_s);
     }
 
-    /// Orders the pairs of the prepared scene against the stored orders; the new orders go
-    /// to the scratch map (`supervise` then keeps them, `check` does not).
-    fn order(&mut self, vehicles: &[SceneVehicle], with_commands: bool) {
+    /// Orders the pairs of the prepared scene: `commit` updates the stored priority list
+    /// (`supervise`), otherwise a copy is used (`violations`).
+    fn order(&mut self, vehicles: &[SceneVehicle], with_commands: bool, commit: bool) {
         let inputs = OrderInputs {
             vehicles,
             valid: &self.valid,
             upper: &self.up,
+            lower: &self.low,
             proposed_stop_m: with_commands.then_some(&self.proposed_stop[..]),
         };
-        assign_orders(
-            &inputs,
-            &mut self.keys,
-            &self.orders,
-            &mut self.candidates,
-            &mut self.pairs,
-            &mut self.scratch_orders,
-        );
+        let list = if commit {
+            &mut self.orders
+        } else {
+            self.scratch_orders.clone_from(&self.orders);
+            &mut self.scratch_orders
+        };
+        assign_orders(&inputs, list, &mut self.order_scratch, &mut self.pairs);
+    }
+
+    /// Upper stopping points one cycle on, under the proposed commands and at full
+    /// acceleration.
+    fn stopping_points(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
+        let noise = self.config.noise;
+        let mut up = [0.0; HORIZON_STEPS + 1];
+        self.proposed_stop.clear();
+        self.reach_stop.clear();
+        for (i, (v, &a)) in vehicles.iter().zip(accel_mps2).enumerate() {
+            if !self.valid[i] {
+                self.proposed_stop.push(f64::INFINITY);
+                self.reach_stop.push(f64::INFINITY);
+                continue;
+            }
+            let a = if a.is_finite() { a } else { -ACCEL_MAX_MPS2 };
+            envelope::upper_after_command(v.s_m, v.speed_mps, ACCEL_MAX_MPS2, &noise, &mut up);
+            self.reach_stop.push(up[HORIZON_STEPS]);
+            if a >= ACCEL_MAX_MPS2 {
+                self.proposed_stop.push(up[HORIZON_STEPS]);
+            } else {
+                envelope::upper_after_command(v.s_m, v.speed_mps, a, &noise, &mut up);
+                self.proposed_stop.push(up[HORIZON_STEPS]);
+            }
+        }
     }
 
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per
@@ -208,65 +234,33 @@ impl Supervisor {
         let vehicles = &vehicles[..n];
         self.interventions.begin(n);
         self.prepare(vehicles);
-        self.proposed_stop.clear();
+        self.stopping_points(vehicles, accel_mps2);
+        self.order(vehicles, true, true);
         let noise = self.config.noise;
-        let mut up = [0.0; envelope::HORIZON_STEPS + 1];
-        for (v, &a) in vehicles.iter().zip(accel_mps2.iter()) {
-            let a = if a.is_finite() {
-                a
-            } else {
-                -crate::scenario::params::ACCEL_MAX_MPS2
-            };
-            if v.s_m.is_finite() && v.speed_mps.is_finite() {
-                envelope::upper_after_command(v.s_m, v.speed_mps, a, &noise, &mut up);
-            }
-            self.proposed_stop.push(up[envelope::HORIZON_STEPS]);
-        }
-        self.order(vehicles, true);
-        std::mem::swap(&mut self.orders, &mut self.scratch_orders);
-        self.first_lo.clear();
-        self.first_lo.resize(n, f64::INFINITY);
-        for p in &self.pairs {
-            let follower_lo = p.geometry.follower_lo_m;
-            let leader_lo =
-                pairs::pair_geometry(vehicles[p.leader].route, vehicles[p.follower].route)
-                    .map_or(f64::INFINITY, |g| g.follower_lo_m);
-            for (k, lo) in [(p.follower, follower_lo), (p.leader, leader_lo)] {
-                if lo.is_finite()
-                    && self.up[k][envelope::HORIZON_STEPS] + envelope::FLOOR_SLACK_M <= lo
-                {
-                    self.first_lo[k] = self.first_lo[k].min(lo);
-                }
-            }
-        }
         self.bound.clear();
         self.bound.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
-        self.strict.clear();
-        self.strict.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
         self.has_leader.clear();
         self.has_leader.resize(n, false);
         for p in &self.pairs {
-            let low = &self.low[p.leader];
-            bound::tighten(&mut self.bound[p.follower], p, low, f64::INFINITY);
-            bound::tighten(
-                &mut self.strict[p.follower],
-                p,
-                low,
-                self.first_lo[p.follower],
-            );
+            // A stretch beyond where the follower can stop even after full acceleration
+            // cannot bind this cycle (the envelope is monotone in the command and in time).
+            if self.reach_stop[p.follower] + FLOOR_SLACK_M <= p.geometry.follower_lo_m {
+                continue;
+            }
+            bound::tighten(&mut self.bound[p.follower], p, &self.low[p.leader]);
             self.has_leader[p.follower] = true;
         }
         for (i, v) in vehicles.iter().enumerate() {
             let proposed = accel_mps2[i];
             let decision = if !self.valid[i] {
                 choose::Decision::Replace {
-                    accel_mps2: -crate::scenario::params::ACCEL_MAX_MPS2,
+                    accel_mps2: -ACCEL_MAX_MPS2,
                     was_unsafe: true,
                 }
             } else if !self.has_leader[i] {
                 choose::keep_or_brake_if_broken(proposed)
             } else {
-                choose::choose_not_blocking(v, proposed, &self.strict[i], &self.bound[i], &noise)
+                choose::choose(v, proposed, &self.bound[i], &self.up[i], &noise)
             };
             if let choose::Decision::Replace {
                 accel_mps2: a,

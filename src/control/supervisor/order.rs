@@ -1,21 +1,31 @@
-//! Who yields to whom: for every pair of vehicles whose bodies can meet, one is the leader
+//! Who yields to whom: one priority list of all vehicles, kept from cycle to cycle. In every
+//! pair of vehicles whose bodies can meet, the one earlier in the list is the leader
 //! (cleared into the shared stretch) and the other the follower (it must be able to stop
 //! before the stretch, or a lane gap behind the leader, until the leader is past it).
 //!
-//! The order of a pair only changes where that is free: a vehicle that can no longer stop
-//! before its stretch leads; when both can still stop, the one that can arrive first leads
-//! (with hysteresis); when neither can, the previous order stands.
+//! Because every pair order comes from one strict total order, the waits can never form a
+//! cycle: a vehicle only ever waits for vehicles earlier in the list, and the first vehicle
+//! waits for nobody. The list changes only by moves that are free (docs/supervisor.md):
+//! - new vehicles join at the end, in order of arrival;
+//! - a vehicle moves ahead of others only if every vehicle it passes, and that it can meet,
+//!   can still keep its bound behind it by braking (so the property survives the move);
+//! - such a move is made to repair a vehicle that cannot keep its bound behind its leader
+//!   (a new vehicle, or noise beyond the bound), or to follow the deciding controller: a
+//!   vehicle it sends into the stretch passes one it keeps able to stop before it.
 
-use super::envelope::{FLOOR_SLACK_M, HORIZON_STEPS};
+use super::envelope::{ENVELOPE_LEN, FLOOR_SLACK_M};
 use super::pairs::{pair_geometry, PairGeometry};
 use crate::control::SceneVehicle;
 use crate::scenario::params::{ACCEL_MAX_MPS2, APPROACH_M, SPEED_MAX_MPS};
 use std::collections::HashMap;
 
-/// A new leader must be able to arrive this much earlier than the current one (s).
-pub const ORDER_HYSTERESIS_S: f64 = 0.3;
+/// A leader the controller keeps out is passed only if its proposed stopping point stays
+/// this much before its stretch (m): a margin against passing back and forth.
+pub const YIELD_MARGIN_M: f64 = 0.5;
 /// Lane order: a vehicle's arrival key is at least its lane leader's plus this (s).
 const LANE_KEY_STEP_S: f64 = 1e-3;
+/// Moves of the list in one cycle, per vehicle, at most (bounds the compute).
+const MOVES_PER_VEHICLE: usize = 2;
 
 /// A follower (scene index) and its leader, with their geometry.
 #[derive(Debug, Clone, Copy)]
@@ -28,8 +38,8 @@ pub struct OrderedPair {
     pub geometry: &'static PairGeometry,
 }
 
-/// Unordered pair of vehicle keys (smaller first) to the key of its leader.
-pub type PairOrders = HashMap<(usize, usize), usize>;
+/// The priority list: vehicle keys, first = highest priority.
+pub type PriorityList = Vec<usize>;
 
 /// Earliest time (s) at which a vehicle at `(s, v)` can reach the box entry accelerating at
 /// 5 m/s^2 up to 10 m/s; vehicles past the entry get minus the distance past it (so the
@@ -49,148 +59,189 @@ pub fn arrival_key_s(s_m: f64, speed_mps: f64) -> f64 {
     }
 }
 
-/// Fills `keys` with the vehicles' arrival keys, raised so that within one approach lane a
-/// vehicle never comes before the one ahead of it. `by_s` is scratch.
-pub fn arrival_keys(
-    vehicles: &[SceneVehicle],
-    valid: &[bool],
-    keys: &mut Vec<f64>,
-    by_s: &mut Vec<usize>,
-) {
-    keys.clear();
-    keys.extend(vehicles.iter().map(|v| arrival_key_s(v.s_m, v.speed_mps)));
-    by_s.clear();
-    by_s.extend((0..vehicles.len()).filter(|&i| valid[i]));
-    by_s.sort_by(|&a, &b| vehicles[b].s_m.total_cmp(&vehicles[a].s_m));
-    for (n, &i) in by_s.iter().enumerate() {
-        for &j in &by_s[..n] {
-            if vehicles[j].route.entrance() == vehicles[i].route.entrance() {
-                keys[i] = keys[i].max(keys[j] + LANE_KEY_STEP_S);
-            }
-        }
-    }
-}
-
 /// Inputs of the order assignment for one scene.
 pub struct OrderInputs<'a> {
     /// The vehicles.
     pub vehicles: &'a [SceneVehicle],
-    /// Whether each vehicle's state is usable (finite).
+    /// Whether each vehicle's state is usable (finite, key not repeated).
     pub valid: &'a [bool],
     /// Upper braking envelopes, one per vehicle.
-    pub upper: &'a [[f64; super::envelope::ENVELOPE_LEN]],
+    pub upper: &'a [[f64; ENVELOPE_LEN]],
+    /// Lower braking envelopes, one per vehicle.
+    pub lower: &'a [[f64; ENVELOPE_LEN]],
     /// Upper stopping point of each vehicle one cycle on under its proposed command, when
-    /// the commands are known: a vehicle its controller keeps able to stop before the
-    /// stretch while the other's goes in yields, whatever the arrival keys say (the
-    /// supervisor follows the deciding controller's order wherever that is safe).
+    /// the commands are known (the controller's intent, followed where that is free).
     pub proposed_stop_m: Option<&'a [f64]>,
 }
 
-/// A pair of scene indices whose bodies can still meet, before it is ordered.
+/// A pair of scene indices whose bodies can still meet.
 #[derive(Debug, Clone, Copy)]
-pub struct Candidate {
+struct Candidate {
     i: usize,
     j: usize,
     /// Geometry with `i` following `j`, and with `j` following `i`.
     gi: &'static PairGeometry,
     gj: &'static PairGeometry,
-    /// Whether `i` leads, when the states alone decide it (one cannot stop before its
-    /// stretch, or neither can and the order is known).
-    fixed_i_leads: Option<bool>,
 }
 
-/// Orders every pair of `inputs` whose bodies can still meet: appends to `pairs`, records
-/// each order in `next` (cleared first), reading the previous cycle's orders from `prev`.
-/// `keys` (arrival keys) are first lowered so that a vehicle the states make lead another
-/// also comes before it in key order: the free choices then never close a cycle of waits.
+impl Candidate {
+    /// Geometry with `f` (one of the pair) following the other.
+    fn following(&self, f: usize) -> &'static PairGeometry {
+        if f == self.i {
+            self.gi
+        } else {
+            self.gj
+        }
+    }
+}
+
+/// Reused buffers of the order assignment (no allocation per cycle once warm).
+#[derive(Debug, Clone, Default)]
+pub struct OrderScratch {
+    index_of_key: HashMap<usize, usize>,
+    /// Position in the list of each scene index (`usize::MAX`: not in it).
+    rank: Vec<usize>,
+    /// Scene index of each list position.
+    at: Vec<usize>,
+    fresh: Vec<usize>,
+    keys: Vec<f64>,
+    candidates: Vec<Candidate>,
+    /// Candidate index of each scene pair (`n * i + j`), `u32::MAX` if none.
+    pair_of: Vec<u32>,
+}
+
+impl OrderScratch {
+    /// Marks repeated keys invalid (the later vehicle): the list needs unique keys.
+    pub fn mark_repeated_keys(&mut self, vehicles: &[SceneVehicle], valid: &mut [bool]) {
+        self.index_of_key.clear();
+        for (i, v) in vehicles.iter().enumerate() {
+            if valid[i] && self.index_of_key.insert(v.key, i).is_some() {
+                valid[i] = false;
+            }
+        }
+        // Keep the first of repeated keys in the map.
+        for (i, v) in vehicles.iter().enumerate() {
+            if valid[i] {
+                self.index_of_key.insert(v.key, i);
+            }
+        }
+    }
+}
+
+/// Whether follower `f` keeps its bound behind leader `l` (pair geometry `g`) by braking
+/// from now, with the floor slack: the state has the property for this pair, with room for
+/// the next step (Lemma 1 of docs/supervisor.md: braking's envelope is `upper[f][t + 1]`).
+pub fn keeps_by_braking(
+    upper_f: &[f64; ENVELOPE_LEN],
+    lower_l: &[f64; ENVELOPE_LEN],
+    g: &PairGeometry,
+) -> bool {
+    (1..ENVELOPE_LEN).all(|t| {
+        upper_f[t] + FLOOR_SLACK_M <= super::bound::geometry_bound_m(g, lower_l[t], g.follower_lo_m)
+    })
+}
+
+/// Updates `list` for the scene of `inputs` (drops vehicles gone, appends new ones in order
+/// of arrival, makes the free moves of the module doc) and appends every ordered pair whose
+/// bodies can still meet to `pairs` (cleared first).
 pub fn assign_orders(
     inputs: &OrderInputs<'_>,
-    keys: &mut [f64],
-    prev: &PairOrders,
-    candidates: &mut Vec<Candidate>,
+    list: &mut PriorityList,
+    s: &mut OrderScratch,
     pairs: &mut Vec<OrderedPair>,
-    next: &mut PairOrders,
 ) {
     let vs = inputs.vehicles;
-    collect_candidates(inputs, prev, candidates);
-    for _ in 0..4 {
-        let mut changed = false;
-        for c in candidates.iter() {
-            let (l, f) = match c.fixed_i_leads {
-                Some(true) => (c.i, c.j),
-                Some(false) => (c.j, c.i),
-                None => continue,
-            };
-            if keys[l] > keys[f] - LANE_KEY_STEP_S {
-                keys[l] = keys[f] - LANE_KEY_STEP_S;
-                changed = true;
-            }
+    let n = vs.len();
+    list.retain(|k| s.index_of_key.contains_key(k));
+    s.rank.clear();
+    s.rank.resize(n, usize::MAX);
+    for (p, k) in list.iter().enumerate() {
+        if let Some(&i) = s.index_of_key.get(k) {
+            s.rank[i] = p;
         }
-        for c in candidates.iter() {
-            if vs[c.i].route.entrance() != vs[c.j].route.entrance() {
-                continue;
-            }
-            let (front, behind) = if vs[c.i].s_m >= vs[c.j].s_m {
-                (c.i, c.j)
-            } else {
-                (c.j, c.i)
-            };
-            if keys[behind] < keys[front] + LANE_KEY_STEP_S {
-                keys[behind] = keys[front] + LANE_KEY_STEP_S;
-                changed = true;
-            }
-        }
-        if !changed {
+    }
+    append_new(inputs, list, s);
+    s.at.clear();
+    s.at.extend(list.iter().filter_map(|k| s.index_of_key.get(k).copied()));
+    for (p, &i) in s.at.iter().enumerate() {
+        s.rank[i] = p;
+    }
+    collect_candidates(inputs, s);
+    let mut moves_left = MOVES_PER_VEHICLE * n;
+    for c in 0..s.candidates.len() {
+        if moves_left == 0 {
             break;
+        }
+        let cand = s.candidates[c];
+        let (leader, follower) = if s.rank[cand.i] < s.rank[cand.j] {
+            (cand.i, cand.j)
+        } else {
+            (cand.j, cand.i)
+        };
+        if should_pass(inputs, &cand, follower, leader) && try_pass(inputs, s, list, follower, leader)
+        {
+            moves_left -= 1;
         }
     }
     pairs.clear();
-    next.clear();
-    for c in candidates.iter() {
-        let (a, b) = (&vs[c.i], &vs[c.j]);
-        let i_leads = c.fixed_i_leads.unwrap_or_else(|| {
-            let (ki, kj) = (keys[c.i], keys[c.j]);
-            let stays_out =
-                |k: usize, lo: f64| inputs.proposed_stop_m.map(|p| p[k] + FLOOR_SLACK_M <= lo);
-            match (
-                stays_out(c.i, c.gi.follower_lo_m),
-                stays_out(c.j, c.gj.follower_lo_m),
-            ) {
-                (Some(true), Some(false)) => false,
-                (Some(false), Some(true)) => true,
-                // The controller sends both in (or keeps both out): first come, first
-                // served, with no memory, so that waits never form a cycle.
-                _ => ki < kj || (ki == kj && a.key < b.key),
-            }
-        });
-        let (follower, leader, geometry) = if i_leads {
-            (c.j, c.i, c.gj)
+    for c in &s.candidates {
+        let (follower, leader) = if s.rank[c.i] < s.rank[c.j] {
+            (c.j, c.i)
         } else {
-            (c.i, c.j, c.gi)
+            (c.i, c.j)
         };
-        let id = if a.key < b.key {
-            (a.key, b.key)
-        } else {
-            (b.key, a.key)
-        };
-        next.insert(id, vs[leader].key);
         pairs.push(OrderedPair {
             follower,
             leader,
-            geometry,
+            geometry: c.following(follower),
         });
     }
 }
 
-/// Every pair whose bodies can still meet, with its order where the states fix it.
-fn collect_candidates(inputs: &OrderInputs<'_>, prev: &PairOrders, out: &mut Vec<Candidate>) {
-    out.clear();
+/// Appends the valid vehicles not yet in the list, in order of arrival key (raised so that
+/// within one approach lane a vehicle never comes before the one ahead of it).
+fn append_new(inputs: &OrderInputs<'_>, list: &mut PriorityList, s: &mut OrderScratch) {
     let vs = inputs.vehicles;
-    for i in 0..vs.len() {
+    s.fresh.clear();
+    s.fresh
+        .extend((0..vs.len()).filter(|&i| inputs.valid[i] && s.rank[i] == usize::MAX));
+    if s.fresh.is_empty() {
+        return;
+    }
+    s.keys.clear();
+    s.keys.resize(vs.len(), 0.0);
+    for &i in &s.fresh {
+        s.keys[i] = arrival_key_s(vs[i].s_m, vs[i].speed_mps);
+    }
+    // Furthest along first, then each raised to its lane leaders' keys.
+    s.fresh.sort_by(|&a, &b| vs[b].s_m.total_cmp(&vs[a].s_m));
+    for m in 0..s.fresh.len() {
+        let i = s.fresh[m];
+        for q in 0..m {
+            let j = s.fresh[q];
+            if vs[j].route.entrance() == vs[i].route.entrance() {
+                s.keys[i] = s.keys[i].max(s.keys[j] + LANE_KEY_STEP_S);
+            }
+        }
+    }
+    let keys = &s.keys;
+    s.fresh
+        .sort_by(|&a, &b| keys[a].total_cmp(&keys[b]).then(vs[a].key.cmp(&vs[b].key)));
+    list.extend(s.fresh.iter().map(|&i| vs[i].key));
+}
+
+/// Every pair of valid vehicles whose bodies can still meet.
+fn collect_candidates(inputs: &OrderInputs<'_>, s: &mut OrderScratch) {
+    let vs = inputs.vehicles;
+    let n = vs.len();
+    s.candidates.clear();
+    s.pair_of.clear();
+    s.pair_of.resize(n * n, u32::MAX);
+    for i in 0..n {
         if !inputs.valid[i] {
             continue;
         }
-        for j in i + 1..vs.len() {
+        for j in i + 1..n {
             if !inputs.valid[j] {
                 continue;
             }
@@ -205,42 +256,64 @@ fn collect_candidates(inputs: &OrderInputs<'_>, prev: &PairOrders, out: &mut Vec
             if a.s_m > gj.leader_hi_m || b.s_m > gi.leader_hi_m {
                 continue;
             }
-            let can_i = inputs.upper[i][HORIZON_STEPS] + FLOOR_SLACK_M <= gi.follower_lo_m;
-            let can_j = inputs.upper[j][HORIZON_STEPS] + FLOOR_SLACK_M <= gj.follower_lo_m;
-            let id = if a.key < b.key {
-                (a.key, b.key)
-            } else {
-                (b.key, a.key)
-            };
-            let previous = prev.get(&id).copied().filter(|&k| k == a.key || k == b.key);
-            let fixed_i_leads = match (can_i, can_j) {
-                (true, false) => Some(false),
-                (false, true) => Some(true),
-                (false, false) => Some(match previous {
-                    Some(k) => k == a.key,
-                    None => deeper(a, b, gi, gj),
-                }),
-                (true, true) => None,
-            };
-            out.push(Candidate {
-                i,
-                j,
-                gi,
-                gj,
-                fixed_i_leads,
-            });
+            let id = u32::try_from(s.candidates.len()).unwrap_or(u32::MAX);
+            s.pair_of[n * i + j] = id;
+            s.pair_of[n * j + i] = id;
+            s.candidates.push(Candidate { i, j, gi, gj });
         }
     }
 }
 
-/// For a new pair neither of which can stop before its stretch: whether `a` is the one
-/// further in (lane coordinates for lane pairs, else distance past the stretch start).
-/// `ga` is the geometry with `a` following `b`, `gb` with `b` following `a`.
-fn deeper(a: &SceneVehicle, b: &SceneVehicle, ga: &PairGeometry, gb: &PairGeometry) -> bool {
-    match ga.lane {
-        Some(lane) => a.s_m - lane.follower_offset_m > b.s_m - lane.leader_offset_m,
-        None => a.s_m - ga.follower_lo_m > b.s_m - gb.follower_lo_m,
+/// Whether `follower` should pass `leader` (it is behind it in the list): to repair a
+/// follower that cannot keep its bound, or because the controller sends the follower in
+/// and keeps the leader out.
+fn should_pass(inputs: &OrderInputs<'_>, c: &Candidate, follower: usize, leader: usize) -> bool {
+    let gf = c.following(follower);
+    if !keeps_by_braking(&inputs.upper[follower], &inputs.lower[leader], gf) {
+        return true;
     }
+    let Some(stop) = inputs.proposed_stop_m else {
+        return false;
+    };
+    let gl = c.following(leader);
+    let follower_goes = stop[follower] + FLOOR_SLACK_M > gf.follower_lo_m;
+    let leader_waits = stop[leader] + FLOOR_SLACK_M + YIELD_MARGIN_M <= gl.follower_lo_m;
+    follower_goes && leader_waits
+}
+
+/// Moves `mover` just ahead of `target` in the list if every vehicle it passes and can
+/// meet keeps its bound behind it by braking. Returns whether it moved.
+fn try_pass(
+    inputs: &OrderInputs<'_>,
+    s: &mut OrderScratch,
+    list: &mut PriorityList,
+    mover: usize,
+    target: usize,
+) -> bool {
+    let n = inputs.vehicles.len();
+    let (from, to) = (s.rank[mover], s.rank[target]);
+    if to >= from {
+        return false;
+    }
+    for p in to..from {
+        let other = s.at[p];
+        let id = s.pair_of[n * other + mover];
+        if id == u32::MAX {
+            continue;
+        }
+        let g = s.candidates[id as usize].following(other);
+        if !keeps_by_braking(&inputs.upper[other], &inputs.lower[mover], g) {
+            return false;
+        }
+    }
+    let key = list.remove(from);
+    list.insert(to, key);
+    s.at.remove(from);
+    s.at.insert(to, mover);
+    for p in to..=from {
+        s.rank[s.at[p]] = p;
+    }
+    true
 }
 
 #[cfg(test)]
