@@ -104,7 +104,8 @@ pub struct Supervisor {
     pairs: Vec<OrderedPair>,
     bound: Vec<[f64; ENVELOPE_LEN]>,
     has_leader: Vec<bool>,
-    proposed_stop: Vec<f64>,
+    /// Proposed commands, finite and within the limits (the controller's intent).
+    proposed: Vec<f64>,
     /// Upper stopping point of each vehicle one cycle on at full acceleration: a pair whose
     /// stretch starts beyond it cannot constrain the follower this cycle.
     reach_stop: Vec<f64>,
@@ -130,7 +131,7 @@ impl Supervisor {
             pairs: Vec::new(),
             bound: Vec::new(),
             has_leader: Vec::new(),
-            proposed_stop: Vec::new(),
+            proposed: Vec::new(),
             reach_stop: Vec::new(),
             interventions: Interventions::default(),
         })
@@ -187,7 +188,7 @@ impl Supervisor {
             valid: &self.valid,
             upper: &self.up,
             lower: &self.low,
-            proposed_stop_m: with_commands.then_some(&self.proposed_stop[..]),
+            proposed_mps2: with_commands.then_some(&self.proposed[..]),
         };
         let list = if commit {
             &mut self.orders
@@ -198,27 +199,26 @@ impl Supervisor {
         assign_orders(&inputs, list, &mut self.order_scratch, &mut self.pairs);
     }
 
-    /// Upper stopping points one cycle on, under the proposed commands and at full
-    /// acceleration.
-    fn stopping_points(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
+    /// The proposed commands within the limits, and each vehicle's upper stopping point
+    /// one cycle on at full acceleration.
+    fn reach(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
         let noise = self.config.noise;
         let mut up = [0.0; HORIZON_STEPS + 1];
-        self.proposed_stop.clear();
-        self.reach_stop.clear();
-        for (i, (v, &a)) in vehicles.iter().zip(accel_mps2).enumerate() {
-            if !self.valid[i] {
-                self.proposed_stop.push(f64::INFINITY);
-                self.reach_stop.push(f64::INFINITY);
-                continue;
-            }
-            let a = if a.is_finite() { a } else { -ACCEL_MAX_MPS2 };
-            envelope::upper_after_command(v.s_m, v.speed_mps, ACCEL_MAX_MPS2, &noise, &mut up);
-            self.reach_stop.push(up[HORIZON_STEPS]);
-            if a >= ACCEL_MAX_MPS2 {
-                self.proposed_stop.push(up[HORIZON_STEPS]);
+        self.proposed.clear();
+        self.proposed.extend(accel_mps2.iter().map(|&a| {
+            if a.is_finite() {
+                a.clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)
             } else {
-                envelope::upper_after_command(v.s_m, v.speed_mps, a, &noise, &mut up);
-                self.proposed_stop.push(up[HORIZON_STEPS]);
+                -ACCEL_MAX_MPS2
+            }
+        }));
+        self.reach_stop.clear();
+        for (i, v) in vehicles.iter().enumerate() {
+            if self.valid[i] {
+                envelope::upper_after_command(v.s_m, v.speed_mps, ACCEL_MAX_MPS2, &noise, &mut up);
+                self.reach_stop.push(up[HORIZON_STEPS]);
+            } else {
+                self.reach_stop.push(f64::INFINITY);
             }
         }
     }
@@ -234,7 +234,7 @@ impl Supervisor {
         let vehicles = &vehicles[..n];
         self.interventions.begin(n);
         self.prepare(vehicles);
-        self.stopping_points(vehicles, accel_mps2);
+        self.reach(vehicles, accel_mps2);
         self.order(vehicles, true, true);
         let noise = self.config.noise;
         self.bound.clear();

@@ -11,7 +11,8 @@
 //!   can still keep its bound behind it by braking (so the property survives the move);
 //! - such a move is made to repair a vehicle that cannot keep its bound behind its leader
 //!   (a new vehicle, or noise beyond the bound), or to follow the deciding controller: a
-//!   vehicle it sends into the stretch passes one it keeps able to stop before it.
+//!   follower that would reach its stretch clearly earlier than its leader reaches its own,
+//!   both holding their proposed commands, passes it.
 
 use super::envelope::{ENVELOPE_LEN, FLOOR_SLACK_M};
 use super::pairs::{pair_geometry, PairGeometry};
@@ -19,9 +20,10 @@ use crate::control::SceneVehicle;
 use crate::scenario::params::{ACCEL_MAX_MPS2, APPROACH_M, SPEED_MAX_MPS};
 use std::collections::HashMap;
 
-/// A leader the controller keeps out is passed only if its proposed stopping point stays
-/// this much before its stretch (m): a margin against passing back and forth.
-pub const YIELD_MARGIN_M: f64 = 0.5;
+/// A follower passes its leader on the controller's intent only if it would reach its
+/// stretch this much earlier under the proposed commands (s): a margin against passing
+/// back and forth.
+pub const PASS_MARGIN_S: f64 = 0.3;
 /// Lane order: a vehicle's arrival key is at least its lane leader's plus this (s).
 const LANE_KEY_STEP_S: f64 = 1e-3;
 /// Moves of the list in one cycle, per vehicle, at most (bounds the compute).
@@ -69,9 +71,9 @@ pub struct OrderInputs<'a> {
     pub upper: &'a [[f64; ENVELOPE_LEN]],
     /// Lower braking envelopes, one per vehicle.
     pub lower: &'a [[f64; ENVELOPE_LEN]],
-    /// Upper stopping point of each vehicle one cycle on under its proposed command, when
-    /// the commands are known (the controller's intent, followed where that is free).
-    pub proposed_stop_m: Option<&'a [f64]>,
+    /// Proposed command of each vehicle (finite, within the limits), when the commands are
+    /// known: the controller's intent, followed where that is free.
+    pub proposed_mps2: Option<&'a [f64]>,
 }
 
 /// A pair of scene indices whose bodies can still meet.
@@ -265,20 +267,58 @@ fn collect_candidates(inputs: &OrderInputs<'_>, s: &mut OrderScratch) {
 }
 
 /// Whether `follower` should pass `leader` (it is behind it in the list): to repair a
-/// follower that cannot keep its bound, or because the controller sends the follower in
-/// and keeps the leader out.
+/// follower that cannot keep its bound, or because under the controller's commands it
+/// would reach its stretch clearly before the leader reaches its own.
 fn should_pass(inputs: &OrderInputs<'_>, c: &Candidate, follower: usize, leader: usize) -> bool {
     let gf = c.following(follower);
     if !keeps_by_braking(&inputs.upper[follower], &inputs.lower[leader], gf) {
         return true;
     }
-    let Some(stop) = inputs.proposed_stop_m else {
+    let Some(accel) = inputs.proposed_mps2 else {
         return false;
     };
     let gl = c.following(leader);
-    let follower_goes = stop[follower] + FLOOR_SLACK_M > gf.follower_lo_m;
-    let leader_waits = stop[leader] + FLOOR_SLACK_M + YIELD_MARGIN_M <= gl.follower_lo_m;
-    follower_goes && leader_waits
+    if !gf.follower_lo_m.is_finite() || !gl.follower_lo_m.is_finite() {
+        return false;
+    }
+    let (f, l) = (&inputs.vehicles[follower], &inputs.vehicles[leader]);
+    let t_follower = time_to_reach_s(gf.follower_lo_m - f.s_m, f.speed_mps, accel[follower]);
+    let t_leader = time_to_reach_s(gl.follower_lo_m - l.s_m, l.speed_mps, accel[leader]);
+    t_follower + PASS_MARGIN_S < t_leader
+}
+
+/// Time (s) to cover `distance_m` from speed `speed_mps` holding acceleration `accel_mps2`
+/// (within the limits, speed kept within [0, 10] m/s); infinite if it stops first.
+pub fn time_to_reach_s(distance_m: f64, speed_mps: f64, accel_mps2: f64) -> f64 {
+    if distance_m <= 0.0 {
+        return 0.0;
+    }
+    let v = speed_mps.clamp(0.0, SPEED_MAX_MPS);
+    let a = accel_mps2.clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2);
+    if a < 0.0 {
+        let disc = v * v + 2.0 * a * distance_m;
+        return if disc < 0.0 {
+            f64::INFINITY
+        } else {
+            (v - disc.sqrt()) / -a
+        };
+    }
+    let (t_top, d_top) = if a > 0.0 {
+        let t = (SPEED_MAX_MPS - v) / a;
+        (t, v * t + 0.5 * a * t * t)
+    } else {
+        (0.0, 0.0)
+    };
+    if a > 0.0 && distance_m <= d_top {
+        ((v * v + 2.0 * a * distance_m).sqrt() - v) / a
+    } else {
+        let cruise = if a > 0.0 { SPEED_MAX_MPS } else { v };
+        if cruise <= 0.0 {
+            f64::INFINITY
+        } else {
+            t_top + (distance_m - d_top) / cruise
+        }
+    }
 }
 
 /// Moves `mover` just ahead of `target` in the list if every vehicle it passes and can
@@ -319,6 +359,19 @@ fn try_pass(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn time_to_reach_under_constant_acceleration() {
+        assert!((time_to_reach_s(10.0, 10.0, 0.0) - 1.0).abs() < 1e-12);
+        assert!((time_to_reach_s(10.0, 0.0, 5.0) - 2.0).abs() < 1e-12);
+        // 10 m to top speed in 2 s, then 10 m at 10 m/s.
+        assert!((time_to_reach_s(20.0, 0.0, 5.0) - 3.0).abs() < 1e-12);
+        // Braking from 10 m/s stops after 10 m.
+        assert!(time_to_reach_s(10.5, 10.0, -5.0).is_infinite());
+        assert!((time_to_reach_s(7.5, 10.0, -5.0) - 1.0).abs() < 1e-12);
+        assert!(time_to_reach_s(1.0, 0.0, 0.0).is_infinite());
+        assert_eq!(time_to_reach_s(-1.0, 0.0, -5.0), 0.0);
+    }
 
     #[test]
     fn arrival_key_is_monotone_and_zero_at_the_entry() {
