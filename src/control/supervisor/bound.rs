@@ -38,3 +38,18 @@ pub fn tighten(
         *b = b.min(geometry_bound_m(g, low, g.follower_lo_m));
     }
 }
+
+/// Lowers `bound[t + 1]` to the pair's bound `t` steps after the next cycle, read from the
+/// leader's lower envelope after its sent command (`leader_low_after[t]`); `bound[0]` is
+/// not used by the check one cycle on.
+#[inline]
+pub fn tighten_after(
+    bound: &mut [f64; ENVELOPE_LEN],
+    pair: &OrderedPair,
+    leader_low_after: &[f64; ENVELOPE_LEN],
+) {
+    let g = pair.geometry;
+    for (b, &low) in bound[1..].iter_mut().zip(leader_low_after) {
+        *b = b.min(geometry_bound_m(g, low, g.follower_lo_m));
+    }
+}

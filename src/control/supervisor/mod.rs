@@ -102,8 +102,11 @@ pub struct Supervisor {
     low: Vec<[f64; ENVELOPE_LEN]>,
     up: Vec<[f64; ENVELOPE_LEN]>,
     pairs: Vec<OrderedPair>,
-    bound: Vec<[f64; ENVELOPE_LEN]>,
-    has_leader: Vec<bool>,
+    /// First entry of each follower's pairs in `pairs` (sorted by follower), and the end.
+    pair_start: Vec<usize>,
+    /// Lower envelope of each supervised vehicle one cycle on, after its sent command.
+    low_after: Vec<[f64; ENVELOPE_LEN]>,
+    bound: [f64; ENVELOPE_LEN],
     /// Proposed commands, finite and within the limits (the controller's intent).
     proposed: Vec<f64>,
     /// Upper stopping point of each vehicle one cycle on at full acceleration: a pair whose
@@ -129,8 +132,9 @@ impl Supervisor {
             low: Vec::new(),
             up: Vec::new(),
             pairs: Vec::new(),
-            bound: Vec::new(),
-            has_leader: Vec::new(),
+            pair_start: Vec::new(),
+            low_after: Vec::new(),
+            bound: [f64::INFINITY; ENVELOPE_LEN],
             proposed: Vec::new(),
             reach_stop: Vec::new(),
             interventions: Interventions::default(),
@@ -223,6 +227,40 @@ impl Supervisor {
         }
     }
 
+    /// Sorts the pairs by follower and records where each follower's start.
+    fn group_pairs(&mut self, n: usize) {
+        self.pairs.sort_unstable_by_key(|p| p.follower);
+        self.pair_start.clear();
+        let mut k = 0;
+        for i in 0..=n {
+            while k < self.pairs.len() && self.pairs[k].follower < i {
+                k += 1;
+            }
+            self.pair_start.push(k);
+        }
+    }
+
+    /// The decision for vehicle `i`, whose leaders' commands of this cycle are sent: its
+    /// bound one cycle on reads each leader's lower envelope after its sent command.
+    fn decide(&mut self, vehicles: &[SceneVehicle], i: usize, proposed: f64) -> choose::Decision {
+        self.bound = [f64::INFINITY; ENVELOPE_LEN];
+        let mut has_leader = false;
+        for p in &self.pairs[self.pair_start[i]..self.pair_start[i + 1]] {
+            // A stretch beyond where the follower can stop even after full acceleration
+            // cannot bind this cycle (the envelope is monotone in the command and in time).
+            if self.reach_stop[i] + FLOOR_SLACK_M <= p.geometry.follower_lo_m {
+                continue;
+            }
+            bound::tighten_after(&mut self.bound, p, &self.low_after[p.leader]);
+            has_leader = true;
+        }
+        if has_leader {
+            choose::choose(&vehicles[i], proposed, &self.bound, &self.up[i], &self.config.noise)
+        } else {
+            choose::keep_or_brake_if_broken(proposed)
+        }
+    }
+
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per
     /// vehicle of `vehicles`, same order) that would break the property. Returns what it did.
     pub fn supervise(
@@ -236,40 +274,32 @@ impl Supervisor {
         self.prepare(vehicles);
         self.reach(vehicles, accel_mps2);
         self.order(vehicles, true, true);
-        let noise = self.config.noise;
-        self.bound.clear();
-        self.bound.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
-        self.has_leader.clear();
-        self.has_leader.resize(n, false);
-        for p in &self.pairs {
-            // A stretch beyond where the follower can stop even after full acceleration
-            // cannot bind this cycle (the envelope is monotone in the command and in time).
-            if self.reach_stop[p.follower] + FLOOR_SLACK_M <= p.geometry.follower_lo_m {
-                continue;
+        self.group_pairs(n);
+        self.low_after.resize(n, [0.0; ENVELOPE_LEN]);
+        for i in 0..n {
+            if !self.valid[i] {
+                accel_mps2[i] = -ACCEL_MAX_MPS2;
+                self.interventions.replaced(vehicles[i].key, true);
             }
-            bound::tighten(&mut self.bound[p.follower], p, &self.low[p.leader]);
-            self.has_leader[p.follower] = true;
         }
-        for (i, v) in vehicles.iter().enumerate() {
-            let proposed = accel_mps2[i];
-            let decision = if !self.valid[i] {
-                choose::Decision::Replace {
-                    accel_mps2: -ACCEL_MAX_MPS2,
-                    was_unsafe: true,
-                }
-            } else if !self.has_leader[i] {
-                choose::keep_or_brake_if_broken(proposed)
-            } else {
-                choose::choose(v, proposed, &self.bound[i], &self.up[i], &noise)
-            };
+        // Leaders come first in the list: each follower's bound reads its leaders' sent
+        // commands of this cycle.
+        for m in 0..self.order_scratch.in_priority_order().len() {
+            let i = self.order_scratch.in_priority_order()[m];
+            let decision = self.decide(vehicles, i, accel_mps2[i]);
             if let choose::Decision::Replace {
                 accel_mps2: a,
                 was_unsafe,
             } = decision
             {
                 accel_mps2[i] = a;
-                self.interventions.replaced(v.key, was_unsafe);
+                self.interventions.replaced(vehicles[i].key, was_unsafe);
             }
+            let v = &vehicles[i];
+            let noise = self.config.noise;
+            let speed = v.speed_mps.clamp(0.0, crate::scenario::params::SPEED_MAX_MPS);
+            let (s1, v1) = crate::scenario::dynamics::step_prior(v.s_m, speed, accel_mps2[i]);
+            braking_envelope(s1 - noise.step_m(speed), v1, &noise, -1.0, &mut self.low_after[i]);
         }
         self.interventions
             .end(|k| vehicles.iter().any(|v| v.key == k));

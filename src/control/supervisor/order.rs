@@ -113,6 +113,11 @@ pub struct OrderScratch {
 }
 
 impl OrderScratch {
+    /// Scene indices of the valid vehicles in priority order, as last assigned.
+    pub fn in_priority_order(&self) -> &[usize] {
+        &self.at
+    }
+
     /// Marks repeated keys invalid (the later vehicle): the list needs unique keys.
     pub fn mark_repeated_keys(&mut self, vehicles: &[SceneVehicle], valid: &mut [bool]) {
         self.index_of_key.clear();
