@@ -107,6 +107,8 @@ pub struct Supervisor {
     /// Lower envelope of each supervised vehicle one cycle on, after its sent command.
     low_after: Vec<[f64; ENVELOPE_LEN]>,
     bound: [f64; ENVELOPE_LEN],
+    /// Vehicles with a follower outside the property behind them: they pull away.
+    pull_away: Vec<bool>,
     /// Proposed commands, finite and within the limits (the controller's intent).
     proposed: Vec<f64>,
     /// Upper stopping point of each vehicle one cycle on at full acceleration: a pair whose
@@ -135,6 +137,7 @@ impl Supervisor {
             pair_start: Vec::new(),
             low_after: Vec::new(),
             bound: [f64::INFINITY; ENVELOPE_LEN],
+            pull_away: Vec::new(),
             proposed: Vec::new(),
             reach_stop: Vec::new(),
             interventions: Interventions::default(),
@@ -227,6 +230,19 @@ impl Supervisor {
         }
     }
 
+    /// Marks the leaders of followers whose state is outside the property for their pair
+    /// (braking cannot keep their bound): they are sent the largest command their own
+    /// bound allows, so that the follower gets back into the property as soon as it can.
+    fn mark_recovery(&mut self, n: usize) {
+        self.pull_away.clear();
+        self.pull_away.resize(n, false);
+        for p in &self.pairs {
+            if !order::keeps_by_braking(&self.up[p.follower], &self.low[p.leader], p.geometry) {
+                self.pull_away[p.leader] = true;
+            }
+        }
+    }
+
     /// Sorts the pairs by follower and records where each follower's start.
     fn group_pairs(&mut self, n: usize) {
         self.pairs.sort_unstable_by_key(|p| p.follower);
@@ -282,11 +298,27 @@ impl Supervisor {
                 self.interventions.replaced(vehicles[i].key, true);
             }
         }
+        self.mark_recovery(n);
         // Leaders come first in the list: each follower's bound reads its leaders' sent
         // commands of this cycle.
         for m in 0..self.order_scratch.in_priority_order().len() {
             let i = self.order_scratch.in_priority_order()[m];
-            let decision = self.decide(vehicles, i, accel_mps2[i]);
+            let decision = if self.pull_away[i] {
+                // Recovery: the best a leader can do for a follower outside the property
+                // is to get away from it as fast as its own bound allows.
+                match self.decide(vehicles, i, ACCEL_MAX_MPS2) {
+                    choose::Decision::Keep if accel_mps2[i] == ACCEL_MAX_MPS2 => {
+                        choose::Decision::Keep
+                    }
+                    choose::Decision::Keep => choose::Decision::Replace {
+                        accel_mps2: ACCEL_MAX_MPS2,
+                        was_unsafe: false,
+                    },
+                    replaced => replaced,
+                }
+            } else {
+                self.decide(vehicles, i, accel_mps2[i])
+            };
             if let choose::Decision::Replace {
                 accel_mps2: a,
                 was_unsafe,

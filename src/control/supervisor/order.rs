@@ -143,6 +143,10 @@ pub fn keeps_by_braking(
     lower_l: &[f64; ENVELOPE_LEN],
     g: &PairGeometry,
 ) -> bool {
+    // The bound never lies before the stretch start, and the envelope never decreases.
+    if upper_f[ENVELOPE_LEN - 1] + FLOOR_SLACK_M <= g.follower_lo_m {
+        return true;
+    }
     (1..ENVELOPE_LEN).all(|t| {
         upper_f[t] + FLOOR_SLACK_M <= super::bound::geometry_bound_m(g, lower_l[t], g.follower_lo_m)
     })
