@@ -1,16 +1,20 @@
 //! The supervisor's time per cycle with 8 vehicles (paper episodes, the policy deciding)
-//! and with 30 (dense random scenes that have the property, everyone commanded to full
-//! acceleration), beside the policy's own decision time in the same run. One core, noise
-//! c1 = 1/30. Run with `cargo bench --bench supervisor`.
+//! and with up to 30 (open traffic at 6000 veh/h, well past capacity, everyone commanded to
+//! full acceleration as `cruise` does, so the supervisor alone keeps order), beside the
+//! policy's own decision time in the same run. One core, noise c1 = 1/30. Run with
+//! `cargo bench --bench supervisor`.
 
 use crossway::control::policy::PolicyController;
 use crossway::control::supervisor::{Supervisor, SupervisorConfig};
-use crossway::control::{simulator_scene, Controller, Scene, SceneVehicle};
-use crossway::scenario::dynamics::step_prior;
-use crossway::scenario::{EpisodeSpec, Route, Simulator, WorldParams};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use crossway::control::{simulator_scene, Controller, Scene};
+use crossway::eval::traffic::scene_of;
+use crossway::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
+use crossway::scenario::{EpisodeSpec, Simulator, WorldParams};
 use std::time::Instant;
+
+/// Open-traffic flows of the dense scenes (veh/h), 30 minutes each: from near the
+/// supervised cruise's capacity to well past it, scenes of 10 to 40 vehicles.
+const DENSE_FLOWS_VPH: [f64; 3] = [3000.0, 3600.0, 4200.0];
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
@@ -77,56 +81,38 @@ fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<f64>, Vec<f64>) {
     (t_policy, t_sup)
 }
 
-/// A dense random scene of up to `n` vehicles that has the property (vehicles drawn one at
-/// a time on random routes and positions, kept when the scene keeps it).
-fn dense_scene(rng: &mut ChaCha8Rng, checker: &mut Supervisor, n: usize) -> Vec<SceneVehicle> {
+/// Supervisor times per cycle of open traffic at `flow_vph` under supervised `cruise`, for
+/// `seconds` of simulated time after a warm-up, with the scene size of each cycle.
+fn open_traffic(flow_vph: f64, seconds: f64) -> Vec<(usize, f64)> {
+    let demand = match Demand::new(flow_vph) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("supervisor bench: {e}");
+            std::process::exit(1);
+        }
+    };
+    let mut config = TrafficConfig::new(demand, 7);
+    config.warmup_s = 120.0;
+    config.window_s = seconds;
+    let mut sim = TrafficSim::new(config.clone());
+    let mut sup =
+        Supervisor::new(SupervisorConfig::for_world(&config.world)).expect("sound default");
     let mut scene = Vec::new();
-    let mut key = 0;
-    // Dense scenes with the property are rare: give up after a bounded number of draws.
-    for _ in 0..20_000 {
-        if scene.len() >= n {
-            break;
-        }
-        key += rng.random_range(1..9);
-        let route = Route::ALL[rng.random_range(0..12)];
-        scene.push(SceneVehicle {
-            key,
-            route,
-            s_m: rng.random_range(0.0..route.passed_s_m()),
-            speed_mps: rng.random_range(0.0..10.0),
-        });
-        if !checker.violations(&scene).is_empty() {
-            scene.pop();
-        }
-    }
-    scene
-}
-
-/// Supervisor times over cycles with `n - 2` to `n` vehicles, everyone asking for +5 m/s^2.
-fn dense(n: usize, scenes: usize) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let config = SupervisorConfig::default();
-    let mut checker = Supervisor::new(config).expect("sound default");
-    let mut sup = Supervisor::new(config).expect("sound default");
-    let mut samples = Vec::new();
     let mut accel = Vec::new();
-    for _ in 0..scenes {
-        let mut scene = dense_scene(&mut rng, &mut checker, n);
-        sup.reset();
-        for _ in 0..60 {
-            accel.clear();
-            accel.resize(scene.len(), 5.0);
-            let t0 = Instant::now();
-            sup.supervise(&scene, &mut accel);
-            let dt = t0.elapsed().as_secs_f64();
-            if scene.len() + 2 >= n {
-                samples.push(dt);
-            }
-            for (v, &a) in scene.iter_mut().zip(&accel) {
-                (v.s_m, v.speed_mps) = step_prior(v.s_m, v.speed_mps, a);
-            }
-            scene.retain(|v| v.s_m < v.route.passed_s_m());
+    let mut samples = Vec::new();
+    let start = config.window_start_step();
+    let end = config.window_end_step();
+    while !sim.finished() && sim.step_index() < end {
+        scene_of(sim.vehicles(), &mut scene);
+        accel.clear();
+        accel.resize(scene.len(), 5.0);
+        let t0 = Instant::now();
+        sup.supervise(&scene, &mut accel);
+        let dt = t0.elapsed().as_secs_f64();
+        if sim.step_index() >= start {
+            samples.push((scene.len(), dt));
         }
+        sim.step(&accel);
     }
     samples
 }
@@ -139,9 +125,34 @@ fn main() {
     let (t_policy, t_sup8) = eight_vehicles(&policy_path, 200);
     let (p50_policy, p99_policy) = report("policy decision, 8 vehicles", t_policy);
     let (p50_8, p99_8) = report("supervisor, 8 vehicles (paper episodes)", t_sup8);
-    let (p50_30, p99_30) = report("supervisor, 28-30 vehicles (dense scenes)", dense(30, 40));
+    let mut dense = Vec::new();
+    for flow_vph in DENSE_FLOWS_VPH {
+        dense.extend(open_traffic(flow_vph, 1800.0));
+    }
+    let largest = dense.iter().map(|&(n, _)| n).max().unwrap_or(0);
+    println!("open traffic at {DENSE_FLOWS_VPH:?} veh/h, supervised cruise: {} cycles, at most {largest} vehicles", dense.len());
+    for (lo, hi) in [(8, 15), (16, 23), (24, 27), (31, 40)] {
+        let bucket: Vec<f64> = dense
+            .iter()
+            .filter(|&&(n, _)| (lo..=hi).contains(&n))
+            .map(|&(_, t)| t)
+            .collect();
+        if !bucket.is_empty() {
+            report(&format!("supervisor, {lo}-{hi} vehicles (open traffic)"), bucket);
+        }
+    }
+    let top: Vec<f64> = dense
+        .iter()
+        .filter(|&&(n, _)| (28..=30).contains(&n))
+        .map(|&(_, t)| t)
+        .collect();
+    if top.is_empty() {
+        eprintln!("supervisor bench: no open-traffic cycle with 28 to 30 vehicles");
+        std::process::exit(1);
+    }
+    let (p50_30, p99_30) = report("supervisor, 28-30 vehicles (open traffic)", top);
     println!(
-        "supervisor / policy: p50 {:.1}x, p99 {:.1}x at 8 vehicles; 30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
+        "supervisor / policy: p50 {:.1}x, p99 {:.1}x at 8 vehicles; 28-30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
         p50_8 / p50_policy,
         p99_8 / p99_policy,
         p50_30 / p50_policy,

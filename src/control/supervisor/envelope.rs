@@ -75,6 +75,28 @@ pub fn braking_envelope(s_m: f64, speed_mps: f64, noise: &NoiseBound, sign: f64,
     }
 }
 
+/// Both envelopes from `(s, v)` in one pass: `low[t]` and `up[t]` as [`braking_envelope`]
+/// gives them with `sign = -1` and `+1`.
+#[inline]
+pub fn braking_envelopes(
+    s_m: f64,
+    speed_mps: f64,
+    noise: &NoiseBound,
+    low: &mut [f64; ENVELOPE_LEN],
+    up: &mut [f64; ENVELOPE_LEN],
+) {
+    let (mut s, mut v) = (s_m, speed_mps.clamp(0.0, SPEED_MAX_MPS));
+    let mut margin = 0.0;
+    for t in 0..ENVELOPE_LEN {
+        low[t] = s - margin;
+        up[t] = s + margin;
+        margin += noise.step_m(v);
+        let (s1, v1) = step_prior(s, v, -ACCEL_MAX_MPS2);
+        s = s1;
+        v = v1;
+    }
+}
+
 /// Upper envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
 /// the noise-free next state, plus this step's noise bound, then braking. `out[t]` bounds
 /// the position `t` steps after the next cycle.

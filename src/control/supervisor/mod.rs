@@ -181,8 +181,13 @@ impl Supervisor {
         self.up.resize(n, [0.0; ENVELOPE_LEN]);
         for (i, v) in vehicles.iter().enumerate() {
             if self.valid[i] {
-                braking_envelope(v.s_m, v.speed_mps, &noise, -1.0, &mut self.low[i]);
-                braking_envelope(v.s_m, v.speed_mps, &noise, 1.0, &mut self.up[i]);
+                envelope::braking_envelopes(
+                    v.s_m,
+                    v.speed_mps,
+                    &noise,
+                    &mut self.low[i],
+                    &mut self.up[i],
+                );
             }
         }
     }
