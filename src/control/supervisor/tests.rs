@@ -222,6 +222,7 @@ fn property_run(
             let before = scene.clone();
             let done = sup.supervise(&scene, &mut accel);
             stats.replaced += u64::from(done.replaced);
+            assert_waits_follow_the_list(&sup, &scene);
             for (v, &a) in scene.iter_mut().zip(&accel) {
                 let v0 = v.speed_mps;
                 let a = applied_accel_mps2(a, v0);
@@ -270,6 +271,20 @@ fn property_run(
         }
     }
     stats
+}
+
+/// No cycle of waits: every follower's leader comes before it in the priority list (so the
+/// relation "waits for" is a strict total order on the vehicles it involves).
+fn assert_waits_follow_the_list(sup: &Supervisor, scene: &[SceneVehicle]) {
+    let list = sup.priority_keys();
+    let rank = |key: usize| list.iter().position(|&k| k == key);
+    for p in &sup.pairs {
+        let (f, l) = (scene[p.follower].key, scene[p.leader].key);
+        match (rank(l), rank(f)) {
+            (Some(rl), Some(rf)) => assert!(rl < rf, "#{f} waits for #{l} behind it in {list:?}"),
+            _ => panic!("#{f} or #{l} missing from the priority list {list:?}"),
+        }
+    }
 }
 
 fn suite(scale: usize) -> RunStats {
@@ -415,4 +430,95 @@ fn some_paper_spawns_are_outside_the_property() {
         .count();
     eprintln!("paper initial states outside the property, seeds 0..10000: {outside}");
     assert!(outside < 10_000);
+}
+
+/// Liveness: supervised `cruise` (everyone at full acceleration, nobody ever yields of its
+/// own accord) at c1 = 1/15 on paper episodes that deadlocked under the earlier per-pair
+/// clearance rule (in seed 69, DL, LU and UD stopped just inside the box, each waiting for
+/// another, with DR, LD and UL queued behind them until the step limit). With one priority
+/// list, the first vehicle of the list is never held, and every episode finishes.
+#[test]
+fn supervised_cruise_finishes_the_episodes_that_deadlocked_before() {
+    use crate::control::simulator_scene;
+    use crate::scenario::{Outcome, Simulator, WorldParams};
+    let world = WorldParams {
+        noise_c1: 1.0 / 15.0,
+        ..WorldParams::default()
+    };
+    let mut sup = Supervisor::new(SupervisorConfig::for_world(&world)).expect("sound bound");
+    let mut sim = Simulator::new(world);
+    let (mut scene, mut accel) = (Vec::new(), Vec::new());
+    for seed in [69, 424, 585, 1369, 1448, 1784, 1806, 1830] {
+        sim.reset(&EpisodeSpec::generate(seed));
+        sup.reset();
+        let mut by_slot = vec![0.0; 8];
+        while sim.outcome().is_none() {
+            simulator_scene(sim.vehicles(), &mut scene);
+            accel.clear();
+            accel.resize(scene.len(), 5.0);
+            sup.supervise(&scene, &mut accel);
+            assert_waits_follow_the_list(&sup, &scene);
+            let head = sup.priority_keys()[0];
+            let i = scene.iter().position(|v| v.key == head).expect("head in scene");
+            assert_eq!(accel[i], 5.0, "seed {seed}: the head of the list #{head} was held");
+            by_slot.iter_mut().for_each(|a| *a = 0.0);
+            for (v, a) in scene.iter().zip(&accel) {
+                by_slot[v.key] = *a;
+            }
+            sim.step(&by_slot);
+        }
+        assert_eq!(
+            sim.outcome(),
+            Some(Outcome::Success),
+            "seed {seed} after {} steps",
+            sim.steps()
+        );
+    }
+}
+
+/// A cycle of waits cannot be asked for: three vehicles stopped just inside the box on
+/// DL, LU and UD (seed 69's deadlock), and a controller that sends all three in. Whatever
+/// their keys, exactly one is the head of the list and keeps its command; it leaves, then
+/// the next, and all three are through within 15 s.
+#[test]
+fn three_vehicles_stopped_in_the_box_cannot_wait_for_each_other() {
+    for keys in [[1, 2, 3], [3, 2, 1], [2, 3, 1]] {
+        let mut sup = Supervisor::new(SupervisorConfig::default()).expect("default is sound");
+        let mut scene = vec![
+            SceneVehicle {
+                key: keys[0],
+                route: Route::DL,
+                s_m: 46.79,
+                speed_mps: 0.0,
+            },
+            SceneVehicle {
+                key: keys[1],
+                route: Route::LU,
+                s_m: 44.49,
+                speed_mps: 0.0,
+            },
+            SceneVehicle {
+                key: keys[2],
+                route: Route::UD,
+                s_m: 44.79,
+                speed_mps: 0.0,
+            },
+        ];
+        assert!(sup.violations(&scene).is_empty(), "{:?}", sup.violations(&scene));
+        for _ in 0..150 {
+            if scene.is_empty() {
+                break;
+            }
+            let mut a = vec![5.0; scene.len()];
+            sup.supervise(&scene, &mut a);
+            assert_waits_follow_the_list(&sup, &scene);
+            let kept = a.iter().filter(|&&x| x == 5.0).count();
+            assert!(kept >= 1, "nobody may go: {scene:?} {a:?}");
+            for (v, a) in scene.iter_mut().zip(&a) {
+                (v.s_m, v.speed_mps) = crate::scenario::dynamics::step_prior(v.s_m, v.speed_mps, *a);
+            }
+            scene.retain(|v| v.s_m < v.route.passed_s_m());
+        }
+        assert!(scene.is_empty(), "keys {keys:?}: still waiting {scene:?}");
+    }
 }
