@@ -1,8 +1,10 @@
 //! The supervisor's time per cycle with 8 vehicles (paper episodes, the policy deciding)
-//! and with up to 30 (open traffic at 6000 veh/h, well past capacity, everyone commanded to
-//! full acceleration as `cruise` does, so the supervisor alone keeps order), beside the
-//! policy's own decision time in the same run. One core, noise c1 = 1/30. Run with
-//! `cargo bench --bench supervisor`.
+//! and with up to 30 and more (open traffic from 3000 to 4200 veh/h, around and past the
+//! supervised cruise's capacity, everyone commanded to full acceleration as `cruise` does,
+//! so the supervisor alone keeps order), beside the policy's own decision time in the same
+//! run. One core, noise c1 = 1/30. Each figure is given twice: wall clock, and the thread's
+//! CPU time (`CLOCK_THREAD_CPUTIME_ID`), which leaves out the time the thread was preempted
+//! on a loaded machine. Run with `cargo bench --bench supervisor`.
 
 use crossway::control::policy::PolicyController;
 use crossway::control::supervisor::{Supervisor, SupervisorConfig};
@@ -16,25 +18,65 @@ use std::time::Instant;
 /// supervised cruise's capacity to well past it, scenes of 10 to 40 vehicles.
 const DENSE_FLOWS_VPH: [f64; 3] = [3000.0, 3600.0, 4200.0];
 
+/// A wall-clock and a thread-CPU-time sample of one call (s).
+#[derive(Clone, Copy)]
+struct Sample {
+    wall_s: f64,
+    cpu_s: f64,
+}
+
+/// CPU time of the calling thread (s); NaN if the clock cannot be read.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec it is given, which lives on our stack.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc == 0 {
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
+}
+
+/// Times `f` both ways.
+fn timed(f: impl FnOnce()) -> Sample {
+    let (w0, c0) = (Instant::now(), thread_cpu_s());
+    f();
+    let cpu_s = thread_cpu_s() - c0;
+    Sample {
+        wall_s: w0.elapsed().as_secs_f64(),
+        cpu_s,
+    }
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
-fn report(name: &str, mut samples_s: Vec<f64>) -> (f64, f64) {
-    samples_s.sort_by(f64::total_cmp);
-    let (p50, p99) = (percentile(&samples_s, 0.5), percentile(&samples_s, 0.99));
+/// Prints p50, p99 and max of wall and CPU time; returns the CPU p50 and p99.
+fn report(name: &str, samples: &[Sample]) -> (f64, f64) {
+    let mut wall: Vec<f64> = samples.iter().map(|s| s.wall_s).collect();
+    let mut cpu: Vec<f64> = samples.iter().map(|s| s.cpu_s).collect();
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    let us = |x: f64| x * 1e6;
     println!(
-        "{name:<44} p50 {:>8.2} us   p99 {:>8.2} us   max {:>9.2} us   (n = {})",
-        p50 * 1e6,
-        p99 * 1e6,
-        samples_s[samples_s.len() - 1] * 1e6,
-        samples_s.len()
+        "{name:<40} wall p50 {:>7.2} p99 {:>8.2} max {:>9.2} | cpu p50 {:>7.2} p99 {:>7.2} max {:>8.2} us (n = {})",
+        us(percentile(&wall, 0.5)),
+        us(percentile(&wall, 0.99)),
+        us(wall[wall.len() - 1]),
+        us(percentile(&cpu, 0.5)),
+        us(percentile(&cpu, 0.99)),
+        us(cpu[cpu.len() - 1]),
+        samples.len()
     );
-    (p50, p99)
+    (percentile(&cpu, 0.5), percentile(&cpu, 0.99))
 }
 
 /// Paper episodes under the supervised policy: (policy decision times, supervisor times).
-fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<f64>, Vec<f64>) {
+fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<Sample>, Vec<Sample>) {
     let world = WorldParams::default();
     let mut policy = match PolicyController::load(std::path::Path::new(policy_path), &world) {
         Ok(p) => p,
@@ -60,16 +102,17 @@ fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<f64>, Vec<f64>) {
                 vehicles: &scene,
                 cycle: u64::from(sim.steps()),
             };
-            let t0 = Instant::now();
-            if policy.decide(&s, &mut accel).is_err() {
+            let mut failed = false;
+            let tp = timed(|| failed = policy.decide(&s, &mut accel).is_err());
+            if failed {
                 break;
             }
-            let t1 = Instant::now();
-            sup.supervise(&scene, &mut accel);
-            let t2 = Instant::now();
+            let ts = timed(|| {
+                sup.supervise(&scene, &mut accel);
+            });
             if scene.len() == 8 {
-                t_policy.push((t1 - t0).as_secs_f64());
-                t_sup.push((t2 - t1).as_secs_f64());
+                t_policy.push(tp);
+                t_sup.push(ts);
             }
             by_slot.iter_mut().for_each(|a| *a = 0.0);
             for (v, a) in scene.iter().zip(&accel) {
@@ -83,7 +126,7 @@ fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<f64>, Vec<f64>) {
 
 /// Supervisor times per cycle of open traffic at `flow_vph` under supervised `cruise`, for
 /// `seconds` of simulated time after a warm-up, with the scene size of each cycle.
-fn open_traffic(flow_vph: f64, seconds: f64) -> Vec<(usize, f64)> {
+fn open_traffic(flow_vph: f64, seconds: f64) -> Vec<(usize, Sample)> {
     let demand = match Demand::new(flow_vph) {
         Ok(d) => d,
         Err(e) => {
@@ -106,15 +149,24 @@ fn open_traffic(flow_vph: f64, seconds: f64) -> Vec<(usize, f64)> {
         scene_of(sim.vehicles(), &mut scene);
         accel.clear();
         accel.resize(scene.len(), 5.0);
-        let t0 = Instant::now();
-        sup.supervise(&scene, &mut accel);
-        let dt = t0.elapsed().as_secs_f64();
+        let t = timed(|| {
+            sup.supervise(&scene, &mut accel);
+        });
         if sim.step_index() >= start {
-            samples.push((scene.len(), dt));
+            samples.push((scene.len(), t));
         }
         sim.step(&accel);
     }
     samples
+}
+
+/// The samples of scenes of `lo..=hi` vehicles.
+fn bucket(samples: &[(usize, Sample)], lo: usize, hi: usize) -> Vec<Sample> {
+    samples
+        .iter()
+        .filter(|&&(n, _)| (lo..=hi).contains(&n))
+        .map(|&(_, t)| t)
+        .collect()
 }
 
 fn main() {
@@ -123,36 +175,31 @@ fn main() {
     // Warm-up.
     let _ = eight_vehicles(&policy_path, 5);
     let (t_policy, t_sup8) = eight_vehicles(&policy_path, 200);
-    let (p50_policy, p99_policy) = report("policy decision, 8 vehicles", t_policy);
-    let (p50_8, p99_8) = report("supervisor, 8 vehicles (paper episodes)", t_sup8);
+    let (p50_policy, p99_policy) = report("policy decision, 8 vehicles", &t_policy);
+    let (p50_8, p99_8) = report("supervisor, 8 vehicles (paper episodes)", &t_sup8);
     let mut dense = Vec::new();
     for flow_vph in DENSE_FLOWS_VPH {
         dense.extend(open_traffic(flow_vph, 1800.0));
     }
     let largest = dense.iter().map(|&(n, _)| n).max().unwrap_or(0);
-    println!("open traffic at {DENSE_FLOWS_VPH:?} veh/h, supervised cruise: {} cycles, at most {largest} vehicles", dense.len());
+    println!(
+        "open traffic at {DENSE_FLOWS_VPH:?} veh/h, supervised cruise: {} cycles, at most {largest} vehicles",
+        dense.len()
+    );
     for (lo, hi) in [(8, 15), (16, 23), (24, 27), (31, 40)] {
-        let bucket: Vec<f64> = dense
-            .iter()
-            .filter(|&&(n, _)| (lo..=hi).contains(&n))
-            .map(|&(_, t)| t)
-            .collect();
-        if !bucket.is_empty() {
-            report(&format!("supervisor, {lo}-{hi} vehicles (open traffic)"), bucket);
+        let b = bucket(&dense, lo, hi);
+        if !b.is_empty() {
+            report(&format!("supervisor, {lo}-{hi} vehicles"), &b);
         }
     }
-    let top: Vec<f64> = dense
-        .iter()
-        .filter(|&&(n, _)| (28..=30).contains(&n))
-        .map(|&(_, t)| t)
-        .collect();
+    let top = bucket(&dense, 28, 30);
     if top.is_empty() {
         eprintln!("supervisor bench: no open-traffic cycle with 28 to 30 vehicles");
         std::process::exit(1);
     }
-    let (p50_30, p99_30) = report("supervisor, 28-30 vehicles (open traffic)", top);
+    let (p50_30, p99_30) = report("supervisor, 28-30 vehicles", &top);
     println!(
-        "supervisor / policy: p50 {:.1}x, p99 {:.1}x at 8 vehicles; 28-30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
+        "supervisor / policy (cpu): p50 {:.1}x, p99 {:.1}x at 8 vehicles; 28-30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
         p50_8 / p50_policy,
         p99_8 / p99_policy,
         p50_30 / p50_policy,

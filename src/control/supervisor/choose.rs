@@ -5,7 +5,7 @@
 
 #[cfg(doc)]
 use super::envelope::upper_after_command;
-use super::envelope::{NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M};
+use super::envelope::{brake_step, NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M};
 use crate::control::SceneVehicle;
 use crate::scenario::dynamics::step_prior;
 use crate::scenario::params::{ACCEL_MAX_MPS2, SPEED_MAX_MPS};
@@ -67,7 +67,7 @@ pub fn room_m(
         }
         least = least.min(bound[t] - u);
         margin += noise.step_m(sp);
-        (s, sp) = step_prior(s, sp, -ACCEL_MAX_MPS2);
+        (s, sp) = brake_step(s, sp);
     }
     least
 }

@@ -21,6 +21,23 @@ pub const ENVELOPE_LEN: usize = HORIZON_STEPS + 2;
 /// steps (10 minutes), every step's floor noise at its bound against them, use 9.6 mm.
 pub const FLOOR_SLACK_M: f64 = 0.01;
 
+/// Speed lost in one step of full braking (m/s).
+const BRAKE_STEP_MPS: f64 = ACCEL_MAX_MPS2 * DT_S;
+
+/// One step of full braking on the prior model: the same as `step_prior(s, v, -5)` (a
+/// vehicle slower than 0.5 m/s stops within the step), without its general clamping.
+#[inline]
+pub fn brake_step(s_m: f64, speed_mps: f64) -> (f64, f64) {
+    if speed_mps >= BRAKE_STEP_MPS {
+        (
+            s_m + speed_mps * DT_S - 0.5 * ACCEL_MAX_MPS2 * DT_S * DT_S,
+            speed_mps - BRAKE_STEP_MPS,
+        )
+    } else {
+        (s_m + 0.5 * speed_mps * DT_S, 0.0)
+    }
+}
+
 /// The stated per-step noise bound: `|psi| <= k * (c1 * v * tau + c2)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NoiseBound {
@@ -69,9 +86,7 @@ pub fn braking_envelope(s_m: f64, speed_mps: f64, noise: &NoiseBound, sign: f64,
     for slot in out.iter_mut() {
         *slot = s + sign * margin;
         margin += noise.step_m(v);
-        let (s1, v1) = step_prior(s, v, -ACCEL_MAX_MPS2);
-        s = s1;
-        v = v1;
+        (s, v) = brake_step(s, v);
     }
 }
 
@@ -91,9 +106,7 @@ pub fn braking_envelopes(
         low[t] = s - margin;
         up[t] = s + margin;
         margin += noise.step_m(v);
-        let (s1, v1) = step_prior(s, v, -ACCEL_MAX_MPS2);
-        s = s1;
-        v = v1;
+        (s, v) = brake_step(s, v);
     }
 }
 
@@ -156,6 +169,16 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_brake_step_is_a_prior_step_at_full_braking() {
+        for v1000 in 0..=10_000 {
+            let v = f64::from(v1000) / 1000.0;
+            let (s0, v0) = step_prior(2.0, v, -ACCEL_MAX_MPS2);
+            let (s1, v1) = brake_step(2.0, v);
+            assert!((s0 - s1).abs() < 1e-12 && (v0 - v1).abs() < 1e-12, "v {v}");
         }
     }
 

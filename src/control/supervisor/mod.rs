@@ -104,6 +104,8 @@ pub struct Supervisor {
     pairs: Vec<OrderedPair>,
     /// First entry of each follower's pairs in `pairs` (sorted by follower), and the end.
     pair_start: Vec<usize>,
+    grouped: Vec<OrderedPair>,
+    fill: Vec<usize>,
     /// Lower envelope of each supervised vehicle one cycle on, after its sent command.
     low_after: Vec<[f64; ENVELOPE_LEN]>,
     bound: [f64; ENVELOPE_LEN],
@@ -135,6 +137,8 @@ impl Supervisor {
             up: Vec::new(),
             pairs: Vec::new(),
             pair_start: Vec::new(),
+            grouped: Vec::new(),
+            fill: Vec::new(),
             low_after: Vec::new(),
             bound: [f64::INFINITY; ENVELOPE_LEN],
             pull_away: Vec::new(),
@@ -242,7 +246,7 @@ impl Supervisor {
         self.pull_away.clear();
         self.pull_away.resize(n, false);
         for p in &self.pairs {
-            if !order::keeps_by_braking(&self.up[p.follower], &self.low[p.leader], p.geometry) {
+            if !p.follower_keeps {
                 self.pull_away[p.leader] = true;
             }
         }
@@ -250,15 +254,26 @@ impl Supervisor {
 
     /// Sorts the pairs by follower and records where each follower's start.
     fn group_pairs(&mut self, n: usize) {
-        self.pairs.sort_unstable_by_key(|p| p.follower);
+        // Counting sort: the followers are scene indices below n.
         self.pair_start.clear();
-        let mut k = 0;
-        for i in 0..=n {
-            while k < self.pairs.len() && self.pairs[k].follower < i {
-                k += 1;
-            }
-            self.pair_start.push(k);
+        self.pair_start.resize(n + 1, 0);
+        for p in &self.pairs {
+            self.pair_start[p.follower + 1] += 1;
         }
+        for i in 0..n {
+            self.pair_start[i + 1] += self.pair_start[i];
+        }
+        self.grouped.clear();
+        self.grouped.extend_from_slice(&self.pairs);
+        let mut next = std::mem::take(&mut self.fill);
+        next.clear();
+        next.extend_from_slice(&self.pair_start[..n]);
+        for p in &self.pairs {
+            self.grouped[next[p.follower]] = *p;
+            next[p.follower] += 1;
+        }
+        self.fill = next;
+        std::mem::swap(&mut self.pairs, &mut self.grouped);
     }
 
     /// The decision for vehicle `i`, whose leaders' commands of this cycle are sent: its

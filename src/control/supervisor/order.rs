@@ -38,6 +38,9 @@ pub struct OrderedPair {
     pub leader: usize,
     /// Geometry of the follower's route against the leader's.
     pub geometry: &'static PairGeometry,
+    /// Whether the follower's state keeps its bound behind the leader by braking (the
+    /// state has the property for this pair, [`keeps_by_braking`]).
+    pub follower_keeps: bool,
 }
 
 /// The priority list: vehicle keys, first = highest priority.
@@ -84,6 +87,8 @@ struct Candidate {
     /// Geometry with `i` following `j`, and with `j` following `i`.
     gi: &'static PairGeometry,
     gj: &'static PairGeometry,
+    /// The last [`keeps_by_braking`] result for this pair: (follower, result).
+    keeps: Option<(usize, bool)>,
 }
 
 impl Candidate {
@@ -189,7 +194,14 @@ pub fn assign_orders(
         } else {
             (cand.j, cand.i)
         };
-        if should_pass(inputs, &cand, follower, leader) && try_pass(inputs, s, list, follower, leader)
+        let keeps = keeps_by_braking(
+            &inputs.upper[follower],
+            &inputs.lower[leader],
+            cand.following(follower),
+        );
+        s.candidates[c].keeps = Some((follower, keeps));
+        if should_pass(inputs, &cand, follower, leader, keeps)
+            && try_pass(inputs, s, list, follower, leader)
         {
             moves_left -= 1;
         }
@@ -201,10 +213,16 @@ pub fn assign_orders(
         } else {
             (c.i, c.j)
         };
+        let geometry = c.following(follower);
+        let follower_keeps = match c.keeps {
+            Some((f, k)) if f == follower => k,
+            _ => keeps_by_braking(&inputs.upper[follower], &inputs.lower[leader], geometry),
+        };
         pairs.push(OrderedPair {
             follower,
             leader,
-            geometry: c.following(follower),
+            geometry,
+            follower_keeps,
         });
     }
 }
@@ -270,7 +288,13 @@ fn collect_candidates(inputs: &OrderInputs<'_>, s: &mut OrderScratch) {
             let id = u32::try_from(s.candidates.len()).unwrap_or(u32::MAX);
             s.pair_of[n * i + j] = id;
             s.pair_of[n * j + i] = id;
-            s.candidates.push(Candidate { i, j, gi, gj });
+            s.candidates.push(Candidate {
+                i,
+                j,
+                gi,
+                gj,
+                keeps: None,
+            });
         }
     }
 }
@@ -278,11 +302,18 @@ fn collect_candidates(inputs: &OrderInputs<'_>, s: &mut OrderScratch) {
 /// Whether `follower` should pass `leader` (it is behind it in the list): to repair a
 /// follower that cannot keep its bound, or because under the controller's commands it
 /// would reach its stretch clearly before the leader reaches its own.
-fn should_pass(inputs: &OrderInputs<'_>, c: &Candidate, follower: usize, leader: usize) -> bool {
-    let gf = c.following(follower);
-    if !keeps_by_braking(&inputs.upper[follower], &inputs.lower[leader], gf) {
+/// `keeps` is whether the follower keeps its bound by braking.
+fn should_pass(
+    inputs: &OrderInputs<'_>,
+    c: &Candidate,
+    follower: usize,
+    leader: usize,
+    keeps: bool,
+) -> bool {
+    if !keeps {
         return true;
     }
+    let gf = c.following(follower);
     let Some(accel) = inputs.proposed_mps2 else {
         return false;
     };
