@@ -137,7 +137,7 @@ fn open_traffic(flow_vph: f64, seconds: f64) -> Vec<(usize, Sample)> {
     let mut config = TrafficConfig::new(demand, 7);
     config.warmup_s = 120.0;
     config.window_s = seconds;
-    let mut sim = TrafficSim::new(config.clone());
+    let mut sim = TrafficSim::new(config);
     let mut sup =
         Supervisor::new(SupervisorConfig::for_world(&config.world)).expect("sound default");
     let mut scene = Vec::new();

@@ -26,19 +26,6 @@ pub fn geometry_bound_m(g: &PairGeometry, leader_low_m: f64, lo_m: f64) -> f64 {
     lo_m.max(lane)
 }
 
-/// Lowers `bound[t]` to the pair's bound `t` steps ahead, for every `t`.
-#[inline]
-pub fn tighten(
-    bound: &mut [f64; ENVELOPE_LEN],
-    pair: &OrderedPair,
-    leader_low: &[f64; ENVELOPE_LEN],
-) {
-    let g = pair.geometry;
-    for (b, &low) in bound.iter_mut().zip(leader_low) {
-        *b = b.min(geometry_bound_m(g, low, g.follower_lo_m));
-    }
-}
-
 /// Lowers `bound[t + 1]` to the pair's bound `t` steps after the next cycle, read from the
 /// leader's lower envelope after its sent command (`leader_low_after[t]`); `bound[0]` is
 /// not used by the check one cycle on.

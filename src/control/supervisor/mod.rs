@@ -291,7 +291,13 @@ impl Supervisor {
             has_leader = true;
         }
         if has_leader {
-            choose::choose(&vehicles[i], proposed, &self.bound, &self.up[i], &self.config.noise)
+            choose::choose(
+                &vehicles[i],
+                proposed,
+                &self.bound,
+                &self.up[i],
+                &self.config.noise,
+            )
         } else {
             choose::keep_or_brake_if_broken(proposed)
         }
@@ -349,9 +355,17 @@ impl Supervisor {
             }
             let v = &vehicles[i];
             let noise = self.config.noise;
-            let speed = v.speed_mps.clamp(0.0, crate::scenario::params::SPEED_MAX_MPS);
+            let speed = v
+                .speed_mps
+                .clamp(0.0, crate::scenario::params::SPEED_MAX_MPS);
             let (s1, v1) = crate::scenario::dynamics::step_prior(v.s_m, speed, accel_mps2[i]);
-            braking_envelope(s1 - noise.step_m(speed), v1, &noise, -1.0, &mut self.low_after[i]);
+            braking_envelope(
+                s1 - noise.step_m(speed),
+                v1,
+                &noise,
+                -1.0,
+                &mut self.low_after[i],
+            );
         }
         self.interventions
             .end(|k| vehicles.iter().any(|v| v.key == k));

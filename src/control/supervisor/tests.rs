@@ -459,8 +459,14 @@ fn supervised_cruise_finishes_the_episodes_that_deadlocked_before() {
             sup.supervise(&scene, &mut accel);
             assert_waits_follow_the_list(&sup, &scene);
             let head = sup.priority_keys()[0];
-            let i = scene.iter().position(|v| v.key == head).expect("head in scene");
-            assert_eq!(accel[i], 5.0, "seed {seed}: the head of the list #{head} was held");
+            let i = scene
+                .iter()
+                .position(|v| v.key == head)
+                .expect("head in scene");
+            assert_eq!(
+                accel[i], 5.0,
+                "seed {seed}: the head of the list #{head} was held"
+            );
             by_slot.iter_mut().for_each(|a| *a = 0.0);
             for (v, a) in scene.iter().zip(&accel) {
                 by_slot[v.key] = *a;
@@ -504,7 +510,11 @@ fn three_vehicles_stopped_in_the_box_cannot_wait_for_each_other() {
                 speed_mps: 0.0,
             },
         ];
-        assert!(sup.violations(&scene).is_empty(), "{:?}", sup.violations(&scene));
+        assert!(
+            sup.violations(&scene).is_empty(),
+            "{:?}",
+            sup.violations(&scene)
+        );
         for _ in 0..150 {
             if scene.is_empty() {
                 break;
@@ -515,7 +525,8 @@ fn three_vehicles_stopped_in_the_box_cannot_wait_for_each_other() {
             let kept = a.iter().filter(|&&x| x == 5.0).count();
             assert!(kept >= 1, "nobody may go: {scene:?} {a:?}");
             for (v, a) in scene.iter_mut().zip(&a) {
-                (v.s_m, v.speed_mps) = crate::scenario::dynamics::step_prior(v.s_m, v.speed_mps, *a);
+                (v.s_m, v.speed_mps) =
+                    crate::scenario::dynamics::step_prior(v.s_m, v.speed_mps, *a);
             }
             scene.retain(|v| v.s_m < v.route.passed_s_m());
         }
