@@ -6,6 +6,10 @@ use super::envelope::ENVELOPE_LEN;
 use super::order::OrderedPair;
 use super::pairs::PairGeometry;
 
+/// Rounding allowance at a leader's stretch end (m): a predicted envelope counts as past
+/// the stretch only this far beyond it.
+pub const PAST_ROUNDING_M: f64 = 1e-9;
+
 /// Bound on the follower's position `t` steps ahead, given the leader's lower envelope
 /// value `leader_low_m` at that step.
 #[inline]
@@ -37,6 +41,14 @@ pub fn tighten_after(
 ) {
     let g = pair.geometry;
     for (b, &low) in bound[1..].iter_mut().zip(leader_low_after) {
-        *b = b.min(geometry_bound_m(g, low, g.follower_lo_m));
+        // The same envelope recomputed from the next state can differ by rounding: count
+        // the leader past its stretch only once the prediction is clearly past it (the
+        // bound is not continuous there).
+        let bound_m = if low > g.leader_hi_m + PAST_ROUNDING_M {
+            f64::INFINITY
+        } else {
+            geometry_bound_m(g, low.min(g.leader_hi_m), g.follower_lo_m)
+        };
+        *b = b.min(bound_m);
     }
 }

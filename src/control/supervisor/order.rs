@@ -26,7 +26,8 @@ use std::collections::HashMap;
 pub const PASS_MARGIN_S: f64 = 0.3;
 /// Lane order: a vehicle's arrival key is at least its lane leader's plus this (s).
 const LANE_KEY_STEP_S: f64 = 1e-3;
-/// Moves of the list in one cycle, per vehicle, at most (bounds the compute).
+/// Moves of the list in one cycle, per vehicle, at most, for repairs and again for the
+/// controller's intent (bounds the compute).
 const MOVES_PER_VEHICLE: usize = 2;
 
 /// A follower (scene index) and its leader, with their geometry.
@@ -183,27 +184,41 @@ pub fn assign_orders(
         s.rank[i] = p;
     }
     collect_candidates(inputs, s);
-    let mut moves_left = MOVES_PER_VEHICLE * n;
-    for c in 0..s.candidates.len() {
-        if moves_left == 0 {
+    // Repairs first, then the controller's intent. A move on intent is free for every
+    // vehicle it passes, so it keeps whatever the repairs reached (and the checker, which
+    // has no commands, finds the same repaired order).
+    for repair in [true, false] {
+        if !repair && inputs.proposed_mps2.is_none() {
             break;
         }
-        let cand = s.candidates[c];
-        let (leader, follower) = if s.rank[cand.i] < s.rank[cand.j] {
-            (cand.i, cand.j)
-        } else {
-            (cand.j, cand.i)
-        };
-        let keeps = keeps_by_braking(
-            &inputs.upper[follower],
-            &inputs.lower[leader],
-            cand.following(follower),
-        );
-        s.candidates[c].keeps = Some((follower, keeps));
-        if should_pass(inputs, &cand, follower, leader, keeps)
-            && try_pass(inputs, s, list, follower, leader)
-        {
-            moves_left -= 1;
+        let mut moves_left = MOVES_PER_VEHICLE * n;
+        for c in 0..s.candidates.len() {
+            if moves_left == 0 {
+                break;
+            }
+            let cand = s.candidates[c];
+            let (leader, follower) = if s.rank[cand.i] < s.rank[cand.j] {
+                (cand.i, cand.j)
+            } else {
+                (cand.j, cand.i)
+            };
+            let keeps = match cand.keeps {
+                Some((f, k)) if f == follower => k,
+                _ => keeps_by_braking(
+                    &inputs.upper[follower],
+                    &inputs.lower[leader],
+                    cand.following(follower),
+                ),
+            };
+            s.candidates[c].keeps = Some((follower, keeps));
+            let pass = if repair {
+                !keeps
+            } else {
+                keeps && intends_to_pass(inputs, &cand, follower, leader)
+            };
+            if pass && try_pass(inputs, s, list, follower, leader) {
+                moves_left -= 1;
+            }
         }
     }
     pairs.clear();
@@ -299,20 +314,15 @@ fn collect_candidates(inputs: &OrderInputs<'_>, s: &mut OrderScratch) {
     }
 }
 
-/// Whether `follower` should pass `leader` (it is behind it in the list): to repair a
-/// follower that cannot keep its bound, or because under the controller's commands it
-/// would reach its stretch clearly before the leader reaches its own.
-/// `keeps` is whether the follower keeps its bound by braking.
-fn should_pass(
+/// Whether the controller's commands ask `follower` to pass `leader` (it is behind it in
+/// the list): holding them, it would reach its stretch clearly before the leader reaches
+/// its own.
+fn intends_to_pass(
     inputs: &OrderInputs<'_>,
     c: &Candidate,
     follower: usize,
     leader: usize,
-    keeps: bool,
 ) -> bool {
-    if !keeps {
-        return true;
-    }
     let gf = c.following(follower);
     let Some(accel) = inputs.proposed_mps2 else {
         return false;
