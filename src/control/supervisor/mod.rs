@@ -7,21 +7,20 @@
 //! yields to do within the limits, as long as each step's position noise stays within
 //! `k` standard deviations.
 //!
-//! Clearance is a per-pair order ([`order`]): the leader of a pair is cleared into the
-//! stretch; the follower must be able to stop before its own stretch (or a lane gap behind
-//! the leader) until the leader's lower braking envelope ([`envelope`]) is past the leader's
-//! stretch, that is until the leader can no longer be inside it whatever it does. Commands
-//! are replaced by the largest acceleration not above the proposed one that keeps the
-//! property ([`choose`]); full braking always does from a state that has it.
+//! Clearance comes from one priority list of the vehicles ([`order`]): in a pair whose
+//! bodies can meet, the one earlier in the list is cleared into the stretch; the follower
+//! must be able to stop before its own stretch (or a lane gap behind the leader) until the
+//! leader's lower braking envelope ([`envelope`]) is past the leader's stretch, that is
+//! until the leader can no longer be inside it whatever it does. One strict total order
+//! means waits never form a cycle (no deadlock); the list changes only by moves that keep
+//! the property. Commands are replaced by the largest acceleration not above the proposed
+//! one that keeps the property ([`choose`]); full braking always does from a state that has
+//! it.
 //!
-//! For liveness, not safety, a vehicle that must yield somewhere on its route is held
-//! before the first stretch it can still stop before (it does not enter the box to wait
-//! inside it, blocking others: waits could then form a cycle), whenever full braking can
-//! keep that stricter bound.
-//!
-//! Any number of vehicles on any routes, several per lane, keys unique but arbitrary, new
-//! vehicles any cycle. The cost per cycle is quadratic in the vehicles only through a table
-//! look-up per pair.
+//! Any number of vehicles on any routes, several per lane, keys unique (a repeated key is
+//! treated as a broken state and braked), new vehicles any cycle. The cost per cycle is
+//! quadratic in the vehicles only through a table look-up per pair; pairs a follower cannot
+//! reach this cycle even at full acceleration are skipped.
 
 pub mod bound;
 pub mod check;
@@ -35,11 +34,11 @@ pub mod supervised;
 mod tests;
 
 use super::SceneVehicle;
-use crate::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
+use crate::scenario::params::{ACCEL_MAX_MPS2, NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
-use envelope::{braking_envelope, NoiseBound, ENVELOPE_LEN};
-use order::{arrival_keys, assign_orders, Candidate, OrderInputs, OrderedPair, PairOrders};
+use envelope::{braking_envelope, NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
+use order::{assign_orders, OrderInputs, OrderScratch, OrderedPair, PriorityList};
 
 pub use check::Violation;
 pub use supervised::Supervised;
@@ -95,21 +94,28 @@ pub enum SupervisorError {
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     config: SupervisorConfig,
-    /// Orders of the last supervised cycle.
-    orders: PairOrders,
-    scratch_orders: PairOrders,
+    /// The priority list after the last supervised cycle (keys, first = highest priority).
+    orders: PriorityList,
+    scratch_orders: PriorityList,
+    order_scratch: OrderScratch,
     valid: Vec<bool>,
     low: Vec<[f64; ENVELOPE_LEN]>,
     up: Vec<[f64; ENVELOPE_LEN]>,
-    keys: Vec<f64>,
-    by_s: Vec<usize>,
-    candidates: Vec<Candidate>,
     pairs: Vec<OrderedPair>,
-    bound: Vec<[f64; ENVELOPE_LEN]>,
-    has_leader: Vec<bool>,
-    first_lo: Vec<f64>,
-    strict: Vec<[f64; ENVELOPE_LEN]>,
-    proposed_stop: Vec<f64>,
+    /// First entry of each follower's pairs in `pairs` (sorted by follower), and the end.
+    pair_start: Vec<usize>,
+    grouped: Vec<OrderedPair>,
+    fill: Vec<usize>,
+    /// Lower envelope of each supervised vehicle one cycle on, after its sent command.
+    low_after: Vec<[f64; ENVELOPE_LEN]>,
+    bound: [f64; ENVELOPE_LEN],
+    /// Vehicles with a follower outside the property behind them: they pull away.
+    pull_away: Vec<bool>,
+    /// Proposed commands, finite and within the limits (the controller's intent).
+    proposed: Vec<f64>,
+    /// Upper stopping point of each vehicle one cycle on at full acceleration: a pair whose
+    /// stretch starts beyond it cannot constrain the follower this cycle.
+    reach_stop: Vec<f64>,
     interventions: Interventions,
 }
 
@@ -123,20 +129,21 @@ impl Supervisor {
         let _ = pairs::pair_geometry(crate::scenario::Route::DR, crate::scenario::Route::DL);
         Ok(Self {
             config,
-            orders: PairOrders::new(),
-            scratch_orders: PairOrders::new(),
+            orders: PriorityList::new(),
+            scratch_orders: PriorityList::new(),
+            order_scratch: OrderScratch::default(),
             valid: Vec::new(),
             low: Vec::new(),
             up: Vec::new(),
-            keys: Vec::new(),
-            by_s: Vec::new(),
-            candidates: Vec::new(),
             pairs: Vec::new(),
-            bound: Vec::new(),
-            has_leader: Vec::new(),
-            first_lo: Vec::new(),
-            strict: Vec::new(),
-            proposed_stop: Vec::new(),
+            pair_start: Vec::new(),
+            grouped: Vec::new(),
+            fill: Vec::new(),
+            low_after: Vec::new(),
+            bound: [f64::INFINITY; ENVELOPE_LEN],
+            pull_away: Vec::new(),
+            proposed: Vec::new(),
+            reach_stop: Vec::new(),
             interventions: Interventions::default(),
         })
     }
@@ -151,13 +158,18 @@ impl Supervisor {
         &self.interventions
     }
 
-    /// Forgets the pair orders and counts (a new episode).
+    /// Keys in priority order after the last supervised cycle (first = cleared first).
+    pub fn priority_keys(&self) -> &[usize] {
+        &self.orders
+    }
+
+    /// Forgets the priority list and counts (a new episode).
     pub fn reset(&mut self) {
         self.orders.clear();
         self.interventions.clear();
     }
 
-    /// Envelopes, validity and arrival keys of the scene's vehicles.
+    /// Envelopes and validity of the scene's vehicles.
     fn prepare(&mut self, vehicles: &[SceneVehicle]) {
         let n = vehicles.len();
         let noise = self.config.noise;
@@ -167,34 +179,128 @@ impl Supervisor {
                 .iter()
                 .map(|v| v.s_m.is_finite() && v.speed_mps.is_finite()),
         );
+        self.order_scratch
+            .mark_repeated_keys(vehicles, &mut self.valid);
         self.low.resize(n, [0.0; ENVELOPE_LEN]);
         self.up.resize(n, [0.0; ENVELOPE_LEN]);
         for (i, v) in vehicles.iter().enumerate() {
             if self.valid[i] {
-                braking_envelope(v.s_m, v.speed_mps, &noise, -1.0, &mut self.low[i]);
-                braking_envelope(v.s_m, v.speed_mps, &noise, 1.0, &mut self.up[i]);
+                envelope::braking_envelopes(
+                    v.s_m,
+                    v.speed_mps,
+                    &noise,
+                    &mut self.low[i],
+                    &mut self.up[i],
+                );
             }
         }
-        arrival_keys(vehicles, &self.valid, &mut self.keys, &mut self.by_s);
     }
 
-    /// Orders the pairs of the prepared scene against the stored orders; the new orders go
-    /// to the scratch map (`supervise` then keeps them, `check` does not).
-    fn order(&mut self, vehicles: &[SceneVehicle], with_commands: bool) {
+    /// Orders the pairs of the prepared scene: `commit` updates the stored priority list
+    /// (`supervise`), otherwise a copy is used (`violations`).
+    fn order(&mut self, vehicles: &[SceneVehicle], with_commands: bool, commit: bool) {
         let inputs = OrderInputs {
             vehicles,
             valid: &self.valid,
             upper: &self.up,
-            proposed_stop_m: with_commands.then_some(&self.proposed_stop[..]),
+            lower: &self.low,
+            proposed_mps2: with_commands.then_some(&self.proposed[..]),
         };
-        assign_orders(
-            &inputs,
-            &mut self.keys,
-            &self.orders,
-            &mut self.candidates,
-            &mut self.pairs,
-            &mut self.scratch_orders,
-        );
+        let list = if commit {
+            &mut self.orders
+        } else {
+            self.scratch_orders.clone_from(&self.orders);
+            &mut self.scratch_orders
+        };
+        assign_orders(&inputs, list, &mut self.order_scratch, &mut self.pairs);
+    }
+
+    /// The proposed commands within the limits, and each vehicle's upper stopping point
+    /// one cycle on at full acceleration.
+    fn reach(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
+        let noise = self.config.noise;
+        let mut up = [0.0; HORIZON_STEPS + 1];
+        self.proposed.clear();
+        self.proposed.extend(accel_mps2.iter().map(|&a| {
+            if a.is_finite() {
+                a.clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)
+            } else {
+                -ACCEL_MAX_MPS2
+            }
+        }));
+        self.reach_stop.clear();
+        for (i, v) in vehicles.iter().enumerate() {
+            if self.valid[i] {
+                envelope::upper_after_command(v.s_m, v.speed_mps, ACCEL_MAX_MPS2, &noise, &mut up);
+                self.reach_stop.push(up[HORIZON_STEPS]);
+            } else {
+                self.reach_stop.push(f64::INFINITY);
+            }
+        }
+    }
+
+    /// Marks the leaders of followers whose state is outside the property for their pair
+    /// (braking cannot keep their bound): they are sent the largest command their own
+    /// bound allows, so that the follower gets back into the property as soon as it can.
+    fn mark_recovery(&mut self, n: usize) {
+        self.pull_away.clear();
+        self.pull_away.resize(n, false);
+        for p in &self.pairs {
+            if !p.follower_keeps {
+                self.pull_away[p.leader] = true;
+            }
+        }
+    }
+
+    /// Sorts the pairs by follower and records where each follower's start.
+    fn group_pairs(&mut self, n: usize) {
+        // Counting sort: the followers are scene indices below n.
+        self.pair_start.clear();
+        self.pair_start.resize(n + 1, 0);
+        for p in &self.pairs {
+            self.pair_start[p.follower + 1] += 1;
+        }
+        for i in 0..n {
+            self.pair_start[i + 1] += self.pair_start[i];
+        }
+        self.grouped.clear();
+        self.grouped.extend_from_slice(&self.pairs);
+        let mut next = std::mem::take(&mut self.fill);
+        next.clear();
+        next.extend_from_slice(&self.pair_start[..n]);
+        for p in &self.pairs {
+            self.grouped[next[p.follower]] = *p;
+            next[p.follower] += 1;
+        }
+        self.fill = next;
+        std::mem::swap(&mut self.pairs, &mut self.grouped);
+    }
+
+    /// The decision for vehicle `i`, whose leaders' commands of this cycle are sent: its
+    /// bound one cycle on reads each leader's lower envelope after its sent command.
+    fn decide(&mut self, vehicles: &[SceneVehicle], i: usize, proposed: f64) -> choose::Decision {
+        self.bound = [f64::INFINITY; ENVELOPE_LEN];
+        let mut has_leader = false;
+        for p in &self.pairs[self.pair_start[i]..self.pair_start[i + 1]] {
+            // A stretch beyond where the follower can stop even after full acceleration
+            // cannot bind this cycle (the envelope is monotone in the command and in time).
+            if self.reach_stop[i] + FLOOR_SLACK_M <= p.geometry.follower_lo_m {
+                continue;
+            }
+            bound::tighten_after(&mut self.bound, p, &self.low_after[p.leader]);
+            has_leader = true;
+        }
+        if has_leader {
+            choose::choose(
+                &vehicles[i],
+                proposed,
+                &self.bound,
+                &self.up[i],
+                &self.config.noise,
+            )
+        } else {
+            choose::keep_or_brake_if_broken(proposed)
+        }
     }
 
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per
@@ -208,65 +314,36 @@ impl Supervisor {
         let vehicles = &vehicles[..n];
         self.interventions.begin(n);
         self.prepare(vehicles);
-        self.proposed_stop.clear();
-        let noise = self.config.noise;
-        let mut up = [0.0; envelope::HORIZON_STEPS + 1];
-        for (v, &a) in vehicles.iter().zip(accel_mps2.iter()) {
-            let a = if a.is_finite() {
-                a
-            } else {
-                -crate::scenario::params::ACCEL_MAX_MPS2
-            };
-            if v.s_m.is_finite() && v.speed_mps.is_finite() {
-                envelope::upper_after_command(v.s_m, v.speed_mps, a, &noise, &mut up);
-            }
-            self.proposed_stop.push(up[envelope::HORIZON_STEPS]);
-        }
-        self.order(vehicles, true);
-        std::mem::swap(&mut self.orders, &mut self.scratch_orders);
-        self.first_lo.clear();
-        self.first_lo.resize(n, f64::INFINITY);
-        for p in &self.pairs {
-            let follower_lo = p.geometry.follower_lo_m;
-            let leader_lo =
-                pairs::pair_geometry(vehicles[p.leader].route, vehicles[p.follower].route)
-                    .map_or(f64::INFINITY, |g| g.follower_lo_m);
-            for (k, lo) in [(p.follower, follower_lo), (p.leader, leader_lo)] {
-                if lo.is_finite()
-                    && self.up[k][envelope::HORIZON_STEPS] + envelope::FLOOR_SLACK_M <= lo
-                {
-                    self.first_lo[k] = self.first_lo[k].min(lo);
-                }
+        self.reach(vehicles, accel_mps2);
+        self.order(vehicles, true, true);
+        self.group_pairs(n);
+        self.low_after.resize(n, [0.0; ENVELOPE_LEN]);
+        for i in 0..n {
+            if !self.valid[i] {
+                accel_mps2[i] = -ACCEL_MAX_MPS2;
+                self.interventions.replaced(vehicles[i].key, true);
             }
         }
-        self.bound.clear();
-        self.bound.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
-        self.strict.clear();
-        self.strict.resize(n, [f64::INFINITY; ENVELOPE_LEN]);
-        self.has_leader.clear();
-        self.has_leader.resize(n, false);
-        for p in &self.pairs {
-            let low = &self.low[p.leader];
-            bound::tighten(&mut self.bound[p.follower], p, low, f64::INFINITY);
-            bound::tighten(
-                &mut self.strict[p.follower],
-                p,
-                low,
-                self.first_lo[p.follower],
-            );
-            self.has_leader[p.follower] = true;
-        }
-        for (i, v) in vehicles.iter().enumerate() {
-            let proposed = accel_mps2[i];
-            let decision = if !self.valid[i] {
-                choose::Decision::Replace {
-                    accel_mps2: -crate::scenario::params::ACCEL_MAX_MPS2,
-                    was_unsafe: true,
+        self.mark_recovery(n);
+        // Leaders come first in the list: each follower's bound reads its leaders' sent
+        // commands of this cycle.
+        for m in 0..self.order_scratch.in_priority_order().len() {
+            let i = self.order_scratch.in_priority_order()[m];
+            let decision = if self.pull_away[i] {
+                // Recovery: the best a leader can do for a follower outside the property
+                // is to get away from it as fast as its own bound allows.
+                match self.decide(vehicles, i, ACCEL_MAX_MPS2) {
+                    choose::Decision::Keep if accel_mps2[i] == ACCEL_MAX_MPS2 => {
+                        choose::Decision::Keep
+                    }
+                    choose::Decision::Keep => choose::Decision::Replace {
+                        accel_mps2: ACCEL_MAX_MPS2,
+                        was_unsafe: false,
+                    },
+                    replaced => replaced,
                 }
-            } else if !self.has_leader[i] {
-                choose::keep_or_brake_if_broken(proposed)
             } else {
-                choose::choose_not_blocking(v, proposed, &self.strict[i], &self.bound[i], &noise)
+                self.decide(vehicles, i, accel_mps2[i])
             };
             if let choose::Decision::Replace {
                 accel_mps2: a,
@@ -274,8 +351,21 @@ impl Supervisor {
             } = decision
             {
                 accel_mps2[i] = a;
-                self.interventions.replaced(v.key, was_unsafe);
+                self.interventions.replaced(vehicles[i].key, was_unsafe);
             }
+            let v = &vehicles[i];
+            let noise = self.config.noise;
+            let speed = v
+                .speed_mps
+                .clamp(0.0, crate::scenario::params::SPEED_MAX_MPS);
+            let (s1, v1) = crate::scenario::dynamics::step_prior(v.s_m, speed, accel_mps2[i]);
+            braking_envelope(
+                s1 - noise.step_m(speed),
+                v1,
+                &noise,
+                -1.0,
+                &mut self.low_after[i],
+            );
         }
         self.interventions
             .end(|k| vehicles.iter().any(|v| v.key == k));
