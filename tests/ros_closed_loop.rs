@@ -95,7 +95,9 @@ fn closed_loop_equals_offline_evaluation() {
         let mut writer = TraceWriter::create(&offline_trace).unwrap();
         let mut supervised =
             Supervised::new(Box::new(Fcfs::default()), SupervisorConfig::default()).unwrap();
-        let offline = runner.run(&mut supervised, &spec, Some(&mut writer)).unwrap();
+        let offline = runner
+            .run(&mut supervised, &spec, Some(&mut writer))
+            .unwrap();
         writer.flush().unwrap();
         drop(writer);
         if line["deadline_misses"].as_u64() != Some(0) {
