@@ -88,12 +88,14 @@ fn the_shipped_set_policy_gives_its_recorded_test_figures() {
     let run = recorded
         .traffic
         .iter()
-        .find(|f| f.controller == "supervised:policy" && f.flow_vph == 1800.0)
-        .expect("a supervised run at 1800 veh/h");
+        .find(|f| f.controller == "policy" && f.flow_vph == 1800.0)
+        .expect("a bare run at 1800 veh/h");
+    // The bare run: the supervised figures in the file were made with the supervisor of
+    // the commit the policy was trained at (its `git_rev`), which has changed since.
     let again = super::evaluate::traffic_run(
         &file.policy,
         &world,
-        true,
+        false,
         run.flow_vph,
         run.seed,
         60.0,

@@ -502,8 +502,8 @@ mod tests {
     #[test]
     fn the_supervisor_replaces_unsafe_commands_before_the_clamp_and_says_so() {
         // A follower at 8 m/s 12 m behind a stopped vehicle in its lane, both asked for
-        // 30 m/s^2: the follower's command must be replaced (braking), the leader's is
-        // only clamped.
+        // 30 m/s^2: the follower's command must be replaced (braking), and the leader's too
+        // (the supervisor's recovery: it pulls away); bare, both are only clamped.
         for supervised in [true, false] {
             let lead_ns = TriggerConfig::default().lead_ns();
             let clock = ManualClock::new(T0_NS + 1_000_000);
@@ -530,19 +530,26 @@ mod tests {
             };
             assert!(cmds.iter().all(|c| c.acceleration.abs() <= 5.0), "{cmds:?}");
             if supervised {
+                // The follower is already too close to stop behind the leader (outside the
+                // property): it is braked, counted unsafe, and its leader is sent the largest
+                // command its own bound allows (it pulls away) instead of the asked 30 m/s^2.
                 assert!(accel("follow") < 0.0, "{cmds:?}");
-                assert_eq!(accel("lead"), 5.0, "{cmds:?}");
+                assert!(accel("lead") > 0.0, "{cmds:?}");
                 assert_eq!(
-                    (status.supervised_vehicles, status.supervisor_replaced),
-                    (2, 1),
+                    (
+                        status.supervised_vehicles,
+                        status.supervisor_replaced,
+                        status.supervisor_unsafe
+                    ),
+                    (2, 2, 1),
                     "{status:?}"
                 );
-                assert_eq!(status.supervisor_replaced_ids, "follow");
+                assert_eq!(status.supervisor_replaced_ids, "follow,lead");
                 assert_eq!(status.supervisor_compute_s, 0.0, "a manual clock");
-                assert_eq!(status.clamped_commands, 1, "only the leader's 30 m/s^2");
+                assert_eq!(status.clamped_commands, 0, "both replaced within range");
                 assert_eq!(
                     (summary.supervisor.cycles, summary.supervisor.replaced),
-                    (1, 1)
+                    (1, 2)
                 );
             } else {
                 assert_eq!((accel("follow"), accel("lead")), (5.0, 5.0));

@@ -121,10 +121,16 @@ mod tests {
         let mut accel = [0.0, 5.0];
         let clock = ManualClock::new(0);
         let done = s.supervise(&scene, &mut accel, &clock);
-        assert_eq!((done.vehicles, done.replaced), (2, 1), "{done:?}");
-        assert_eq!(done.replaced_keys, vec![9]);
+        // The follower cannot stop behind the leader any more (outside the property): it
+        // brakes and is counted unsafe, and the leader pulls away (the recovery rule).
+        assert_eq!(
+            (done.vehicles, done.replaced, done.unsafe_vehicles),
+            (2, 2, 1),
+            "{done:?}"
+        );
+        assert_eq!(done.replaced_keys, vec![4, 9]);
         assert!(accel[1] < 0.0, "{accel:?}");
-        assert_eq!(accel[0], 0.0);
+        assert!(accel[0] > 0.0, "{accel:?}");
         assert_eq!(done.compute_s, 0.0, "a manual clock does not move");
     }
 }
