@@ -59,8 +59,6 @@ fn the_supervisor_in_serve_replaces_unsafe_commands_and_publishes_it() {
             &SEED.to_string(),
             "--episodes",
             "1",
-            "--period-ms",
-            "50",
             "--json",
             json.to_str().unwrap(),
         ],
