@@ -17,8 +17,9 @@ pub const HORIZON_STEPS: usize = 20;
 pub const ENVELOPE_LEN: usize = HORIZON_STEPS + 2;
 
 /// Slack kept on every bound for the floor part of the noise, `k * c2` per step (m): at
-/// `k = 4` and `c2 = 2e-7` m, a follower and a leader each in the scene for up to 6,000
-/// steps (10 minutes), every step's floor noise at its bound against them, use 9.6 mm.
+/// `k` up to 4 and `c2 = 2e-7` m, a follower and a leader each in the scene for up to 6,000
+/// steps (10 minutes), every step's floor noise at its bound against them, use 9.6 mm
+/// (7.2 mm at the default `k = 3`).
 pub const FLOOR_SLACK_M: f64 = 0.01;
 
 /// Speed lost in one step of full braking (m/s).

@@ -43,9 +43,11 @@ use order::{assign_orders, OrderInputs, OrderScratch, OrderedPair, PriorityList}
 pub use check::Violation;
 pub use supervised::Supervised;
 
-/// Default noise bound in standard deviations per step: `P(|z| > 4) = 6.3e-5` per vehicle
-/// step, and `k * c1 = 0.27 < 1/2` up to `c1 = 1/15`.
-pub const K_SIGMA_DEFAULT: f64 = 4.0;
+/// Default noise bound in standard deviations per step: `P(|z| > 3) = 2.7e-3` per vehicle
+/// step, and `k * c1 = 0.2 < 1/2` up to `c1 = 1/15`. The margins add one step's bound per
+/// step ahead, so over an `n`-step braking horizon they are `3 sqrt(n)` standard deviations
+/// of the accumulated noise (docs/supervisor.md says why 3, and what 4 costs).
+pub const K_SIGMA_DEFAULT: f64 = 3.0;
 
 /// Settings of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,7 +57,7 @@ pub struct SupervisorConfig {
 }
 
 impl Default for SupervisorConfig {
-    /// `k = 4` at the paper's noise (`c1 = 1/30`, `c2 = 2e-7`).
+    /// `k = K_SIGMA_DEFAULT` at the paper's noise (`c1 = 1/30`, `c2 = 2e-7`).
     fn default() -> Self {
         Self {
             noise: NoiseBound {
@@ -68,7 +70,7 @@ impl Default for SupervisorConfig {
 }
 
 impl SupervisorConfig {
-    /// `k = 4` standard deviations of the noise of `world`.
+    /// `K_SIGMA_DEFAULT` standard deviations of the noise of `world`.
     pub fn for_world(world: &WorldParams) -> Self {
         Self {
             noise: NoiseBound {
