@@ -31,7 +31,8 @@ pub struct PolicyController {
     obs: [f32; OBS_DIM],
     obs_norm: [f32; OBS_DIM],
     outputs: [f32; 2 * ACTION_DIM],
-    slot_of_vehicle: Vec<usize>,
+    /// Per scene vehicle, its slot, or `None` for a vehicle past its exit.
+    slot_of_vehicle: Vec<Option<usize>>,
 }
 
 impl PolicyController {
@@ -89,6 +90,10 @@ impl Controller for PolicyController {
         self.slot_of_vehicle.clear();
         let mut used = 0u32;
         for v in scene.vehicles {
+            if guard::is_past_exit(v) {
+                self.slot_of_vehicle.push(None);
+                continue;
+            }
             let Some(slot) = slot_of_route(v.route) else {
                 return Err(ControlError::CannotServe(format!(
                     "route {} is not one of the policy's eight slot routes",
@@ -111,13 +116,13 @@ impl Controller for PolicyController {
             observation::write_slot(&mut self.obs, slot, v.route, v.s_m, v.speed_mps);
             // At most one vehicle per slot (checked above), so at most eight entries; the
             // buffer keeps its capacity across calls (no allocation after the first).
-            self.slot_of_vehicle.push(slot);
+            self.slot_of_vehicle.push(Some(slot));
         }
         let mut actions = [0.0f32; ACTION_DIM];
         let obs = self.obs;
         self.mean_action(&obs, &mut actions);
         for (a, &slot) in accel_mps2.iter_mut().zip(&self.slot_of_vehicle) {
-            *a = f64::from(actions[slot]);
+            *a = slot.map_or(0.0, |slot| f64::from(actions[slot]));
         }
         Ok(DecisionInfo::default())
     }

@@ -9,7 +9,7 @@
 //! pass. The envelope (*ours*, the tightest simple box around those states):
 //! - every vehicle follows one of the eight slot routes, at most one per route;
 //! - its position is finite, `s >= 20 m` (no further out than the farthest spawn) and before
-//!   passing;
+//!   passing (a vehicle past its exit is left out: [`is_past_exit`]);
 //! - its speed is finite, in [0, v_max(s)] with `v_max(s) = min(10, sqrt(v_spawn_max^2 +
 //!   2 * 5 m/s^2 * (s + 2 m - 20 m)))`: no faster than a vehicle spawned at the top speed
 //!   could be after accelerating fully from the farthest spawn point, with 2 m of slack for
@@ -42,11 +42,21 @@ pub fn trained_speed_max_mps(s_m: f64) -> f64 {
         .min(SPEED_MAX_MPS)
 }
 
+/// Whether a vehicle's state lies at or past its route's exit, where the simulator has
+/// already removed it. Over DDS the coordinator's carried-forward estimate can get there
+/// before the vehicle's own report that it passed (docs/faults.md); the policy never saw
+/// such a vehicle in training, so it leaves it out of its observation and the envelope, and
+/// commands it to keep its speed.
+pub fn is_past_exit(v: &SceneVehicle) -> bool {
+    v.s_m.is_finite() && v.s_m >= v.route.passed_s_m()
+}
+
 /// `Ok` when every vehicle of the scene lies inside the policy's training envelope (module
-/// doc); otherwise `CannotServe` naming the first vehicle outside. Does not allocate.
+/// doc) or past its exit ([`is_past_exit`]); otherwise `CannotServe` naming the first vehicle
+/// outside. Does not allocate.
 pub fn check_trained_envelope(vehicles: &[SceneVehicle]) -> Result<(), ControlError> {
     let mut used = 0u32;
-    for v in vehicles {
+    for v in vehicles.iter().filter(|v| !is_past_exit(v)) {
         let refuse = |why: String| {
             Err(ControlError::CannotServe(format!(
                 "vehicle {}: {why}",
@@ -66,7 +76,7 @@ pub fn check_trained_envelope(vehicles: &[SceneVehicle]) -> Result<(), ControlEr
         if !(v.s_m.is_finite() && v.speed_mps.is_finite()) {
             return refuse("non-finite state".to_string());
         }
-        if v.s_m < TRAINED_S_MIN_M || v.s_m >= v.route.passed_s_m() {
+        if v.s_m < TRAINED_S_MIN_M {
             return refuse(format!(
                 "s = {:.1} m outside the trained [{TRAINED_S_MIN_M:.0}, {:.1}) m ({:.1} m from the centre)",
                 v.s_m,
@@ -153,6 +163,35 @@ mod tests {
             decide(&mut c, &nan),
             Err(ControlError::CannotServe(_))
         ));
+    }
+
+    #[test]
+    fn a_vehicle_past_its_exit_is_left_out_and_keeps_its_speed() {
+        let mut c = policy();
+        let inside = [veh(0, Route::DR, 30.0, 6.0), veh(1, Route::UD, 25.0, 7.0)];
+        let mut alone = [0.0; 2];
+        c.decide(
+            &Scene {
+                vehicles: &inside,
+                cycle: 0,
+            },
+            &mut alone,
+        )
+        .unwrap();
+        // A carried-forward estimate 0.3 m past the exit, on a route another vehicle
+        // would otherwise share a slot with.
+        let past = veh(9, Route::UD, Route::UD.passed_s_m() + 0.3, 8.0);
+        let scene = [inside[0], past, inside[1]];
+        let mut out = [f64::NAN; 3];
+        c.decide(
+            &Scene {
+                vehicles: &scene,
+                cycle: 0,
+            },
+            &mut out,
+        )
+        .unwrap();
+        assert_eq!(out, [alone[0], 0.0, alone[1]]);
     }
 
     #[test]
