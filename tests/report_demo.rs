@@ -3,8 +3,8 @@
 //!
 //! Opens DDS sockets (in the children): run it only inside a private network namespace:
 //! `unshare -n sh -c 'ip link set lo up; ip link set lo multicast on;
-//!  ip route add 224.0.0.0/4 dev lo; exec cargo test --release --test report_demo'`
-//! Outside one it skips.
+//!  ip route add 224.0.0.0/4 dev lo; exec cargo test --release --test report_demo -- --include-ignored'`
+//! Outside one the DDS tests fail; they are ignored unless asked for.
 
 use std::process::Command;
 
@@ -16,6 +16,26 @@ const KILL_DOMAIN: &str = "42";
 fn only_loopback() -> bool {
     std::fs::read_to_string("/proc/self/net/dev")
         .is_ok_and(|t| t.lines().skip(2).all(|l| l.trim_start().starts_with("lo:")))
+}
+
+/// A `--policy` that does not exist is an error before any process starts (no DDS).
+#[test]
+fn demo_refuses_a_missing_policy_file_before_starting_anything() {
+    let dir = std::env::temp_dir().join(format!("crossway-demo-nopol-{}", std::process::id()));
+    let record = dir.join("never.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_crossway"))
+        .args(["demo", "--policy", "/nonexistent/traffic.json", "--record"])
+        .arg(&record)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("policy file /nonexistent/traffic.json not found"),
+        "{stderr}"
+    );
+    assert!(!record.exists());
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -60,6 +60,10 @@ pub struct DemoArgs {
     /// With --traffic: run seed (the arrivals of `crossway traffic --seed`).
     #[arg(long, default_value_t = 1, requires = "traffic")]
     pub seed: u64,
+    /// Policy file of the coordinator's `policy` link: the paper's eight-slot policy or a set
+    /// policy for any traffic (`policies/traffic.json`) [default: policies/ma-ppo.json].
+    #[arg(long, value_name = "FILE")]
+    pub policy: Option<PathBuf>,
     /// Run the coordinator without its safety supervisor (`crossway serve
     /// --no-supervisor`), only to measure what the supervisor costs or prevents.
     #[arg(long)]
@@ -114,6 +118,14 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
         bail!("--episodes must be at least 1");
     }
     let (vehicle_args, wall_bound) = vehicles_args(&args)?;
+    let policy = match &args.policy {
+        Some(p) if !p.exists() => bail!(
+            "policy file {} not found (leave out --policy for the shipped {DEFAULT_POLICY})",
+            p.display()
+        ),
+        Some(p) => p.clone(),
+        None => default_policy(),
+    };
     let record = match args.record {
         Some(p) => p,
         None => PathBuf::from(format!(
@@ -126,7 +138,6 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
             .with_context(|| format!("cannot create directory {}", dir.display()))?;
     }
     let exe = std::env::current_exe().context("cannot find the crossway executable")?;
-    let policy = default_policy();
 
     // Ctrl-C reaches the children too (same process group); the demo itself
     // only notes it and goes on to stop them in order and report.
