@@ -16,10 +16,10 @@ pub const HORIZON_STEPS: usize = 20;
 /// so that a leader's envelope can be read one cycle ahead).
 pub const ENVELOPE_LEN: usize = HORIZON_STEPS + 2;
 
-/// Slack kept on every bound for the floor part of the noise, `k * c2` per step (m): at
-/// `k` up to 4 and `c2 = 2e-7` m, a follower and a leader each in the scene for up to 6,000
-/// steps (10 minutes), every step's floor noise at its bound against them, use 9.6 mm
-/// (7.2 mm at the default `k = 3`).
+/// Slack kept on every bound for the floor part of the follower's noise, `k * c2` per step
+/// (m; the lower envelopes count the leader's floor themselves): at `k` up to 4 and
+/// `c2 = 2e-7` m, a follower in the scene for up to 10,000 steps (17 minutes), every step's
+/// floor noise at its bound against it, uses 8 mm (6 mm at the default `k = 3`).
 pub const FLOOR_SLACK_M: f64 = 0.01;
 
 /// Speed lost in one step of full braking (m/s).
@@ -52,9 +52,10 @@ pub struct NoiseBound {
 
 impl NoiseBound {
     /// Bound on the speed part of one step's position noise taken at speed `speed_mps`
-    /// (m): `k * c1 * v * tau`. The floor part (`k * c2` per step, 8e-7 m at `k = 4`) is
-    /// left to [`FLOOR_SLACK_M`]: counted per step it would grow a stopped vehicle's
-    /// envelope without end.
+    /// (m): `k * c1 * v * tau`. In the upper envelope the floor part (`k * c2` per step,
+    /// 6e-7 m at `k = 3`) is left to [`FLOOR_SLACK_M`]: counted per step it would let a
+    /// stopped vehicle's envelope creep forward from cycle to cycle without end. The lower
+    /// envelope counts it ([`braking_envelope`]).
     #[inline]
     pub fn step_m(&self, speed_mps: f64) -> f64 {
         self.k_sigma * self.noise_c1 * speed_mps * DT_S
@@ -80,15 +81,42 @@ impl NoiseBound {
 
 /// Fills `out[t]` (t = 0..len) with the braking positions from `(s, v)` shifted by the
 /// accumulated noise bound: `sign = -1` gives the lower envelope, `+1` the upper one.
+///
+/// The lower envelope counts each step's whole bound, floor included
+/// ([`NoiseBound::full_step_m`]): a leader's floor noise then never puts it behind its
+/// predicted envelope, which matters where a follower's bound jumps (at the leader's
+/// stretch end). The upper envelope counts the speed part only ([`NoiseBound::step_m`]);
+/// its floor is left to [`FLOOR_SLACK_M`].
 #[inline]
 pub fn braking_envelope(s_m: f64, speed_mps: f64, noise: &NoiseBound, sign: f64, out: &mut [f64]) {
     let (mut s, mut v) = (s_m, speed_mps.clamp(0.0, SPEED_MAX_MPS));
     let mut margin = 0.0;
     for slot in out.iter_mut() {
         *slot = s + sign * margin;
-        margin += noise.step_m(v);
+        margin += if sign < 0.0 {
+            noise.full_step_m(v)
+        } else {
+            noise.step_m(v)
+        };
         (s, v) = brake_step(s, v);
     }
+}
+
+/// Lower envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
+/// the noise-free next state, less this step's whole noise bound, then braking. `out[t]`
+/// bounds from below the position `t` steps after the next cycle, whatever the vehicle is
+/// commanded from then on.
+#[inline]
+pub fn lower_after_command(
+    s_m: f64,
+    speed_mps: f64,
+    accel_mps2: f64,
+    noise: &NoiseBound,
+    out: &mut [f64],
+) {
+    let v = speed_mps.clamp(0.0, SPEED_MAX_MPS);
+    let (s1, v1) = step_prior(s_m, v, accel_mps2);
+    braking_envelope(s1 - noise.full_step_m(v), v1, noise, -1.0, out);
 }
 
 /// Both envelopes from `(s, v)` in one pass: `low[t]` and `up[t]` as [`braking_envelope`]
@@ -102,11 +130,13 @@ pub fn braking_envelopes(
     up: &mut [f64; ENVELOPE_LEN],
 ) {
     let (mut s, mut v) = (s_m, speed_mps.clamp(0.0, SPEED_MAX_MPS));
-    let mut margin = 0.0;
+    let (mut low_margin, mut up_margin) = (0.0, 0.0);
     for t in 0..ENVELOPE_LEN {
-        low[t] = s - margin;
-        up[t] = s + margin;
-        margin += noise.step_m(v);
+        low[t] = s - low_margin;
+        up[t] = s + up_margin;
+        let speed_part = noise.step_m(v);
+        up_margin += speed_part;
+        low_margin += speed_part + noise.k_sigma * noise.noise_c2_m;
         (s, v) = brake_step(s, v);
     }
 }
@@ -160,7 +190,7 @@ mod tests {
             for a10 in -50..=50 {
                 let a = f64::from(a10) / 10.0;
                 let (s1, v1) = step_prior(3.0, v, a);
-                braking_envelope(s1 - NOISE.step_m(v), v1, &NOISE, -1.0, &mut next);
+                braking_envelope(s1 - NOISE.full_step_m(v), v1, &NOISE, -1.0, &mut next);
                 for t in 0..ENVELOPE_LEN - 1 {
                     assert!(
                         next[t] >= now[t + 1] - 1e-12,

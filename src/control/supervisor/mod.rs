@@ -37,7 +37,7 @@ use super::SceneVehicle;
 use crate::scenario::params::{ACCEL_MAX_MPS2, NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
-use envelope::{braking_envelope, NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
+use envelope::{NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
 use order::{assign_orders, OrderInputs, OrderScratch, OrderedPair, PriorityList};
 
 pub use check::Violation;
@@ -356,16 +356,11 @@ impl Supervisor {
                 self.interventions.replaced(vehicles[i].key, was_unsafe);
             }
             let v = &vehicles[i];
-            let noise = self.config.noise;
-            let speed = v
-                .speed_mps
-                .clamp(0.0, crate::scenario::params::SPEED_MAX_MPS);
-            let (s1, v1) = crate::scenario::dynamics::step_prior(v.s_m, speed, accel_mps2[i]);
-            braking_envelope(
-                s1 - noise.step_m(speed),
-                v1,
-                &noise,
-                -1.0,
+            envelope::lower_after_command(
+                v.s_m,
+                v.speed_mps,
+                accel_mps2[i],
+                &self.config.noise,
                 &mut self.low_after[i],
             );
         }

@@ -47,9 +47,19 @@ struct RunStats {
     replaced: u64,
 }
 
+/// The property tests' `k`: the default, or `CROSSWAY_PROPERTY_K` (e.g. 4, to check the
+/// stronger bound `--supervisor-k 4` gives).
+fn property_k() -> f64 {
+    std::env::var("CROSSWAY_PROPERTY_K")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|k: &f64| k.is_finite() && *k >= 0.0)
+        .unwrap_or(super::K_SIGMA_DEFAULT)
+}
+
 fn noise_bound(c1: f64) -> NoiseBound {
     NoiseBound {
-        k_sigma: super::K_SIGMA_DEFAULT,
+        k_sigma: property_k(),
         noise_c1: c1,
         noise_c2_m: 2e-7,
     }
