@@ -102,23 +102,6 @@ pub fn braking_envelope(s_m: f64, speed_mps: f64, noise: &NoiseBound, sign: f64,
     }
 }
 
-/// Lower envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
-/// the noise-free next state, less this step's whole noise bound, then braking. `out[t]`
-/// bounds from below the position `t` steps after the next cycle, whatever the vehicle is
-/// commanded from then on.
-#[inline]
-pub fn lower_after_command(
-    s_m: f64,
-    speed_mps: f64,
-    accel_mps2: f64,
-    noise: &NoiseBound,
-    out: &mut [f64],
-) {
-    let v = speed_mps.clamp(0.0, SPEED_MAX_MPS);
-    let (s1, v1) = step_prior(s_m, v, accel_mps2);
-    braking_envelope(s1 - noise.full_step_m(v), v1, noise, -1.0, out);
-}
-
 /// Both envelopes from `(s, v)` in one pass: `low[t]` and `up[t]` as [`braking_envelope`]
 /// gives them with `sign = -1` and `+1`.
 #[inline]
@@ -141,20 +124,41 @@ pub fn braking_envelopes(
     }
 }
 
-/// Upper envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
-/// the noise-free next state, plus this step's noise bound, then braking. `out[t]` bounds
-/// the position `t` steps after the next cycle.
+/// One envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`: the
+/// noise-free next state shifted by this step's noise bound in the envelope's direction
+/// (`sign = +1` upper, `-1` lower, as in [`braking_envelope`]), then braking. `out[t]`
+/// bounds the position `t` steps after the next cycle.
 #[inline]
-pub fn upper_after_command(
-    s_m: f64,
-    speed_mps: f64,
+fn envelope_after_command(
+    (s_m, speed_mps): (f64, f64),
     accel_mps2: f64,
     noise: &NoiseBound,
+    sign: f64,
     out: &mut [f64],
 ) {
     let v = speed_mps.clamp(0.0, SPEED_MAX_MPS);
     let (s1, v1) = step_prior(s_m, v, accel_mps2);
-    braking_envelope(s1 + noise.step_m(v), v1, noise, 1.0, out);
+    let step_m = if sign < 0.0 {
+        noise.full_step_m(v)
+    } else {
+        noise.step_m(v)
+    };
+    braking_envelope(s1 + sign * step_m, v1, noise, sign, out);
+}
+
+/// Upper envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
+/// the noise-free next state, plus this step's noise bound, then braking.
+#[inline]
+pub fn upper_after_command(s_m: f64, v_mps: f64, a_mps2: f64, n: &NoiseBound, out: &mut [f64]) {
+    envelope_after_command((s_m, v_mps), a_mps2, n, 1.0, out);
+}
+
+/// Lower envelope of a vehicle after one step under command `accel_mps2` from `(s, v)`:
+/// the noise-free next state, less this step's whole noise bound, then braking; it bounds
+/// from below where the vehicle can be whatever it is commanded from then on.
+#[inline]
+pub fn lower_after_command(s_m: f64, v_mps: f64, a_mps2: f64, n: &NoiseBound, out: &mut [f64]) {
+    envelope_after_command((s_m, v_mps), a_mps2, n, -1.0, out);
 }
 
 #[cfg(test)]
