@@ -29,7 +29,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Train a policy with PPO or MA-PPO.
-    Train(train::TrainArgs),
+    Train(Box<train::TrainArgs>),
     /// Evaluate controllers side by side on one evaluation set (the paper's Table IV).
     Eval(eval::EvalArgs),
     /// Draw a traced episode (top view, d, v, a), training curves or an experiment's figure (PNG).
@@ -55,7 +55,7 @@ pub fn run() -> ExitCode {
     let cli = Cli::parse();
     init_logging();
     let result: anyhow::Result<()> = match cli.command {
-        Command::Train(args) => train::run(args),
+        Command::Train(args) => train::run(*args),
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Report(args) => report::run(args),

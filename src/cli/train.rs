@@ -17,13 +17,21 @@ pub struct TrainArgs {
     #[command(flatten)]
     config: TrainConfig,
     /// What to train: `paper` (the eight-slot policy on the paper's episodes, PPO/MA-PPO)
-    /// or `traffic` (the set policy for any scene, docs/set-policy.md; `--algo` is then
-    /// recorded but the method is DAgger behaviour cloning of supervised fcfs).
+    /// or `traffic` (the set policy for any scene, docs/set-policy.md: DAgger behaviour
+    /// cloning of supervised fcfs, unless --init gives the cloned policy, then the PPO or
+    /// MA-PPO stage on the delay reward as --algo says, unless --ppo-iterations is 0).
     #[arg(long, value_enum, default_value_t = World::Paper, help_heading = "Run")]
     world: World,
     /// Settings of `--world traffic`.
     #[command(flatten)]
     traffic: crossway::learn::traffic::TrafficTrainConfig,
+    /// Settings of the PPO / MA-PPO stage of `--world traffic`.
+    #[command(flatten)]
+    ppo: crossway::learn::traffic::ppo::PpoConfig,
+    /// With --world traffic: the set policy file the PPO stage starts from (no behaviour
+    /// cloning then; e.g. policies/traffic.json).
+    #[arg(long, value_name = "FILE", help_heading = "Run")]
+    init: Option<PathBuf>,
     /// Noise gain c1 of the simulator (default 1/30).
     #[arg(long, help_heading = "Run")]
     noise: Option<f64>,
@@ -115,13 +123,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
     if args.world == World::Traffic {
         return super::train_traffic::run(
-            &args.traffic,
-            args.config.seed,
-            world,
-            args.threads,
-            &args.out,
-            args.resume.as_deref(),
-            args.no_progress,
+            &super::train_traffic::TrafficArgs {
+                algo,
+                config: &args.traffic,
+                ppo: &args.ppo,
+                init: args.init.as_deref(),
+                seed: args.config.seed,
+                world,
+                threads: args.threads,
+                out: &args.out,
+                resume: args.resume.as_deref(),
+                no_progress: args.no_progress,
+            },
             (git_rev, git_dirty),
         );
     }

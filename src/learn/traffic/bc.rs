@@ -3,7 +3,7 @@
 
 use super::dataset::{Dataset, Rows};
 use crate::control::policy::set::SetPolicy;
-use crate::nn::{clip_global_norm, Adam, AdamConfig, SetBatch, SetCache, SetGrads};
+use crate::nn::{clip_global_norm, Adam, AdamConfig, SetBatch, SetCache, SetGrads, SetNet};
 use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -23,25 +23,47 @@ pub struct SetAdam {
 impl SetAdam {
     /// Fresh moments for `policy`'s network.
     pub fn new(policy: &SetPolicy) -> Self {
+        Self::for_net(&policy.net)
+    }
+
+    /// Fresh moments for a set network (the policy's, or a critic's).
+    pub fn for_net(net: &SetNet) -> Self {
         Self {
-            encoder: Adam::for_mlp(policy.net.encoder(), AdamConfig::default()),
-            head: Adam::for_mlp(policy.net.head(), AdamConfig::default()),
+            encoder: Adam::for_mlp(net.encoder(), AdamConfig::default()),
+            head: Adam::for_mlp(net.head(), AdamConfig::default()),
         }
     }
 
     /// One step on `policy` with `grads` (clipped in place first); returns the norm before
     /// clipping. A non-finite gradient is skipped.
     pub fn step(&mut self, policy: &mut SetPolicy, grads: &mut SetGrads, lr: f32) -> f32 {
+        self.step_net(&mut policy.net, grads, lr, MAX_GRAD_NORM)
+    }
+
+    /// One step on `net` with `grads` clipped in place to global norm `max_norm` first;
+    /// returns the norm before clipping. A non-finite gradient is skipped.
+    pub fn step_net(
+        &mut self,
+        net: &mut SetNet,
+        grads: &mut SetGrads,
+        lr: f32,
+        max_norm: f32,
+    ) -> f32 {
         let norm = clip_global_norm(
             &mut [grads.encoder.as_mut_slice(), grads.head.as_mut_slice()],
-            MAX_GRAD_NORM,
+            max_norm,
         );
         if norm.is_finite() {
-            let (enc, head) = policy.net.parts_mut();
-            self.encoder.step_mlp(enc, &grads.encoder, lr);
-            self.head.step_mlp(head, &grads.head, lr);
+            self.apply(net, grads, lr);
         }
         norm
+    }
+
+    /// One Adam step on `net` with `grads` as they are (no clipping).
+    pub fn apply(&mut self, net: &mut SetNet, grads: &SetGrads, lr: f32) {
+        let (enc, head) = net.parts_mut();
+        self.encoder.step_mlp(enc, &grads.encoder, lr);
+        self.head.step_mlp(head, &grads.head, lr);
     }
 }
 

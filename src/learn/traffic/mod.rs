@@ -19,6 +19,7 @@ pub mod bc;
 pub mod collect;
 pub mod dataset;
 pub mod evaluate;
+pub mod ppo;
 pub mod trainer;
 
 #[cfg(test)]

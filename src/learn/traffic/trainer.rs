@@ -22,13 +22,13 @@ use std::time::Instant;
 /// Purpose tag of the round's random stream (episode draws and minibatches).
 const ROUND_STREAM: u64 = 0x5e7;
 /// Training seeds are below this (docs/training.md: the training range).
-const TRAIN_SEED_LIMIT: u64 = 1_000_000;
+pub const TRAIN_SEED_LIMIT: u64 = 1_000_000;
 /// Warm-up of validation and test runs (s).
 const EVAL_WARMUP_S: f64 = 60.0;
 /// Flows of the validation runs (veh/h).
-const VAL_FLOWS_VPH: [f64; 2] = [1800.0, 3600.0];
+pub const VAL_FLOWS_VPH: [f64; 2] = [1800.0, 3600.0];
 /// Paper episodes of the per-round validation.
-const VAL_EPISODES: usize = 200;
+pub const VAL_EPISODES: usize = 200;
 /// Flows of the test-set runs written into the file (veh/h).
 pub const TEST_FLOWS_VPH: [f64; 4] = [600.0, 1800.0, 3000.0, 4200.0];
 /// Initial log-std of the shipped policy's exploration noise (m/s^2; unused by the mean
@@ -309,33 +309,12 @@ impl TrafficTrainer {
 
     /// Validation runs of the current policy (validation seeds only).
     fn validate(&self) -> Result<Validation, TrafficTrainError> {
-        let (policy, world) = (&self.ck.policy, &self.opts.world);
-        let window = self.ck.config.val_window_s;
-        let threads = self.opts.threads.max(1);
-        let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
-        jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
-        let mut all = traffic_jobs(policy, world, &jobs, VALIDATION_FIRST_SEED, window, threads)?;
-        let supervised = all.pop().ok_or_else(|| {
-            TrafficTrainError::Config("validation produced no supervised run".into())
-        })?;
-        let specs = evaluation_set(VALIDATION_FIRST_SEED, VAL_EPISODES);
-        let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
-        let bare_collisions: u64 = all.iter().map(|f| f.collisions).sum();
-        let delay = if supervised.delay_mean_s.is_finite() {
-            supervised.delay_mean_s
-        } else {
-            1e3
-        };
-        let score = delay
-            + 10.0 * bare_collisions as f64
-            + 100.0 * waves.collision_rate
-            + if supervised.deadlock { 1e3 } else { 0.0 };
-        Ok(Validation {
-            bare: all,
-            supervised,
-            waves,
-            score,
-        })
+        validate(
+            &self.ck.policy,
+            &self.opts.world,
+            self.ck.config.val_window_s,
+            self.opts.threads,
+        )
     }
 
     fn append_log(&self, record: &RoundRecord) -> Result<(), TrafficTrainError> {
@@ -375,39 +354,15 @@ impl TrafficTrainer {
         }
     }
 
-    /// Test-set figures of the shipped policy: open traffic at [`TEST_FLOWS_VPH`] on the
-    /// first test seed, bare and supervised, and the paper's test set, bare and supervised.
+    /// Test-set figures of the shipped policy ([`test_figures`]).
     pub fn test_figures(&self) -> Result<SetEvaluation, TrafficTrainError> {
         let (_, policy) = self.shipped();
-        let world = &self.opts.world;
-        let threads = self.opts.threads.max(1);
-        let window = self.ck.config.test_window_s;
-        let jobs: Vec<(bool, f64)> = [false, true]
-            .iter()
-            .flat_map(|&s| TEST_FLOWS_VPH.iter().map(move |&q| (s, q)))
-            .collect();
-        let traffic = traffic_jobs(policy, world, &jobs, TEST_FIRST_SEED, window, threads)?;
-        let specs = test_set();
-        Ok(SetEvaluation {
-            set: "test".into(),
-            traffic,
-            episodes: Some(episodes(
-                policy,
-                world,
-                false,
-                &specs,
-                TEST_FIRST_SEED,
-                threads,
-            )?),
-            supervised_episodes: Some(episodes(
-                policy,
-                world,
-                true,
-                &specs,
-                TEST_FIRST_SEED,
-                threads,
-            )?),
-        })
+        test_figures(
+            policy,
+            &self.opts.world,
+            self.ck.config.test_window_s,
+            self.opts.threads,
+        )
     }
 
     /// The policy file of the shipped policy, with `evaluation` as its figures.
@@ -438,6 +393,88 @@ impl TrafficTrainer {
         file.evaluation = evaluation;
         file
     }
+}
+
+/// Validation runs of `policy` (validation seeds only, `window_s` each): the bare policy at
+/// [`VAL_FLOWS_VPH`], the supervised one at the highest, and [`VAL_EPISODES`] paper episodes
+/// bare; the score (lower is better) is the supervised mean delay at the highest flow (s),
+/// plus 10 x bare collisions, plus 100 x the waves' collision rate, plus 1000 if the
+/// supervised run deadlocked.
+pub fn validate(
+    policy: &SetPolicy,
+    world: &WorldParams,
+    window_s: f64,
+    threads: usize,
+) -> Result<Validation, TrafficTrainError> {
+    let threads = threads.max(1);
+    let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
+    jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
+    let mut all = traffic_jobs(
+        policy,
+        world,
+        &jobs,
+        VALIDATION_FIRST_SEED,
+        window_s,
+        threads,
+    )?;
+    let supervised = all
+        .pop()
+        .ok_or_else(|| TrafficTrainError::Config("validation produced no supervised run".into()))?;
+    let specs = evaluation_set(VALIDATION_FIRST_SEED, VAL_EPISODES);
+    let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
+    let bare_collisions: u64 = all.iter().map(|f| f.collisions).sum();
+    let delay = if supervised.delay_mean_s.is_finite() {
+        supervised.delay_mean_s
+    } else {
+        1e3
+    };
+    let score = delay
+        + 10.0 * bare_collisions as f64
+        + 100.0 * waves.collision_rate
+        + if supervised.deadlock { 1e3 } else { 0.0 };
+    Ok(Validation {
+        bare: all,
+        supervised,
+        waves,
+        score,
+    })
+}
+
+/// Test-set figures of `policy`: open traffic at [`TEST_FLOWS_VPH`] on the first test seed
+/// (`window_s` each), bare and supervised, and the paper's test set, bare and supervised.
+pub fn test_figures(
+    policy: &SetPolicy,
+    world: &WorldParams,
+    window_s: f64,
+    threads: usize,
+) -> Result<SetEvaluation, TrafficTrainError> {
+    let threads = threads.max(1);
+    let jobs: Vec<(bool, f64)> = [false, true]
+        .iter()
+        .flat_map(|&s| TEST_FLOWS_VPH.iter().map(move |&q| (s, q)))
+        .collect();
+    let traffic = traffic_jobs(policy, world, &jobs, TEST_FIRST_SEED, window_s, threads)?;
+    let specs = test_set();
+    Ok(SetEvaluation {
+        set: "test".into(),
+        traffic,
+        episodes: Some(episodes(
+            policy,
+            world,
+            false,
+            &specs,
+            TEST_FIRST_SEED,
+            threads,
+        )?),
+        supervised_episodes: Some(episodes(
+            policy,
+            world,
+            true,
+            &specs,
+            TEST_FIRST_SEED,
+            threads,
+        )?),
+    })
 }
 
 /// Open-traffic runs of `policy`, one per `(supervised, flow)` job, on `seed` with the

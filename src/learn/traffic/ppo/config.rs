@@ -1,0 +1,61 @@
+//! Settings of the PPO / MA-PPO stage of the set policy (`crossway train --world traffic
+//! --algo ppo|ma-ppo`), recorded in its checkpoint and, as provenance, in the policy file.
+//! The workload settings (wave share, flows, validation and test windows) are the BC
+//! trainer's ([`TrafficTrainConfig`](crate::learn::traffic::TrafficTrainConfig)).
+
+use serde::{Deserialize, Serialize};
+
+/// Settings of the PPO stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, clap::Args)]
+#[command(next_help_heading = "Set policy, PPO / MA-PPO stage (--world traffic)")]
+pub struct PpoConfig {
+    /// PPO iterations after the initial policy (0: behaviour cloning only, as before).
+    #[arg(long, value_name = "N", default_value_t = 40)]
+    pub ppo_iterations: u32,
+    /// Episodes collected per iteration (real samples).
+    #[arg(long, value_name = "N", default_value_t = 4)]
+    pub ppo_episodes: usize,
+    /// Simulated time of one open-traffic episode (s), from an empty road.
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    pub ppo_episode_s: f64,
+    /// Passes over each iteration's samples.
+    #[arg(long, value_name = "N", default_value_t = 4)]
+    pub ppo_epochs: u32,
+    /// Scene steps per minibatch.
+    #[arg(long, value_name = "N", default_value_t = 64)]
+    pub ppo_minibatch_steps: usize,
+    /// Policy learning rate (constant).
+    #[arg(long, value_name = "LR", default_value_t = 1e-4)]
+    pub ppo_lr: f32,
+    /// Critic learning rate (constant).
+    #[arg(long, value_name = "LR", default_value_t = 1e-3)]
+    pub ppo_critic_lr: f32,
+    /// Clip range of the probability ratio.
+    #[arg(long, value_name = "EPS", default_value_t = 0.2)]
+    pub ppo_clip: f32,
+    /// Global gradient-norm clip per network and minibatch.
+    #[arg(long, value_name = "NORM", default_value_t = 0.5)]
+    pub ppo_max_grad_norm: f32,
+    /// Discount per step (0.1 s).
+    #[arg(long, value_name = "G", default_value_t = 0.99)]
+    pub ppo_gamma: f32,
+    /// GAE lambda.
+    #[arg(long, value_name = "L", default_value_t = 0.95)]
+    pub ppo_lambda: f32,
+    /// First iterations that train only the critic (the initial policy is kept while the
+    /// fresh critic learns its values).
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub ppo_critic_warmup: u32,
+    /// Initial log-std of the exploration noise (m/s^2) [default: the initial policy's].
+    #[arg(long, value_name = "LOG_STD")]
+    pub ppo_log_std: Option<f32>,
+    /// MA-PPO: depth D of the virtual rollouts on the prior model (steps of 0.1 s).
+    #[arg(long, value_name = "STEPS", default_value_t = 20)]
+    pub ppo_depth: u32,
+    /// MA-PPO: every N-th real state is a start of a virtual rollout.
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub ppo_virtual_stride: u64,
+    /// Validation every N iterations (and at the last).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub ppo_eval_every: u32,
+}

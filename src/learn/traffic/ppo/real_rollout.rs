@@ -1,0 +1,191 @@
+//! Real samples: one episode (a stretch of open traffic at one flow from an empty road, or
+//! one of the paper's waves) on the noisy simulators with the stochastic set policy, bare.
+//! Every step is a sample (the scene's rows, the commands, the team delay reward, the
+//! critic's value); every `start_stride`-th non-empty state is kept as a start of MA-PPO's
+//! virtual rollouts.
+//!
+//! Ends: a wave's success or collision is terminal; a wave's timeout, the end of an
+//! open-traffic stretch and a deadlock are truncations, bootstrapped with the value of the
+//! last state decided (one step early: a 0.1 s approximation at the end of a long episode).
+
+use super::actor::{Actor, Decision};
+use super::reward::{collided_vehicles, delay_reward};
+use super::samples::Samples;
+use super::virtual_rollout::VirtualStart;
+use crate::control::{simulator_scene, SceneVehicle};
+use crate::eval::traffic::scene_of;
+use crate::learn::gae::StepEnd;
+use crate::learn::traffic::collect::Source;
+use crate::learn::traffic::TrafficTrainError;
+use crate::scenario::params::DT_S;
+use crate::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
+use crate::scenario::{EpisodeSpec, Outcome, Simulator, WorldParams};
+use rand::Rng;
+
+/// One episode to run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RealEpisode {
+    /// Workload.
+    pub source: Source,
+    /// Seed (a training seed: arrivals and noise, or the wave).
+    pub seed: u64,
+}
+
+/// What an episode gave.
+#[derive(Debug, Clone, Default)]
+pub struct RealOut {
+    /// Its samples (advantages and targets set).
+    pub samples: Samples,
+    /// States kept for virtual rollouts.
+    pub starts: Vec<VirtualStart>,
+    /// Vehicle-steps simulated (real samples).
+    pub vehicle_steps: u64,
+    /// Vehicles removed in collisions.
+    pub collided: u64,
+    /// Vehicles that passed.
+    pub passed: u64,
+    /// Sum of the rewards (s).
+    pub reward_sum: f64,
+}
+
+/// Settings of real rollouts.
+#[derive(Debug, Clone, Copy)]
+pub struct RealSettings {
+    /// The world (noise).
+    pub world: WorldParams,
+    /// Discount.
+    pub gamma: f32,
+    /// GAE lambda.
+    pub lambda: f32,
+    /// Keep every N-th state as a virtual start (0: none).
+    pub start_stride: u64,
+}
+
+struct Recorder {
+    decision: Decision,
+    out: RealOut,
+    stride: u64,
+    wave: bool,
+    flow_vph: f64,
+}
+
+impl Recorder {
+    fn decide<R: Rng + ?Sized>(
+        &mut self,
+        actor: &Actor<'_>,
+        scene: &[SceneVehicle],
+        step: u64,
+        queues: [usize; 4],
+        rng: &mut R,
+    ) {
+        let d = &mut self.decision;
+        d.decide(actor, scene, step, queues, self.flow_vph, rng);
+        if self.stride > 0 && !scene.is_empty() && step.is_multiple_of(self.stride) {
+            self.out.starts.push(VirtualStart {
+                scene: scene.to_vec(),
+                queues,
+                flow_vph: self.flow_vph,
+                cycle: step,
+                features: d.features.clone(),
+                wave: self.wave,
+            });
+        }
+    }
+
+    fn record(&mut self, on_road: usize, queued: usize, collided: usize, end: StepEnd) {
+        let reward = delay_reward(on_road, queued, collided);
+        let d = &self.decision;
+        self.out.samples.push_step(
+            &d.features,
+            &d.scene,
+            &d.action_mps2,
+            &d.log_prob,
+            d.value,
+            reward as f32,
+            end,
+        );
+        self.out.reward_sum += reward;
+        self.out.vehicle_steps += on_road as u64;
+        self.out.collided += collided as u64;
+    }
+}
+
+/// Runs `ep` with `actor`, noise from `rng`.
+pub fn run_real<R: Rng + ?Sized>(
+    ep: &RealEpisode,
+    actor: &Actor<'_>,
+    s: &RealSettings,
+    rng: &mut R,
+) -> Result<RealOut, TrafficTrainError> {
+    let flow_vph = match ep.source {
+        Source::Traffic { flow_vph, .. } => flow_vph,
+        Source::Wave => 0.0,
+    };
+    let mut r = Recorder {
+        decision: Decision::default(),
+        out: RealOut::default(),
+        stride: s.start_stride,
+        wave: ep.source == Source::Wave,
+        flow_vph,
+    };
+    let mut scene = Vec::new();
+    match ep.source {
+        Source::Traffic {
+            flow_vph,
+            duration_s,
+        } => {
+            let mut config = TrafficConfig::new(Demand::new(flow_vph)?, ep.seed);
+            config.world = s.world;
+            config.warmup_s = 0.0;
+            config.window_s = duration_s + 10.0;
+            config.drain_s = 0.0;
+            let steps = (duration_s / DT_S).round().max(1.0) as u64;
+            let mut sim = TrafficSim::new(config);
+            for step in 0..steps {
+                scene_of(sim.vehicles(), &mut scene);
+                let queues = sim.queue_lengths();
+                r.decide(actor, &scene, step, queues, rng);
+                let events = sim.step(&r.decision.command_mps2);
+                let end = if sim.finished() || step + 1 == steps {
+                    StepEnd::Truncated(r.decision.value)
+                } else {
+                    StepEnd::Continue
+                };
+                r.out.passed += events.passed.len() as u64;
+                let queued = queues.iter().sum();
+                r.record(scene.len(), queued, events.collided.len(), end);
+                if sim.finished() {
+                    break;
+                }
+            }
+        }
+        Source::Wave => {
+            let mut sim = Simulator::new(s.world);
+            sim.reset(&EpisodeSpec::generate(ep.seed));
+            let mut full = Vec::new();
+            let mut step = 0;
+            while sim.outcome().is_none() {
+                simulator_scene(sim.vehicles(), &mut scene);
+                r.decide(actor, &scene, step, [0; 4], rng);
+                // The simulator takes one command per slot; the scene's keys are slots.
+                full.clear();
+                full.resize(sim.vehicles().len(), 0.0);
+                for (v, &a) in scene.iter().zip(&r.decision.command_mps2) {
+                    full[v.key] = a;
+                }
+                let report = sim.step(&full);
+                let end = match report.outcome {
+                    None => StepEnd::Continue,
+                    Some(Outcome::Timeout) => StepEnd::Truncated(r.decision.value),
+                    Some(_) => StepEnd::Terminal,
+                };
+                r.out.passed += u64::from(report.passed_mask.count_ones());
+                let collided = collided_vehicles(sim.collisions());
+                r.record(scene.len(), 0, collided, end);
+                step += 1;
+            }
+        }
+    }
+    r.out.samples.finish_episode(0, s.gamma, s.lambda);
+    Ok(r.out)
+}

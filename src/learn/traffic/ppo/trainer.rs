@@ -1,0 +1,623 @@
+//! The PPO / MA-PPO loop of the set policy: from an initial policy (the behaviour-cloned
+//! one), each iteration collects real episodes with the stochastic policy, runs the PPO
+//! update (only the critic during the warm-up), and for MA-PPO extends real states on the
+//! prior model and runs a second update on those virtual samples (paper Algorithm 1). A
+//! validation run (validation seeds, the BC trainer's score) follows every
+//! `--ppo-eval-every` iterations, and iteration 0 validates the initial policy; the best
+//! validated policy is shipped. One JSON line per iteration, a checkpoint per iteration
+//! (`--resume`), and at the end the policy file with test-set figures.
+
+use super::actor::Actor;
+use super::config::PpoConfig;
+use super::critic::Critic;
+use super::real_rollout::{run_real, RealEpisode, RealSettings};
+use super::samples::Samples;
+use super::update::{update, Optimisers, UpdateSettings, UpdateStats, UpdateWorkspace};
+use super::virtual_rollout::{extend, VirtualStart, VirtualWorkspace};
+use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, LOG_STD_RANGE};
+use crate::control::policy::Provenance;
+use crate::learn::seeds::stream_rng;
+use crate::learn::traffic::collect::Source;
+use crate::learn::traffic::trainer::{test_figures, validate, Validation, TRAIN_SEED_LIMIT};
+use crate::learn::traffic::{TrafficTrainConfig, TrafficTrainError};
+use crate::learn::Algo;
+use crate::scenario::WorldParams;
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Purpose tags of the random streams (episode draws, rollout noise, shuffles, virtual).
+const PLAN_STREAM: u64 = 0x770;
+const NOISE_STREAM: u64 = 0x771;
+const SHUFFLE_STREAM: u64 = 0x772;
+const VIRTUAL_STREAM: u64 = 0x773;
+/// Tag of a PPO checkpoint (`stage` field).
+pub const PPO_STAGE: &str = "ppo";
+
+/// The policy the stage starts from.
+#[derive(Debug, Clone)]
+pub struct InitialPolicy {
+    /// Where it came from (a file path).
+    pub origin: String,
+    /// The policy.
+    pub policy: SetPolicy,
+    /// Its file's provenance, when it has one.
+    pub provenance: Option<Provenance>,
+    /// Its file's recorded settings.
+    pub hyperparameters: serde_json::Value,
+}
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct PpoOptions {
+    /// Run seed.
+    pub seed: u64,
+    /// PPO or MA-PPO.
+    pub algo: Algo,
+    /// Workload settings (shared with behaviour cloning).
+    pub traffic: TrafficTrainConfig,
+    /// Stage settings.
+    pub ppo: PpoConfig,
+    /// The world (noise).
+    pub world: WorldParams,
+    /// Threads for collection and evaluation.
+    pub threads: usize,
+    /// Policy file to write (log `NAME.log.jsonl`, checkpoint `NAME.ckpt.json` beside it).
+    pub out: PathBuf,
+    /// Command line.
+    pub command: Vec<String>,
+    /// Code revision.
+    pub git_rev: String,
+    /// Uncommitted changes.
+    pub git_dirty: bool,
+}
+
+impl PpoOptions {
+    /// The log's path.
+    pub fn log_path(&self) -> PathBuf {
+        self.out.with_extension("log.jsonl")
+    }
+
+    /// The checkpoint's path.
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.out.with_extension("ckpt.json")
+    }
+}
+
+/// One line of the log.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct IterationRecord {
+    /// Iteration (0: the initial policy, validated only).
+    pub iteration: u32,
+    /// Scene steps collected this iteration.
+    pub real_steps: u64,
+    /// Real vehicle-steps so far (real samples).
+    pub real_samples: u64,
+    /// Virtual vehicle-steps so far.
+    pub virtual_samples: u64,
+    /// Virtual samples (start states) this iteration.
+    pub virtual_starts: u64,
+    /// Vehicles that passed in this iteration's episodes.
+    pub passed: u64,
+    /// Vehicles removed in collisions in this iteration's episodes.
+    pub collided: u64,
+    /// Mean reward per scene step (s).
+    pub reward_per_step: f64,
+    /// Shared log-std after the update.
+    pub log_std: f32,
+    /// Whether the policy was updated (false in the critic warm-up).
+    pub policy_updated: bool,
+    /// The update on real samples.
+    pub update: UpdateStats,
+    /// The update on virtual samples (MA-PPO).
+    pub virtual_update: Option<UpdateStats>,
+    /// Validation figures (when validated).
+    pub validation: Option<Validation>,
+    /// Seconds: collection, real update, virtual rollouts and update, validation.
+    pub seconds: [f64; 4],
+    /// Wall time so far (s).
+    pub wall_s: f64,
+}
+
+/// What a checkpoint holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Checkpoint {
+    stage: String,
+    algo: Algo,
+    seed: u64,
+    traffic: TrafficTrainConfig,
+    ppo: PpoConfig,
+    iterations_done: u32,
+    validated_initial: bool,
+    policy: SetPolicy,
+    critic: Critic,
+    opt: Optimisers,
+    best: Option<(f64, u32, SetPolicy)>,
+    wall_s: f64,
+    real_samples: u64,
+    virtual_samples: u64,
+    command: Vec<String>,
+    earlier_commands: Vec<Vec<String>>,
+    init_origin: String,
+    init_provenance: Option<Provenance>,
+    init_hyperparameters: serde_json::Value,
+}
+
+/// Whether the checkpoint file at `path` is a PPO stage's.
+pub fn is_ppo_checkpoint(path: &Path) -> Result<bool, TrafficTrainError> {
+    #[derive(Deserialize)]
+    struct Head {
+        stage: Option<String>,
+    }
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| TrafficTrainError::File(p.clone(), e.to_string()))?;
+    let head: Head =
+        serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
+    Ok(head.stage.as_deref() == Some(PPO_STAGE))
+}
+
+/// The PPO stage's trainer.
+pub struct PpoTrainer {
+    opts: PpoOptions,
+    ck: Checkpoint,
+    ws: UpdateWorkspace,
+    started: Instant,
+    wall_at_start: f64,
+}
+
+impl PpoTrainer {
+    /// A fresh stage from `init`.
+    pub fn new(opts: PpoOptions, init: InitialPolicy) -> Result<Self, TrafficTrainError> {
+        check(&opts.ppo)?;
+        init.policy.validate()?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0xc417);
+        let critic = Critic::new(&mut rng)?;
+        let mut policy = init.policy;
+        if let Some(ls) = opts.ppo.ppo_log_std {
+            policy.log_std = ls.clamp(LOG_STD_RANGE[0], LOG_STD_RANGE[1]);
+        }
+        let ck = Checkpoint {
+            stage: PPO_STAGE.into(),
+            algo: opts.algo,
+            seed: opts.seed,
+            traffic: opts.traffic.clone(),
+            ppo: opts.ppo.clone(),
+            iterations_done: 0,
+            validated_initial: false,
+            opt: Optimisers::new(&policy, &critic),
+            policy,
+            critic,
+            best: None,
+            wall_s: 0.0,
+            real_samples: 0,
+            virtual_samples: 0,
+            command: opts.command.clone(),
+            earlier_commands: Vec::new(),
+            init_origin: init.origin,
+            init_provenance: init.provenance,
+            init_hyperparameters: init.hyperparameters,
+        };
+        let _ = std::fs::remove_file(opts.log_path());
+        Ok(Self::with(opts, ck))
+    }
+
+    /// Continues from a checkpoint; `iterations` (when given) replaces its iteration count.
+    pub fn resume(
+        mut opts: PpoOptions,
+        path: &Path,
+        iterations: Option<u32>,
+    ) -> Result<Self, TrafficTrainError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| TrafficTrainError::File(p.clone(), e.to_string()))?;
+        let mut ck: Checkpoint =
+            serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
+        ck.policy.validate()?;
+        ck.critic.validate()?;
+        if let Some(n) = iterations {
+            ck.ppo.ppo_iterations = n;
+        }
+        let earlier = std::mem::replace(&mut ck.command, opts.command.clone());
+        ck.earlier_commands.push(earlier);
+        opts.seed = ck.seed;
+        opts.algo = ck.algo;
+        opts.traffic = ck.traffic.clone();
+        opts.ppo = ck.ppo.clone();
+        Ok(Self::with(opts, ck))
+    }
+
+    fn with(opts: PpoOptions, ck: Checkpoint) -> Self {
+        let wall_at_start = ck.wall_s;
+        Self {
+            opts,
+            ck,
+            ws: UpdateWorkspace::default(),
+            started: Instant::now(),
+            wall_at_start,
+        }
+    }
+
+    /// Iterations done.
+    pub fn iterations_done(&self) -> u32 {
+        self.ck.iterations_done
+    }
+
+    /// Iterations of the run.
+    pub fn iterations(&self) -> u32 {
+        self.ck.ppo.ppo_iterations
+    }
+
+    /// The options in use.
+    pub fn options(&self) -> &PpoOptions {
+        &self.opts
+    }
+
+    /// The current policy.
+    pub fn policy(&self) -> &SetPolicy {
+        &self.ck.policy
+    }
+
+    fn wall_s(&self) -> f64 {
+        self.wall_at_start + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The episodes of iteration `it` (from 1).
+    pub fn plans(&self, it: u32) -> Vec<RealEpisode> {
+        let (c, p) = (&self.ck.traffic, &self.ck.ppo);
+        let mut rng = stream_rng(self.ck.seed, PLAN_STREAM, u64::from(it), 0);
+        let flows = (c.train_flow_max_vph / 300.0).floor().max(1.0) as u32;
+        (0..p.ppo_episodes)
+            .map(|_| {
+                let source = if rng.random_bool(c.wave_share.clamp(0.0, 1.0)) {
+                    Source::Wave
+                } else {
+                    Source::Traffic {
+                        flow_vph: 300.0 * f64::from(rng.random_range(1..=flows)),
+                        duration_s: p.ppo_episode_s,
+                    }
+                };
+                RealEpisode {
+                    source,
+                    seed: rng.random_range(0..TRAIN_SEED_LIMIT),
+                }
+            })
+            .collect()
+    }
+
+    /// Collection and update(s) of iteration `ck.iterations_done + 1`, no validation, no
+    /// log, no checkpoint.
+    pub fn train_step(&mut self) -> Result<IterationRecord, TrafficTrainError> {
+        let it = self.ck.iterations_done + 1;
+        let (seed, p) = (self.ck.seed, self.ck.ppo.clone());
+        let t0 = Instant::now();
+        let plans = self.plans(it);
+        let threads = self.opts.threads.max(1);
+        let settings = RealSettings {
+            world: self.opts.world,
+            gamma: p.ppo_gamma,
+            lambda: p.ppo_lambda,
+            start_stride: if self.ck.algo == Algo::MaPpo {
+                p.ppo_virtual_stride.max(1)
+            } else {
+                0
+            },
+        };
+        let actor = Actor {
+            policy: &self.ck.policy,
+            critic: &self.ck.critic,
+        };
+        let indexed: Vec<(usize, RealEpisode)> = plans.into_iter().enumerate().collect();
+        let share = crate::parallel::share_len(indexed.len(), threads);
+        let parts = crate::parallel::run_parts(indexed.chunks(share), |_, part| {
+            part.iter()
+                .map(|(k, ep)| {
+                    let mut rng = stream_rng(seed, NOISE_STREAM, u64::from(it), *k as u64);
+                    run_real(ep, &actor, &settings, &mut rng)
+                })
+                .collect::<Result<Vec<_>, _>>()
+        });
+        let mut samples = Samples::default();
+        let mut starts: Vec<VirtualStart> = Vec::new();
+        let (mut vehicle_steps, mut passed, mut collided, mut reward) = (0u64, 0, 0, 0.0);
+        for part in parts {
+            for out in part? {
+                samples.append(&out.samples);
+                starts.extend(out.starts);
+                vehicle_steps += out.vehicle_steps;
+                passed += out.passed;
+                collided += out.collided;
+                reward += out.reward_sum;
+            }
+        }
+        self.ck.real_samples += vehicle_steps;
+        let real_steps = samples.steps() as u64;
+        let collect_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let policy_updated = it > p.ppo_critic_warmup;
+        let us = UpdateSettings {
+            epochs: p.ppo_epochs,
+            minibatch_steps: p.ppo_minibatch_steps,
+            clip_eps: p.ppo_clip,
+            lr_policy: if policy_updated { p.ppo_lr } else { 0.0 },
+            lr_critic: p.ppo_critic_lr,
+            max_grad_norm: p.ppo_max_grad_norm,
+        };
+        samples.normalize_advantages();
+        let mut rng = stream_rng(seed, SHUFFLE_STREAM, u64::from(it), 0);
+        let real_update = update(
+            &mut self.ck.policy,
+            &mut self.ck.critic,
+            &mut self.ck.opt,
+            &samples,
+            &us,
+            &mut rng,
+            &mut self.ws,
+        );
+        let update_s = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let mut virtual_update = None;
+        let mut virtual_starts = 0;
+        if self.ck.algo == Algo::MaPpo && policy_updated && !starts.is_empty() {
+            let (vs, steps) = self.virtual_samples(&starts, it, threads);
+            self.ck.virtual_samples += steps;
+            virtual_starts = vs.steps() as u64;
+            let mut vs = vs;
+            vs.normalize_advantages();
+            virtual_update = Some(update(
+                &mut self.ck.policy,
+                &mut self.ck.critic,
+                &mut self.ck.opt,
+                &vs,
+                &us,
+                &mut rng,
+                &mut self.ws,
+            ));
+        }
+        let virtual_s = t2.elapsed().as_secs_f64();
+        self.ck.iterations_done = it;
+        Ok(IterationRecord {
+            iteration: it,
+            real_steps,
+            real_samples: self.ck.real_samples,
+            virtual_samples: self.ck.virtual_samples,
+            virtual_starts,
+            passed,
+            collided,
+            reward_per_step: reward / real_steps.max(1) as f64,
+            log_std: self.ck.policy.log_std,
+            policy_updated,
+            update: real_update,
+            virtual_update,
+            validation: None,
+            seconds: [collect_s, update_s, virtual_s, 0.0],
+            wall_s: self.wall_s(),
+        })
+    }
+
+    /// Virtual samples from `starts` with the current policy, over `threads`; returns them
+    /// and the virtual vehicle-steps.
+    fn virtual_samples(&self, starts: &[VirtualStart], it: u32, threads: usize) -> (Samples, u64) {
+        let p = &self.ck.ppo;
+        let actor = Actor {
+            policy: &self.ck.policy,
+            critic: &self.ck.critic,
+        };
+        let share = crate::parallel::share_len(starts.len(), threads);
+        let seed = self.ck.seed;
+        let parts = crate::parallel::run_parts(starts.chunks(share), |k, part| {
+            let mut rng = stream_rng(seed, VIRTUAL_STREAM, u64::from(it), k as u64);
+            let mut ws = VirtualWorkspace::default();
+            let mut out = Samples::default();
+            let mut steps = 0;
+            for s in part {
+                steps += extend(
+                    s,
+                    &actor,
+                    p.ppo_depth,
+                    p.ppo_gamma,
+                    p.ppo_lambda,
+                    &mut rng,
+                    &mut ws,
+                    &mut out,
+                );
+            }
+            (out, steps)
+        });
+        let mut all = Samples::default();
+        let mut steps = 0;
+        for (s, n) in parts {
+            all.append(&s);
+            steps += n;
+        }
+        (all, steps)
+    }
+
+    fn validate_current(&mut self, record: &mut IterationRecord) -> Result<(), TrafficTrainError> {
+        let t = Instant::now();
+        let v = validate(
+            &self.ck.policy,
+            &self.opts.world,
+            self.ck.traffic.val_window_s,
+            self.opts.threads,
+        )?;
+        if self
+            .ck
+            .best
+            .as_ref()
+            .is_none_or(|(score, _, _)| v.score < *score)
+        {
+            self.ck.best = Some((v.score, record.iteration, self.ck.policy.clone()));
+        }
+        record.validation = Some(v);
+        record.seconds[3] = t.elapsed().as_secs_f64();
+        record.wall_s = self.wall_s();
+        Ok(())
+    }
+
+    /// Iteration 0: validates the initial policy (once per run).
+    pub fn validate_initial(&mut self) -> Result<Option<IterationRecord>, TrafficTrainError> {
+        if self.ck.validated_initial {
+            return Ok(None);
+        }
+        let mut r = IterationRecord {
+            iteration: 0,
+            real_steps: 0,
+            real_samples: 0,
+            virtual_samples: 0,
+            virtual_starts: 0,
+            passed: 0,
+            collided: 0,
+            reward_per_step: 0.0,
+            log_std: self.ck.policy.log_std,
+            policy_updated: false,
+            update: UpdateStats::default(),
+            virtual_update: None,
+            validation: None,
+            seconds: [0.0; 4],
+            wall_s: 0.0,
+        };
+        self.validate_current(&mut r)?;
+        self.ck.validated_initial = true;
+        self.ck.wall_s = self.wall_s();
+        self.append_log(&r)?;
+        self.save_checkpoint()?;
+        Ok(Some(r))
+    }
+
+    /// One whole iteration: train step, validation when due, log, checkpoint.
+    pub fn iteration(&mut self) -> Result<IterationRecord, TrafficTrainError> {
+        let mut r = self.train_step()?;
+        let every = self.ck.ppo.ppo_eval_every.max(1);
+        if r.iteration.is_multiple_of(every) || r.iteration == self.ck.ppo.ppo_iterations {
+            self.validate_current(&mut r)?;
+        }
+        self.ck.wall_s = self.wall_s();
+        r.wall_s = self.ck.wall_s;
+        self.append_log(&r)?;
+        self.save_checkpoint()?;
+        Ok(r)
+    }
+
+    /// Runs iteration 0 and the remaining iterations, calling `progress` after each.
+    pub fn run(
+        &mut self,
+        mut progress: impl FnMut(&IterationRecord),
+    ) -> Result<(), TrafficTrainError> {
+        if let Some(r) = self.validate_initial()? {
+            progress(&r);
+        }
+        while self.ck.iterations_done < self.ck.ppo.ppo_iterations {
+            let r = self.iteration()?;
+            progress(&r);
+        }
+        Ok(())
+    }
+
+    /// The policy to ship: the best validated one (iteration 0 is the initial policy).
+    pub fn shipped(&self) -> (u32, &SetPolicy) {
+        match &self.ck.best {
+            Some((_, it, p)) => (*it, p),
+            None => (self.ck.iterations_done, &self.ck.policy),
+        }
+    }
+
+    /// Test-set figures of the shipped policy.
+    pub fn test_figures(&self) -> Result<SetEvaluation, TrafficTrainError> {
+        let (_, policy) = self.shipped();
+        test_figures(
+            policy,
+            &self.opts.world,
+            self.ck.traffic.test_window_s,
+            self.opts.threads,
+        )
+    }
+
+    /// The policy file of the shipped policy with `evaluation` as its figures.
+    pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
+        let (it, policy) = self.shipped();
+        let config = serde_json::json!({
+            "method": format!("{} on the delay reward, from {}", self.ck.algo.name(), self.ck.init_origin),
+            "algo": self.ck.algo.name(),
+            "seed": self.ck.seed,
+            "shipped_iteration": it,
+            "best_validation_score": self.ck.best.as_ref().map(|b| b.0),
+            "traffic": self.ck.traffic,
+            "ppo": self.ck.ppo,
+            "init": self.ck.init_origin,
+            "init_hyperparameters": self.ck.init_hyperparameters,
+            "init_real_samples": self.ck.init_provenance.as_ref().map(|p| p.real_samples),
+        });
+        let mut earlier = Vec::new();
+        if let Some(p) = &self.ck.init_provenance {
+            earlier.extend(p.earlier_commands.iter().cloned());
+            earlier.push(p.command.clone());
+        }
+        earlier.extend(self.ck.earlier_commands.iter().cloned());
+        let provenance = Provenance {
+            command: self.opts.command.clone(),
+            earlier_commands: earlier,
+            git_rev: self.opts.git_rev.clone(),
+            git_dirty: self.opts.git_dirty,
+            threads: self.opts.threads,
+            wall_s: self.wall_s(),
+            iterations_done: self.ck.iterations_done,
+            real_samples: self.ck.real_samples,
+            virtual_samples: self.ck.virtual_samples,
+            written_unix_s: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0),
+        };
+        let mut file = SetPolicyFile::new(policy.clone(), self.opts.world, config, provenance);
+        file.evaluation = evaluation;
+        file
+    }
+
+    fn append_log(&self, record: &IterationRecord) -> Result<(), TrafficTrainError> {
+        let path = self.opts.log_path();
+        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
+        let line = serde_json::to_string(record).map_err(|e| fail(e.to_string()))?;
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| fail(e.to_string()))?;
+        writeln!(f, "{line}").map_err(|e| fail(e.to_string()))
+    }
+
+    fn save_checkpoint(&self) -> Result<(), TrafficTrainError> {
+        let path = self.opts.checkpoint_path();
+        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
+        let text = serde_json::to_string(&self.ck).map_err(|e| fail(e.to_string()))?;
+        crate::control::policy::file::write_atomic(&path, text.as_bytes())
+            .map_err(|e| fail(e.to_string()))
+    }
+}
+
+fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
+    let bad = |what: &str| Err(TrafficTrainError::Config(what.to_string()));
+    if p.ppo_episodes == 0 || p.ppo_minibatch_steps == 0 || p.ppo_epochs == 0 {
+        return bad("--ppo-episodes, --ppo-minibatch-steps and --ppo-epochs must be at least 1");
+    }
+    if !(p.ppo_episode_s.is_finite() && p.ppo_episode_s > 0.0) {
+        return bad("--ppo-episode-s must be positive");
+    }
+    let positive = |x: f32| x.is_finite() && x > 0.0;
+    if !(positive(p.ppo_lr) && positive(p.ppo_critic_lr) && positive(p.ppo_max_grad_norm)) {
+        return bad("--ppo-lr, --ppo-critic-lr and --ppo-max-grad-norm must be positive");
+    }
+    if !(positive(p.ppo_clip) && p.ppo_clip < 1.0) {
+        return bad("--ppo-clip must be in (0, 1)");
+    }
+    let unit = |x: f32| (0.0..=1.0).contains(&x);
+    if !(unit(p.ppo_gamma) && unit(p.ppo_lambda)) {
+        return bad("--ppo-gamma and --ppo-lambda must be in [0, 1]");
+    }
+    if p.ppo_log_std.is_some_and(|x| !x.is_finite()) {
+        return bad("--ppo-log-std must be finite");
+    }
+    Ok(())
+}

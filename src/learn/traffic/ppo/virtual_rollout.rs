@@ -1,0 +1,125 @@
+//! MA-PPO's virtual samples for the set policy: a real state (a scene, its queues, the
+//! observation's priority times) extended `D` steps on the prior model
+//! (`scenario::dynamics::step_prior`, no noise) with the current stochastic policy, on a copy
+//! of the state: the real simulator is never touched.
+//!
+//! - **Arrivals**: none arrive within the `D` steps, and the queues are frozen (nobody
+//!   enters): each queued vehicle goes on costing 0.1 s per step, as it would in reality
+//!   while it waits. Over the default depth (2 s) a real queue admits at most one vehicle
+//!   per arm per ~1 s, so this is a small bias, and it never invents vehicles.
+//! - **Events**: every pair of bodies is tested after each step (as the real simulators do);
+//!   colliding vehicles are removed with the collision penalty, passed vehicles leave. A
+//!   rollout from one of the paper's waves ends (terminal, no value after) when the scene is
+//!   empty or on a collision, as the wave's simulator does; an open-traffic rollout does not
+//!   end.
+//! - **Sample**: the start state's rows, the first sampled commands and their
+//!   log-probabilities, with the team advantage `sum_{l<D} (gamma lambda)^l delta_l`,
+//!   `delta_l = r_l + gamma V(s_{l+1}) - V(s_l)`, and value target `A + V(s_0)`.
+
+use super::actor::{Actor, Decision};
+use super::reward::delay_reward;
+use super::samples::Samples;
+use crate::control::policy::set::SetFeatures;
+use crate::control::SceneVehicle;
+use crate::learn::gae::StepEnd;
+use crate::scenario::dynamics::step_prior;
+use crate::scenario::sim::{has_passed, overlapping_pairs};
+use crate::scenario::Pose;
+use rand::Rng;
+
+/// A real state to extend.
+#[derive(Debug, Clone)]
+pub struct VirtualStart {
+    /// Vehicles on the road.
+    pub scene: Vec<SceneVehicle>,
+    /// Entry queues (D, U, L, R).
+    pub queues: [usize; 4],
+    /// Total flow of the run (veh/h; 0 for a wave).
+    pub flow_vph: f64,
+    /// Control cycle of the state.
+    pub cycle: u64,
+    /// The observation's state there (priority times of the vehicles seen so far).
+    pub features: SetFeatures,
+    /// A wave: empty scene or a collision ends the rollout.
+    pub wave: bool,
+}
+
+/// Buffers of [`extend`].
+#[derive(Debug, Clone, Default)]
+pub struct VirtualWorkspace {
+    decision: Decision,
+    vehicles: Vec<SceneVehicle>,
+    poses: Vec<Pose>,
+    pairs: Vec<(usize, usize)>,
+    hit: Vec<bool>,
+}
+
+/// Extends `start` to depth `depth` and appends its one sample to `out` (advantage and
+/// target set); returns the vehicle-steps simulated on the prior model.
+pub fn extend<R: Rng + ?Sized>(
+    start: &VirtualStart,
+    actor: &Actor<'_>,
+    depth: u32,
+    gamma: f32,
+    lambda: f32,
+    rng: &mut R,
+    ws: &mut VirtualWorkspace,
+    out: &mut Samples,
+) -> u64 {
+    let d = &mut ws.decision;
+    d.features.clone_from(&start.features);
+    ws.vehicles.clone_from(&start.scene);
+    let queued: usize = start.queues.iter().sum();
+    let (queues, flow) = (start.queues, start.flow_vph);
+    d.decide(actor, &ws.vehicles, start.cycle, queues, flow, rng);
+    let v0 = d.value;
+    out.push_step(
+        &d.features,
+        &d.scene,
+        &d.action_mps2,
+        &d.log_prob,
+        v0,
+        0.0,
+        StepEnd::Continue,
+    );
+    let (mut adv, mut coef, mut prev_v, mut steps) = (0.0f32, 1.0f32, v0, 0u64);
+    for l in 0..depth {
+        let n = ws.vehicles.len();
+        steps += n as u64;
+        ws.poses.clear();
+        for (v, &a) in ws.vehicles.iter_mut().zip(&d.command_mps2) {
+            (v.s_m, v.speed_mps) = step_prior(v.s_m, v.speed_mps, a);
+            ws.poses.push(v.route.pose(v.s_m));
+        }
+        overlapping_pairs(&ws.poses, |_| true, |_, _| true, &mut ws.pairs);
+        ws.hit.clear();
+        ws.hit.resize(n, false);
+        for &(i, j) in &ws.pairs {
+            ws.hit[i] = true;
+            ws.hit[j] = true;
+        }
+        let collided = ws.hit.iter().filter(|&&h| h).count();
+        let mut k = 0;
+        let hit = &ws.hit;
+        ws.vehicles.retain(|v| {
+            let keep = !hit[k] && !has_passed(v.route, v.s_m);
+            k += 1;
+            keep
+        });
+        let reward = delay_reward(n, queued, collided) as f32;
+        if start.wave && (ws.vehicles.is_empty() || collided > 0) {
+            adv += coef * (reward - prev_v);
+            break;
+        }
+        let cycle = start.cycle + u64::from(l) + 1;
+        d.decide(actor, &ws.vehicles, cycle, queues, flow, rng);
+        adv += coef * (reward + gamma * d.value - prev_v);
+        coef *= gamma * lambda;
+        prev_v = d.value;
+    }
+    out.advantage.resize(out.steps() - 1, 0.0);
+    out.target.resize(out.steps() - 1, 0.0);
+    out.advantage.push(adv);
+    out.target.push(adv + v0);
+    steps
+}
