@@ -10,13 +10,13 @@ use serde::{Deserialize, Serialize};
 #[command(next_help_heading = "Set policy, PPO / MA-PPO stage (--world traffic)")]
 pub struct PpoConfig {
     /// PPO iterations after the initial policy (0: behaviour cloning only, as before).
-    #[arg(long, value_name = "N", default_value_t = 40)]
+    #[arg(long, value_name = "N", default_value_t = 150)]
     pub ppo_iterations: u32,
     /// Episodes collected per iteration (real samples).
-    #[arg(long, value_name = "N", default_value_t = 4)]
+    #[arg(long, value_name = "N", default_value_t = 8)]
     pub ppo_episodes: usize,
     /// Simulated time of one open-traffic episode (s), from an empty road.
-    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    #[arg(long, value_name = "S", default_value_t = 120.0)]
     pub ppo_episode_s: f64,
     /// Passes over each iteration's samples.
     #[arg(long, value_name = "N", default_value_t = 4)]
@@ -25,8 +25,17 @@ pub struct PpoConfig {
     #[arg(long, value_name = "N", default_value_t = 64)]
     pub ppo_minibatch_steps: usize,
     /// Policy learning rate (constant).
-    #[arg(long, value_name = "LR", default_value_t = 1e-4)]
+    #[arg(long, value_name = "LR", default_value_t = 3e-5)]
     pub ppo_lr: f32,
+    /// Learning rate of the shared log-std (0: the exploration noise stays at its initial
+    /// value; learnt, it grew steadily in trials and the policy degraded).
+    #[arg(long, value_name = "LR", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_log_std_lr: f32,
+    /// An update stops once a minibatch's approximate KL exceeds 1.5 x this (0: never).
+    #[arg(long, value_name = "KL", default_value_t = 0.01)]
+    #[serde(default)]
+    pub ppo_target_kl: f32,
     /// Critic learning rate (constant).
     #[arg(long, value_name = "LR", default_value_t = 1e-3)]
     pub ppo_critic_lr: f32,
@@ -53,7 +62,7 @@ pub struct PpoConfig {
     #[arg(long, value_name = "STEPS", default_value_t = 20)]
     pub ppo_depth: u32,
     /// MA-PPO: every N-th real state is a start of a virtual rollout.
-    #[arg(long, value_name = "N", default_value_t = 2)]
+    #[arg(long, value_name = "N", default_value_t = 4)]
     pub ppo_virtual_stride: u64,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]

@@ -344,6 +344,8 @@ impl PpoTrainer {
             lr_policy: if policy_updated { p.ppo_lr } else { 0.0 },
             lr_critic: p.ppo_critic_lr,
             max_grad_norm: p.ppo_max_grad_norm,
+            lr_log_std: if policy_updated { p.ppo_log_std_lr } else { 0.0 },
+            target_kl: p.ppo_target_kl,
         };
         samples.normalize_advantages();
         let mut rng = stream_rng(seed, SHUFFLE_STREAM, u64::from(it), 0);
@@ -615,6 +617,11 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     let unit = |x: f32| (0.0..=1.0).contains(&x);
     if !(unit(p.ppo_gamma) && unit(p.ppo_lambda)) {
         return bad("--ppo-gamma and --ppo-lambda must be in [0, 1]");
+    }
+    if !(p.ppo_log_std_lr.is_finite() && p.ppo_log_std_lr >= 0.0)
+        || !(p.ppo_target_kl.is_finite() && p.ppo_target_kl >= 0.0)
+    {
+        return bad("--ppo-log-std-lr and --ppo-target-kl must be >= 0");
     }
     if p.ppo_log_std.is_some_and(|x| !x.is_finite()) {
         return bad("--ppo-log-std must be finite");

@@ -32,6 +32,10 @@ pub struct UpdateSettings {
     pub lr_critic: f32,
     /// Global gradient-norm clip per network.
     pub max_grad_norm: f32,
+    /// Learning rate of the shared log-std (0: the exploration noise stays fixed).
+    pub lr_log_std: f32,
+    /// The update stops once a minibatch's approximate KL exceeds 1.5 x this (0: never).
+    pub target_kl: f32,
 }
 
 /// The optimisers' state.
@@ -73,6 +77,9 @@ pub struct UpdateStats {
     pub value_grad_norm: f32,
     /// Minibatch steps taken.
     pub steps: u32,
+    /// The update stopped early on the KL limit.
+    #[serde(default)]
+    pub stopped_on_kl: bool,
 }
 
 /// Buffers of the update.
@@ -161,7 +168,7 @@ pub fn update<R: Rng + ?Sized>(
     let mut order: Vec<usize> = (0..n).collect();
     let mut pg = policy.net.grads();
     let mut cg = critic.net.grads();
-    for _ in 0..s.epochs {
+    'epochs: for _ in 0..s.epochs {
         order.shuffle(rng);
         for steps in order.chunks(s.minibatch_steps.max(1)) {
             samples.gather(steps, &mut ws.policy, &mut ws.critic);
@@ -190,13 +197,20 @@ pub fn update<R: Rng + ?Sized>(
                 if norm.is_finite() {
                     opt.policy.apply(&mut policy.net, &pg, s.lr_policy);
                     let mut ls = [policy.log_std];
-                    opt.log_std.step(&mut ls, &d_ls, s.lr_policy);
+                    if s.lr_log_std > 0.0 {
+                        opt.log_std.step(&mut ls, &d_ls, s.lr_log_std);
+                    }
                     policy.log_std = ls[0].clamp(LOG_STD_RANGE[0], LOG_STD_RANGE[1]);
                 }
                 stats.policy_loss += l.loss;
                 stats.approx_kl += l.kl;
                 stats.clip_fraction += l.clipped;
                 stats.policy_grad_norm += norm;
+                if s.target_kl > 0.0 && l.kl > 1.5 * s.target_kl {
+                    stats.steps += 1;
+                    stats.stopped_on_kl = true;
+                    break 'epochs;
+                }
             }
             stats.steps += 1;
         }
