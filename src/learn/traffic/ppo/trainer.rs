@@ -344,7 +344,11 @@ impl PpoTrainer {
             lr_policy: if policy_updated { p.ppo_lr } else { 0.0 },
             lr_critic: p.ppo_critic_lr,
             max_grad_norm: p.ppo_max_grad_norm,
-            lr_log_std: if policy_updated { p.ppo_log_std_lr } else { 0.0 },
+            lr_log_std: if policy_updated {
+                p.ppo_log_std_lr
+            } else {
+                0.0
+            },
             target_kl: p.ppo_target_kl,
         };
         samples.normalize_advantages();
@@ -618,9 +622,8 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(unit(p.ppo_gamma) && unit(p.ppo_lambda)) {
         return bad("--ppo-gamma and --ppo-lambda must be in [0, 1]");
     }
-    if !(p.ppo_log_std_lr.is_finite() && p.ppo_log_std_lr >= 0.0)
-        || !(p.ppo_target_kl.is_finite() && p.ppo_target_kl >= 0.0)
-    {
+    let non_negative = |x: f32| x.is_finite() && x >= 0.0;
+    if !(non_negative(p.ppo_log_std_lr) && non_negative(p.ppo_target_kl)) {
         return bad("--ppo-log-std-lr and --ppo-target-kl must be >= 0");
     }
     if p.ppo_log_std.is_some_and(|x| !x.is_finite()) {
