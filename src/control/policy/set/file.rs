@@ -62,12 +62,20 @@ pub struct TrafficFigures {
     pub unserved: u64,
     /// Collisions (pairs) in the whole run.
     pub collisions: u64,
-    /// Mean delay of the served measured vehicles (s).
+    /// Mean delay of the served measured vehicles (s; NaN, written as null, when none was
+    /// served).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub delay_mean_s: f64,
-    /// 95th percentile of the delay (s).
+    /// 95th percentile of the delay (s; NaN as above).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub delay_p95_s: f64,
     /// The run ended in a deadlock.
     pub deadlock: bool,
+}
+
+/// A number that JSON may hold as null (how serde_json writes NaN): null reads as NaN.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// The figures in the file: test-set figures (open traffic on test seeds, the paper's
@@ -293,6 +301,30 @@ mod tests {
         assert!(SetPolicyFile::load(&shipped, &world).is_err());
         let c = load_policy_controller(&shipped, &world).expect("eight-slot loads");
         assert_eq!(c.name(), "policy");
+        // A run that served nobody (NaN delay, written as null) reads back.
+        let mut g = file();
+        g.evaluation = Some(SetEvaluation {
+            set: "test".into(),
+            traffic: vec![TrafficFigures {
+                controller: "policy".into(),
+                flow_vph: 3000.0,
+                seed: 1,
+                window_s: 60.0,
+                arrivals: 3,
+                served: 0,
+                unserved: 3,
+                collisions: 0,
+                delay_mean_s: f64::NAN,
+                delay_p95_s: f64::NAN,
+                deadlock: true,
+            }],
+            episodes: None,
+            supervised_episodes: None,
+        });
+        let nan_text = serde_json::to_string(&g).expect("serialises");
+        let back = SetPolicyFile::from_json(&nan_text, "t", &world).expect("loads");
+        let e = back.evaluation.expect("figures");
+        assert!(e.traffic[0].delay_mean_s.is_nan() && e.traffic[0].deadlock);
         // A corrupt log-std is refused with the reason.
         let bad = text.replace("\"log_std\":-0.5", "\"log_std\":9.0");
         assert!(bad != text);
