@@ -3,8 +3,7 @@
 //! leader's stretch end.
 
 use super::envelope::ENVELOPE_LEN;
-use super::order::OrderedPair;
-use super::pairs::PairGeometry;
+use super::pairs::{OrderedPair, PairGeometry};
 
 /// Rounding allowance at a leader's stretch end (m): a predicted envelope counts as past
 /// the stretch only this far beyond it.

@@ -38,7 +38,8 @@ use crate::scenario::params::{ACCEL_MAX_MPS2, NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
 use envelope::{NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
-use order::{assign_orders, OrderInputs, OrderScratch, OrderedPair, PriorityList};
+use order::{assign_orders, OrderInputs, OrderScratch, PriorityList};
+use pairs::OrderedPair;
 
 pub use check::Violation;
 pub use supervised::Supervised;

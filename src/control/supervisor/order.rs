@@ -15,7 +15,7 @@
 //!   both holding their proposed commands, passes it.
 
 use super::envelope::{ENVELOPE_LEN, FLOOR_SLACK_M};
-use super::pairs::{pair_geometry, PairGeometry};
+use super::pairs::{pair_geometry, OrderedPair, PairGeometry};
 use crate::control::SceneVehicle;
 use crate::scenario::params::{ACCEL_MAX_MPS2, APPROACH_M, SPEED_MAX_MPS};
 use std::collections::HashMap;
@@ -29,20 +29,6 @@ const LANE_KEY_STEP_S: f64 = 1e-3;
 /// Moves of the list in one cycle, per vehicle, at most, for repairs and again for the
 /// controller's intent (bounds the compute).
 const MOVES_PER_VEHICLE: usize = 2;
-
-/// A follower (scene index) and its leader, with their geometry.
-#[derive(Debug, Clone, Copy)]
-pub struct OrderedPair {
-    /// Scene index of the follower.
-    pub follower: usize,
-    /// Scene index of the leader.
-    pub leader: usize,
-    /// Geometry of the follower's route against the leader's.
-    pub geometry: &'static PairGeometry,
-    /// Whether the follower's state keeps its bound behind the leader by braking (the
-    /// state has the property for this pair, [`keeps_by_braking`]).
-    pub follower_keeps: bool,
-}
 
 /// The priority list: vehicle keys, first = highest priority.
 pub type PriorityList = Vec<usize>;

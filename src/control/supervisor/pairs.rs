@@ -83,6 +83,20 @@ fn derive(follower: Route, leader: Route) -> Option<PairGeometry> {
     })
 }
 
+/// A follower (scene index) and its leader, with their geometry.
+#[derive(Debug, Clone, Copy)]
+pub struct OrderedPair {
+    /// Scene index of the follower.
+    pub follower: usize,
+    /// Scene index of the leader.
+    pub leader: usize,
+    /// Geometry of the follower's route against the leader's.
+    pub geometry: &'static PairGeometry,
+    /// Whether the follower's state keeps its bound behind the leader by braking (the
+    /// state has the property for this pair, `order::keeps_by_braking`).
+    pub follower_keeps: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
