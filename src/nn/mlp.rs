@@ -483,7 +483,7 @@ impl MlpGrads {
 
     /// Euclidean norm of the whole gradient (accumulated in f64).
     pub fn norm(&self) -> f32 {
-        super::adam::global_norm(&[&self.data])
+        super::norm::global_norm(&[&self.data])
     }
 
     /// Gradient of layer `l`'s weights (`out x in`). Panics if `l` is out of range.

@@ -18,16 +18,18 @@ pub mod init;
 mod kernels;
 pub mod mlp;
 pub mod mlp_file;
+pub mod norm;
 pub mod normalizer;
 pub mod set;
 
 #[cfg(test)]
 mod gradcheck_tests;
 
-pub use adam::{clip_global_norm, global_norm, Adam, AdamConfig};
+pub use adam::{Adam, AdamConfig};
 pub use error::NnError;
 pub use gaussian::{PpoBatchStats, PpoLossConfig, PpoSampleLoss};
 pub use mlp::{BatchScratch, ForwardCache, InferenceScratch, Mlp, MlpGrads};
 pub use mlp_file::{LayerFile, MlpFile};
+pub use norm::{clip_global_norm, global_norm};
 pub use normalizer::{Normalizer, NormalizerFile};
 pub use set::{SetBatch, SetCache, SetGrads, SetNet, SetScratch, SetSizes};
