@@ -4,10 +4,12 @@
 //! states it reaches, labelled with what the teacher would do there).
 
 use super::dataset::Chunk;
-use super::TrafficTrainError;
+use super::{BcTeacher, TrafficTrainError};
+use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
 use crate::control::supervisor::{Supervised, SupervisorConfig};
+use crate::control::vics::{Vics, VicsConfig};
 use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
 use crate::eval::traffic::scene_of;
 use crate::scenario::params::ACCEL_MAX_MPS2;
@@ -31,7 +33,7 @@ pub enum Source {
 /// Who drives an episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum Driver {
-    /// The teacher (supervised fcfs).
+    /// The teacher (supervised fcfs or vics).
     Teacher,
     /// The learner's mean action, bare.
     Learner,
@@ -65,12 +67,20 @@ pub struct Collected {
     pub passed: u64,
 }
 
-/// The teacher: fcfs behind the supervisor.
-pub fn teacher(world: &WorldParams) -> Result<Supervised, TrafficTrainError> {
-    Ok(Supervised::new(
-        Box::new(Fcfs::default()),
-        SupervisorConfig::for_world(world),
-    )?)
+/// The teacher: `fcfs` or `vics` behind the supervisor. VICS runs on a [`ManualClock`] that
+/// is never advanced, so its wall-clock budget never cuts a solve: the iteration caps of
+/// [`VicsConfig::fallback`] bound the work, and the labels are the same on any machine and
+/// under any load.
+pub fn teacher(world: &WorldParams, kind: BcTeacher) -> Result<Supervised, TrafficTrainError> {
+    let inner: Box<dyn Controller> = match kind {
+        BcTeacher::Fcfs => Box::new(Fcfs::default()),
+        BcTeacher::Vics => {
+            let mut vics = Vics::new(VicsConfig::fallback());
+            vics.set_clock(std::sync::Arc::new(ManualClock::new()));
+            Box::new(vics)
+        }
+    };
+    Ok(Supervised::new(inner, SupervisorConfig::for_world(world))?)
 }
 
 struct Runner {
@@ -127,12 +137,14 @@ impl Runner {
     }
 }
 
-/// Runs one episode of `plan` and returns its labelled rows (every `stride`-th step).
+/// Runs one episode of `plan`, labelled by `kind`'s teacher, and returns its labelled rows
+/// (every `stride`-th step).
 pub fn collect(
     plan: &EpisodePlan,
     policy: &SetPolicy,
     world: &WorldParams,
     stride: u64,
+    kind: BcTeacher,
 ) -> Result<Collected, TrafficTrainError> {
     let learner = || Box::new(SetPolicyController::new(policy.clone())) as Box<dyn Controller>;
     let driver: Option<Box<dyn Controller>> = match plan.driver {
@@ -144,7 +156,7 @@ pub fn collect(
         )?)),
     };
     let mut r = Runner {
-        teacher: teacher(world)?,
+        teacher: teacher(world, kind)?,
         driver,
         features: SetFeatures::default(),
         label: Vec::new(),

@@ -28,6 +28,30 @@ mod tests;
 pub use trainer::{TrafficTrainOptions, TrafficTrainer};
 
 use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// The controller the DAgger rounds clone, always behind the supervisor.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BcTeacher {
+    /// Supervised `fcfs` (reservations): the shipped `policies/traffic.json`'s teacher.
+    #[default]
+    Fcfs,
+    /// Supervised `vics` (the fallback MPC) on a clock that never moves, so no solve is cut
+    /// by wall time: its iteration caps (`VicsConfig::fallback`) bound the work and the labels
+    /// do not depend on the machine's load.
+    Vics,
+}
+
+impl BcTeacher {
+    /// The name recorded in the file (`supervised:fcfs`, `supervised:vics`).
+    pub fn label(self) -> &'static str {
+        match self {
+            BcTeacher::Fcfs => "supervised:fcfs",
+            BcTeacher::Vics => "supervised:vics",
+        }
+    }
+}
 
 /// Settings of a set-policy training run (`crossway train --world traffic`), recorded in the
 /// checkpoint and, as provenance, in the policy file.
@@ -71,6 +95,16 @@ pub struct TrafficTrainConfig {
     /// Window of each test-set run written into the file (s).
     #[arg(long, value_name = "S", default_value_t = 600.0)]
     pub test_window_s: f64,
+    /// Teacher of the DAgger rounds, behind the supervisor: `fcfs`, or `vics` with no wall
+    /// budget (its iteration caps bound each solve, so labels are reproducible).
+    #[arg(long, value_enum, value_name = "TEACHER", default_value_t = BcTeacher::Fcfs)]
+    #[serde(default)]
+    pub bc_teacher: BcTeacher,
+    /// Start behaviour cloning from this set-policy file's network (and log-std) instead of
+    /// a random one; every round, the first included, then collects with the learner too.
+    #[arg(long, value_name = "FILE")]
+    #[serde(default)]
+    pub bc_init: Option<PathBuf>,
 }
 
 /// Errors of set-policy training.

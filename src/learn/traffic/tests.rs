@@ -4,6 +4,7 @@
 use super::bc::{regress, BcWorkspace, SetAdam};
 use super::collect::{collect, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
+use super::BcTeacher;
 use crate::control::policy::set::SetPolicy;
 use crate::scenario::WorldParams;
 use rand::SeedableRng;
@@ -29,7 +30,7 @@ fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_reco
             driver: Driver::Teacher,
             seed: 11,
         };
-        let c = collect(&plan, &p, &world, 2).expect("collects");
+        let c = collect(&plan, &p, &world, 2, BcTeacher::Fcfs).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
         assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
         assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
@@ -53,7 +54,11 @@ fn regression_fits_the_teachers_commands() {
             driver: Driver::Teacher,
             seed,
         };
-        data.push(collect(&plan, &p, &world, 1).expect("collects").chunk);
+        data.push(
+            collect(&plan, &p, &world, 1, BcTeacher::Fcfs)
+                .expect("collects")
+                .chunk,
+        );
     }
     let mut adam = SetAdam::new(&p);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -107,4 +112,96 @@ fn the_shipped_set_policy_gives_its_recorded_test_figures() {
         (run.served, run.collisions)
     );
     assert!((again.delay_mean_s - run.delay_mean_s).abs() < 1e-9);
+}
+
+/// The VICS teacher (supervised, no wall budget) drives a wave and a short stretch of
+/// traffic without collisions, labels every recorded vehicle, gives the same labels twice
+/// (its work is bounded by iterations, not by the clock) and not fcfs's labels.
+#[test]
+fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
+    let world = WorldParams::default();
+    let p = policy();
+    for source in [
+        Source::Wave,
+        Source::Traffic {
+            flow_vph: 1800.0,
+            duration_s: 15.0,
+        },
+    ] {
+        let plan = EpisodePlan {
+            source,
+            driver: Driver::Teacher,
+            seed: 11,
+        };
+        let c = collect(&plan, &p, &world, 2, BcTeacher::Vics).expect("collects");
+        assert_eq!(c.collisions, 0, "{source:?}");
+        assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
+        assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
+        let again = collect(&plan, &p, &world, 2, BcTeacher::Vics).expect("collects");
+        assert_eq!(c.chunk.data.target, again.chunk.data.target, "{source:?}");
+        let fcfs = collect(&plan, &p, &world, 2, BcTeacher::Fcfs).expect("collects");
+        assert_ne!(c.chunk.data.target, fcfs.chunk.data.target, "{source:?}");
+    }
+}
+
+/// One DAgger round with the VICS teacher, started from the shipped set policy
+/// (`--bc-init`), runs: the learner drives from the first round on, rows are added, and the
+/// file records the teacher.
+#[test]
+fn a_round_with_the_vics_teacher_from_an_initial_policy_runs() {
+    use super::{TrafficTrainConfig, TrafficTrainOptions, TrafficTrainer};
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        traffic: TrafficTrainConfig,
+    }
+    let init = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    let Cli { traffic } = clap::Parser::parse_from([
+        "t",
+        "--bc-teacher",
+        "vics",
+        "--bc-init",
+        init.to_str().expect("utf-8 path"),
+        "--bc-rounds",
+        "1",
+        "--bc-episodes",
+        "2",
+        "--bc-episode-s",
+        "10",
+        "--bc-updates",
+        "20",
+        "--wave-share",
+        "0.5",
+        "--train-flow-max-vph",
+        "1800",
+        "--val-window-s",
+        "5",
+    ]);
+    let out = std::env::temp_dir().join(format!("crossway-vics-bc-{}.json", std::process::id()));
+    let opts = TrafficTrainOptions {
+        seed: 5,
+        config: traffic,
+        world: WorldParams::default(),
+        threads: 2,
+        out: out.clone(),
+        command: vec!["test".into()],
+        git_rev: "test".into(),
+        git_dirty: false,
+    };
+    let mut trainer = TrafficTrainer::new(opts).expect("trainer");
+    let record = trainer.round().expect("a round runs");
+    assert_eq!(record.round, 1);
+    assert!(record.new_rows > 0 && record.loss.is_finite());
+    let file = trainer.policy_file(None);
+    assert_eq!(
+        file.training_config["method"],
+        serde_json::json!("dagger-bc of supervised:vics")
+    );
+    assert_eq!(
+        file.training_config["bc_teacher"],
+        serde_json::json!("vics")
+    );
+    for ext in ["log.jsonl", "ckpt.json"] {
+        let _ = std::fs::remove_file(out.with_extension(ext));
+    }
 }

@@ -141,7 +141,10 @@ impl TrafficTrainer {
     pub fn new(opts: TrafficTrainOptions) -> Result<Self, TrafficTrainError> {
         check(&opts.config)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-        let policy = SetPolicy::new(LOG_STD_INIT, &mut rng)?;
+        let policy = match &opts.config.bc_init {
+            Some(path) => SetPolicyFile::load(path, &opts.world)?.policy,
+            None => SetPolicy::new(LOG_STD_INIT, &mut rng)?,
+        };
         let ck = Checkpoint {
             seed: opts.seed,
             config: opts.config.clone(),
@@ -219,6 +222,8 @@ impl TrafficTrainer {
     fn plans(&self, round: u32, rng: &mut impl Rng) -> Vec<EpisodePlan> {
         let c = &self.ck.config;
         let flows = (c.train_flow_max_vph / 300.0).floor().max(1.0) as u32;
+        // A random network only drives once it has been trained on the teacher's episodes.
+        let teacher_only = round == 0 && c.bc_init.is_none();
         (0..c.bc_episodes)
             .map(|k| {
                 let source = if rng.random_bool(c.wave_share.clamp(0.0, 1.0)) {
@@ -229,9 +234,10 @@ impl TrafficTrainer {
                         duration_s: c.bc_episode_s,
                     }
                 };
-                let driver = match (round, k % 3) {
-                    (0, _) | (_, 2) => Driver::Teacher,
-                    (_, 0) => Driver::Learner,
+                let driver = match k % 3 {
+                    _ if teacher_only => Driver::Teacher,
+                    2 => Driver::Teacher,
+                    0 => Driver::Learner,
                     _ => Driver::SupervisedLearner,
                 };
                 EpisodePlan {
@@ -251,10 +257,10 @@ impl TrafficTrainer {
         let threads = self.opts.threads.max(1);
         let share = crate::parallel::share_len(plans.len(), threads);
         let (policy, world) = (&self.ck.policy, self.opts.world);
-        let stride = self.ck.config.bc_stride;
+        let (stride, kind) = (self.ck.config.bc_stride, self.ck.config.bc_teacher);
         let results = crate::parallel::run_parts(plans.chunks(share), |_, part| {
             part.iter()
-                .map(|p| collect(p, policy, &world, stride))
+                .map(|p| collect(p, policy, &world, stride, kind))
                 .collect::<Result<Vec<Collected>, _>>()
         });
         let (mut new_rows, mut vehicle_steps, mut collisions) = (0, 0, 0);
@@ -372,7 +378,8 @@ impl TrafficTrainer {
         if let Some(obj) = config.as_object_mut() {
             obj.insert("seed".into(), self.ck.seed.into());
             obj.insert("shipped_round".into(), round.into());
-            obj.insert("method".into(), "dagger-bc of supervised:fcfs".into());
+            let teacher = self.ck.config.bc_teacher.label();
+            obj.insert("method".into(), format!("dagger-bc of {teacher}").into());
         }
         let provenance = Provenance {
             command: self.opts.command.clone(),
