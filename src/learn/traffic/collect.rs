@@ -4,7 +4,7 @@
 //! states it reaches, labelled with what the teacher would do there).
 
 use super::dataset::Chunk;
-use super::{BcTeacher, TrafficTrainError};
+use super::{BcTeacher, TeacherSpec, TrafficTrainError};
 use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
@@ -68,14 +68,16 @@ pub struct Collected {
 }
 
 /// The teacher: `fcfs` or `vics` behind the supervisor. VICS runs on a [`ManualClock`] that
-/// is never advanced, so its wall-clock budget never cuts a solve: the iteration caps of
-/// [`VicsConfig::fallback`] bound the work, and the labels are the same on any machine and
-/// under any load.
-pub fn teacher(world: &WorldParams, kind: BcTeacher) -> Result<Supervised, TrafficTrainError> {
-    let inner: Box<dyn Controller> = match kind {
+/// is never advanced, so its wall-clock budget never cuts a solve: the fixed iteration cap
+/// `spec.vics_max_iterations` bounds the work, and the labels are the same on any machine
+/// and under any load.
+pub fn teacher(world: &WorldParams, spec: TeacherSpec) -> Result<Supervised, TrafficTrainError> {
+    let inner: Box<dyn Controller> = match spec.kind {
         BcTeacher::Fcfs => Box::new(Fcfs::default()),
         BcTeacher::Vics => {
-            let mut vics = Vics::new(VicsConfig::fallback());
+            let mut config = VicsConfig::fallback();
+            config.max_iterations = spec.vics_max_iterations.max(1);
+            let mut vics = Vics::new(config);
             vics.set_clock(std::sync::Arc::new(ManualClock::new()));
             Box::new(vics)
         }
@@ -137,14 +139,14 @@ impl Runner {
     }
 }
 
-/// Runs one episode of `plan`, labelled by `kind`'s teacher, and returns its labelled rows
+/// Runs one episode of `plan`, labelled by the teacher `spec`, and returns its labelled rows
 /// (every `stride`-th step).
 pub fn collect(
     plan: &EpisodePlan,
     policy: &SetPolicy,
     world: &WorldParams,
     stride: u64,
-    kind: BcTeacher,
+    spec: TeacherSpec,
 ) -> Result<Collected, TrafficTrainError> {
     let learner = || Box::new(SetPolicyController::new(policy.clone())) as Box<dyn Controller>;
     let driver: Option<Box<dyn Controller>> = match plan.driver {
@@ -156,7 +158,7 @@ pub fn collect(
         )?)),
     };
     let mut r = Runner {
-        teacher: teacher(world, kind)?,
+        teacher: teacher(world, spec)?,
         driver,
         features: SetFeatures::default(),
         label: Vec::new(),

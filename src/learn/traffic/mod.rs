@@ -38,9 +38,34 @@ pub enum BcTeacher {
     #[default]
     Fcfs,
     /// Supervised `vics` (the fallback MPC) on a clock that never moves, so no solve is cut
-    /// by wall time: its iteration caps (`VicsConfig::fallback`) bound the work and the labels
-    /// do not depend on the machine's load.
+    /// by wall time: a fixed iteration cap (`--bc-vics-iterations`) bounds the work and the
+    /// labels do not depend on the machine's load.
     Vics,
+}
+
+/// The teacher of a run: which controller, and VICS's iteration cap per solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TeacherSpec {
+    /// Which controller.
+    pub kind: BcTeacher,
+    /// Most solver iterations per VICS solve (unused by `fcfs`).
+    pub vics_max_iterations: u32,
+}
+
+impl TeacherSpec {
+    /// Supervised `fcfs`.
+    pub const FCFS: TeacherSpec = TeacherSpec {
+        kind: BcTeacher::Fcfs,
+        vics_max_iterations: 0,
+    };
+
+    /// The teacher `config` asks for.
+    pub fn of(config: &TrafficTrainConfig) -> Self {
+        Self {
+            kind: config.bc_teacher,
+            vics_max_iterations: config.bc_vics_iterations,
+        }
+    }
 }
 
 impl BcTeacher {
@@ -51,6 +76,13 @@ impl BcTeacher {
             BcTeacher::Vics => "supervised:vics",
         }
     }
+}
+
+/// Default iteration cap of the VICS teacher's solves.
+pub const DEFAULT_VICS_TEACHER_ITERATIONS: u32 = 100;
+
+fn default_vics_teacher_iterations() -> u32 {
+    DEFAULT_VICS_TEACHER_ITERATIONS
 }
 
 /// Settings of a set-policy training run (`crossway train --world traffic`), recorded in the
@@ -96,10 +128,16 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "S", default_value_t = 600.0)]
     pub test_window_s: f64,
     /// Teacher of the DAgger rounds, behind the supervisor: `fcfs`, or `vics` with no wall
-    /// budget (its iteration caps bound each solve, so labels are reproducible).
+    /// budget (a fixed iteration cap bounds each solve, so labels are reproducible).
     #[arg(long, value_enum, value_name = "TEACHER", default_value_t = BcTeacher::Fcfs)]
     #[serde(default)]
     pub bc_teacher: BcTeacher,
+    /// With `--bc-teacher vics`: most solver iterations per solve, in place of the wall-clock
+    /// budget (the fallback's own cap is 800; unbounded by time, 800 made congested scenes
+    /// cost seconds per decision).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_VICS_TEACHER_ITERATIONS)]
+    #[serde(default = "default_vics_teacher_iterations")]
+    pub bc_vics_iterations: u32,
     /// Start behaviour cloning from this set-policy file's network (and log-std) instead of
     /// a random one; every round, the first included, then collects with the learner too.
     #[arg(long, value_name = "FILE")]

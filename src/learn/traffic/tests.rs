@@ -4,7 +4,7 @@
 use super::bc::{regress, BcWorkspace, SetAdam};
 use super::collect::{collect, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
-use super::BcTeacher;
+use super::{BcTeacher, TeacherSpec, DEFAULT_VICS_TEACHER_ITERATIONS};
 use crate::control::policy::set::SetPolicy;
 use crate::scenario::WorldParams;
 use rand::SeedableRng;
@@ -30,7 +30,7 @@ fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_reco
             driver: Driver::Teacher,
             seed: 11,
         };
-        let c = collect(&plan, &p, &world, 2, BcTeacher::Fcfs).expect("collects");
+        let c = collect(&plan, &p, &world, 2, TeacherSpec::FCFS).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
         assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
         assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
@@ -55,7 +55,7 @@ fn regression_fits_the_teachers_commands() {
             seed,
         };
         data.push(
-            collect(&plan, &p, &world, 1, BcTeacher::Fcfs)
+            collect(&plan, &p, &world, 1, TeacherSpec::FCFS)
                 .expect("collects")
                 .chunk,
         );
@@ -114,7 +114,7 @@ fn the_shipped_set_policy_gives_its_recorded_test_figures() {
     assert!((again.delay_mean_s - run.delay_mean_s).abs() < 1e-9);
 }
 
-/// The VICS teacher (supervised, no wall budget) drives a wave and a short stretch of
+/// The VICS teacher (supervised, an iteration cap instead of a wall budget) drives a wave and a short stretch of
 /// traffic without collisions, labels every recorded vehicle, gives the same labels twice
 /// (its work is bounded by iterations, not by the clock) and not fcfs's labels.
 #[test]
@@ -133,13 +133,17 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             driver: Driver::Teacher,
             seed: 11,
         };
-        let c = collect(&plan, &p, &world, 2, BcTeacher::Vics).expect("collects");
+        let vics = TeacherSpec {
+            kind: BcTeacher::Vics,
+            vics_max_iterations: DEFAULT_VICS_TEACHER_ITERATIONS,
+        };
+        let c = collect(&plan, &p, &world, 2, vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
         assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
         assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
-        let again = collect(&plan, &p, &world, 2, BcTeacher::Vics).expect("collects");
+        let again = collect(&plan, &p, &world, 2, vics).expect("collects");
         assert_eq!(c.chunk.data.target, again.chunk.data.target, "{source:?}");
-        let fcfs = collect(&plan, &p, &world, 2, BcTeacher::Fcfs).expect("collects");
+        let fcfs = collect(&plan, &p, &world, 2, TeacherSpec::FCFS).expect("collects");
         assert_ne!(c.chunk.data.target, fcfs.chunk.data.target, "{source:?}");
     }
 }

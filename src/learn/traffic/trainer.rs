@@ -7,7 +7,7 @@ use super::bc::{regress, BcWorkspace, SetAdam};
 use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
 use super::evaluate::{episodes, traffic_run};
-use super::{TrafficTrainConfig, TrafficTrainError};
+use super::{TeacherSpec, TrafficTrainConfig, TrafficTrainError};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, TrafficFigures};
 use crate::control::policy::{EvalFigures, Provenance};
 use crate::eval::{evaluation_set, test_set, TEST_FIRST_SEED, VALIDATION_FIRST_SEED};
@@ -257,10 +257,10 @@ impl TrafficTrainer {
         let threads = self.opts.threads.max(1);
         let share = crate::parallel::share_len(plans.len(), threads);
         let (policy, world) = (&self.ck.policy, self.opts.world);
-        let (stride, kind) = (self.ck.config.bc_stride, self.ck.config.bc_teacher);
+        let (stride, spec) = (self.ck.config.bc_stride, TeacherSpec::of(&self.ck.config));
         let results = crate::parallel::run_parts(plans.chunks(share), |_, part| {
             part.iter()
-                .map(|p| collect(p, policy, &world, stride, kind))
+                .map(|p| collect(p, policy, &world, stride, spec))
                 .collect::<Result<Vec<Collected>, _>>()
         });
         let (mut new_rows, mut vehicle_steps, mut collisions) = (0, 0, 0);
