@@ -8,6 +8,7 @@ mod eval;
 mod experiment;
 mod faults;
 mod plot;
+mod plot_sweeps;
 mod replay;
 mod report;
 mod serve;

@@ -4,7 +4,9 @@
 use anyhow::Context;
 use crossway::eval::read_trace;
 use crossway::experiment::noise_depth::NoiseDepthSummary;
-use crossway::plot::{plot_episode, plot_noise_depth, plot_training, read_training_log};
+use crossway::plot::{
+    plot_episode, plot_noise_depth, plot_throughput_delay, plot_training, read_training_log,
+};
 use std::path::PathBuf;
 
 /// Arguments of `crossway plot`.
@@ -44,18 +46,45 @@ pub enum PlotFigure {
         #[arg(long, value_name = "PATH")]
         out: PathBuf,
     },
+    /// The throughput-delay figure from one or more sweep files written by `crossway traffic
+    /// --json`, overlaid (e.g. the baselines' sweep and a policy's), one curve per controller.
+    /// The files must share seed, warm-up, window and noise, so the curves are comparable.
+    Traffic {
+        /// Sweep files (`crossway traffic --json`); a controller found in several is taken
+        /// from the first.
+        #[arg(value_name = "SWEEP.json", required = true)]
+        sweeps: Vec<PathBuf>,
+        /// Controllers to draw, in legend order [default: every one, in file order].
+        #[arg(long = "controller", value_name = "NAME")]
+        controllers: Vec<String>,
+        /// PNG file to write.
+        #[arg(long, value_name = "PATH")]
+        out: PathBuf,
+    },
 }
 
 /// Runs `crossway plot`.
 pub fn run(args: PlotArgs) -> anyhow::Result<()> {
-    if let Some(PlotFigure::NoiseDepth { summary, out }) = &args.figure {
-        let s = NoiseDepthSummary::load(summary)?;
-        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    match &args.figure {
+        Some(PlotFigure::NoiseDepth { summary, out }) => {
+            let s = NoiseDepthSummary::load(summary)?;
+            create_parent(out)?;
+            plot_noise_depth(&s, out)?;
+            println!("{}", out.display());
+            return Ok(());
         }
-        plot_noise_depth(&s, out)?;
-        println!("{}", out.display());
-        return Ok(());
+        Some(PlotFigure::Traffic {
+            sweeps,
+            controllers,
+            out,
+        }) => {
+            let (figures, names) = super::plot_sweeps::merge_sweeps(sweeps, controllers)?;
+            create_parent(out)?;
+            plot_throughput_delay(&figures, &names, out)?;
+            println!("{}", out.display());
+            return Ok(());
+        }
+        None => {}
     }
     let out = args.out.context("--out is required")?;
     if let Some(trace) = &args.trace {
@@ -84,5 +113,13 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
         .collect::<Result<Vec<_>, _>>()?;
     plot_training(&logs, &out)?;
     println!("{}", out.display());
+    Ok(())
+}
+
+/// Creates the directory `out` is to be written in.
+fn create_parent(out: &std::path::Path) -> anyhow::Result<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     Ok(())
 }
