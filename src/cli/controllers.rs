@@ -32,6 +32,10 @@ pub struct ControllerOptions {
     /// Noise gain c1 the supervisor protects against [default: the run's --noise, else 1/30].
     #[arg(long, value_name = "C1")]
     pub supervisor_noise: Option<f64>,
+    /// Seconds the first vehicle of the supervisor's priority list may stand before the
+    /// supervisor moves it (nobody yields to it, so it can always go; 0: never move it).
+    #[arg(long, value_name = "S", default_value_t = crossway::control::supervisor::PROGRESS_AFTER_CYCLES_DEFAULT as f64 * crossway::scenario::params::DT_S)]
+    pub supervisor_progress_s: f64,
 }
 
 /// What a builder is given: the command-line options and, under open traffic, the run's demand.
@@ -68,6 +72,12 @@ impl OpenTrafficNeeds {
 }
 
 impl ControllerOptions {
+    /// `--supervisor-progress-s` in cycles (`None`: the rule is off).
+    fn supervisor_progress_cycles(&self) -> Option<u32> {
+        let cycles = (self.supervisor_progress_s / crossway::scenario::params::DT_S).round();
+        (cycles >= 1.0).then_some(cycles.min(u32::MAX as f64) as u32)
+    }
+
     /// The supervisor settings these options ask for.
     pub fn supervisor_config(&self) -> SupervisorConfig {
         SupervisorConfig {
@@ -76,6 +86,7 @@ impl ControllerOptions {
                 noise_c1: self.supervisor_noise.unwrap_or(NOISE_C1_DEFAULT),
                 noise_c2_m: NOISE_C2_M,
             },
+            progress_after_cycles: self.supervisor_progress_cycles(),
         }
     }
 }

@@ -5,7 +5,7 @@ use anyhow::Context;
 use crossway::eval::read_trace;
 use crossway::experiment::noise_depth::NoiseDepthSummary;
 use crossway::plot::{
-    plot_episode, plot_noise_depth, plot_throughput_delay, plot_training, read_training_log,
+    plot_episode, plot_noise_depth, plot_throughput_delay_capped, plot_training, read_training_log,
 };
 use std::path::PathBuf;
 
@@ -57,6 +57,9 @@ pub enum PlotFigure {
         /// Controllers to draw, in legend order [default: every one, in file order].
         #[arg(long = "controller", value_name = "NAME")]
         controllers: Vec<String>,
+        /// Delays above this (s) are drawn at it; e.g. 5 to see the unsaturated flows.
+        #[arg(long, value_name = "S", default_value_t = crossway::plot::DELAY_AXIS_MAX_S)]
+        delay_max_s: f64,
         /// PNG file to write.
         #[arg(long, value_name = "PATH")]
         out: PathBuf,
@@ -76,11 +79,12 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
         Some(PlotFigure::Traffic {
             sweeps,
             controllers,
+            delay_max_s,
             out,
         }) => {
             let (figures, names) = super::plot_sweeps::merge_sweeps(sweeps, controllers)?;
             create_parent(out)?;
-            plot_throughput_delay(&figures, &names, out)?;
+            plot_throughput_delay_capped(&figures, &names, *delay_max_s, out)?;
             println!("{}", out.display());
             return Ok(());
         }

@@ -12,7 +12,9 @@ pub mod training;
 
 pub use episode::plot_episode;
 pub use noise_depth::plot_noise_depth;
-pub use traffic::{plot_throughput_delay, plot_time_space};
+pub use traffic::{
+    plot_throughput_delay, plot_throughput_delay_capped, plot_time_space, DELAY_AXIS_MAX_S,
+};
 pub use training::{plot_training, read_training_log, TrainingLog, TrainingRecord};
 
 /// Why a figure could not be made.

@@ -17,11 +17,29 @@ pub const DELAY_AXIS_MAX_S: f64 = 150.0;
 
 /// Draws mean delay against flow, one curve per controller (in `controllers` order; the
 /// overpass, if named, is labelled as the floor) and the 50 s capacity line, into `out`.
+/// Delays above [`DELAY_AXIS_MAX_S`] are drawn at it.
 pub fn plot_throughput_delay(
     figures: &[TrafficFigures],
     controllers: &[String],
     out: &Path,
 ) -> Result<(), PlotError> {
+    plot_throughput_delay_capped(figures, controllers, DELAY_AXIS_MAX_S, out)
+}
+
+/// [`plot_throughput_delay`] with delays above `delay_max_s` drawn at it (a low cap shows
+/// the unsaturated flows, where the controllers differ by fractions of a second). The
+/// capacity line is drawn only when it lies below the cap.
+pub fn plot_throughput_delay_capped(
+    figures: &[TrafficFigures],
+    controllers: &[String],
+    delay_max_s: f64,
+    out: &Path,
+) -> Result<(), PlotError> {
+    let delay_max_s = if delay_max_s.is_finite() && delay_max_s > 0.0 {
+        delay_max_s
+    } else {
+        DELAY_AXIS_MAX_S
+    };
     ensure_font()?;
     let mut curves: Vec<Curve> = controllers
         .iter()
@@ -29,7 +47,7 @@ pub fn plot_throughput_delay(
             let mut points: Vec<(f64, f64)> = figures
                 .iter()
                 .filter(|f| &f.controller == c)
-                .filter_map(|f| Some((f.flow_vph, f.delay_mean_s?.min(DELAY_AXIS_MAX_S))))
+                .filter_map(|f| Some((f.flow_vph, f.delay_mean_s?.min(delay_max_s))))
                 .collect();
             points.sort_by(|a, b| a.0.total_cmp(&b.0));
             let label = if c == "overpass" {
@@ -44,15 +62,17 @@ pub fn plot_throughput_delay(
         return Err(PlotError::Empty("no run served a vehicle".into()));
     }
     let q_max = figures.iter().map(|f| f.flow_vph).fold(0.0, f64::max);
-    curves.push(Curve {
-        label: format!("{CAPACITY_DELAY_S:.0} s: capacity criterion"),
-        points: vec![(0.0, CAPACITY_DELAY_S), (q_max, CAPACITY_DELAY_S)],
-    });
+    if CAPACITY_DELAY_S <= delay_max_s {
+        curves.push(Curve {
+            label: format!("{CAPACITY_DELAY_S:.0} s: capacity criterion"),
+            points: vec![(0.0, CAPACITY_DELAY_S), (q_max, CAPACITY_DELAY_S)],
+        });
+    }
     let err = draw_err(out);
     let root = BitMapBackend::new(out, (1000, 640)).into_drawing_area();
     root.fill(&WHITE).map_err(&err)?;
     let caption = format!(
-        "mean delay against total flow (delays above {DELAY_AXIS_MAX_S:.0} s drawn at {DELAY_AXIS_MAX_S:.0})"
+        "mean delay against total flow (delays above {delay_max_s} s drawn at {delay_max_s})"
     );
     let axes = Axes {
         caption: &caption,

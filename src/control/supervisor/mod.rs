@@ -50,11 +50,27 @@ pub use supervised::Supervised;
 /// of the accumulated noise (docs/supervisor.md says why 3, and what 4 costs).
 pub const K_SIGMA_DEFAULT: f64 = 3.0;
 
+/// Default of [`SupervisorConfig::progress_after_cycles`]: 3 s of standing.
+pub const PROGRESS_AFTER_CYCLES_DEFAULT: u32 = 30;
+/// Below this speed (m/s) the head of the priority list counts as standing.
+pub const STANDING_SPEED_MPS: f64 = 0.5;
+/// Least command (m/s^2) proposed for a head of the list the progress rule moves.
+pub const PROGRESS_ACCEL_MPS2: f64 = 2.0;
+
 /// Settings of the supervisor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SupervisorConfig {
     /// The per-step noise bound protected against.
     pub noise: NoiseBound,
+    /// The progress rule: once the first vehicle of the priority list still short of its
+    /// exit has stood (below [`STANDING_SPEED_MPS`]) this many cycles, its proposed command is
+    /// raised to at least [`PROGRESS_ACCEL_MPS2`] until it leaves the head (it passes, or the
+    /// list changes), and then checked like any other. Nobody yields to a vehicle that is
+    /// first in the list, so it can always go; a controller that holds it (a learned one that
+    /// creeps) would otherwise hold everyone behind it. Full braking is taken as a deliberate
+    /// hold and left alone (the coordinator's last resort brakes everyone), as are commands that
+    /// are not numbers. `None`: off.
+    pub progress_after_cycles: Option<u32>,
 }
 
 impl Default for SupervisorConfig {
@@ -66,6 +82,7 @@ impl Default for SupervisorConfig {
                 noise_c1: NOISE_C1_DEFAULT,
                 noise_c2_m: NOISE_C2_M,
             },
+            progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
         }
     }
 }
@@ -79,8 +96,20 @@ impl SupervisorConfig {
                 noise_c1: world.noise_c1,
                 noise_c2_m: world.noise_c2_m,
             },
+            progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
         }
     }
+}
+
+/// The progress rule's memory: which vehicle heads the list and how long it has stood.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct HeadWatch {
+    /// Key of the first vehicle of the list still short of its exit, last cycle.
+    key: Option<usize>,
+    /// Cycles it has stood in a row.
+    standing_cycles: u32,
+    /// The rule moves it (set once it has stood long enough, kept while it heads the list).
+    moving_it: bool,
 }
 
 /// Why a supervisor cannot be built.
@@ -120,6 +149,7 @@ pub struct Supervisor {
     /// stretch starts beyond it cannot constrain the follower this cycle.
     reach_stop: Vec<f64>,
     interventions: Interventions,
+    head: HeadWatch,
 }
 
 impl Supervisor {
@@ -148,6 +178,7 @@ impl Supervisor {
             proposed: Vec::new(),
             reach_stop: Vec::new(),
             interventions: Interventions::default(),
+            head: HeadWatch::default(),
         })
     }
 
@@ -170,6 +201,41 @@ impl Supervisor {
     pub fn reset(&mut self) {
         self.orders.clear();
         self.interventions.clear();
+        self.head = HeadWatch::default();
+    }
+
+    /// The progress rule (see [`SupervisorConfig::progress_after_cycles`]): the index of the
+    /// head of the list to move this cycle, if any. Updates the watch.
+    fn head_to_move(&mut self, vehicles: &[SceneVehicle]) -> Option<usize> {
+        let after = self.config.progress_after_cycles?;
+        let head = self
+            .order_scratch
+            .in_priority_order()
+            .iter()
+            .copied()
+            .find(|&i| self.valid[i] && vehicles[i].s_m < vehicles[i].route.passed_s_m());
+        let Some(i) = head else {
+            self.head = HeadWatch::default();
+            return None;
+        };
+        let v = &vehicles[i];
+        let standing = v.speed_mps < STANDING_SPEED_MPS;
+        if self.head.key != Some(v.key) {
+            self.head = HeadWatch {
+                key: Some(v.key),
+                standing_cycles: 0,
+                moving_it: false,
+            };
+        }
+        self.head.standing_cycles = if standing {
+            self.head.standing_cycles + 1
+        } else {
+            0
+        };
+        if self.head.standing_cycles >= after {
+            self.head.moving_it = true;
+        }
+        self.head.moving_it.then_some(i)
     }
 
     /// Envelopes and validity of the scene's vehicles.
@@ -328,6 +394,7 @@ impl Supervisor {
             }
         }
         self.mark_recovery(n);
+        let move_head = self.head_to_move(vehicles);
         // Leaders come first in the list: each follower's bound reads its leaders' sent
         // commands of this cycle.
         for m in 0..self.order_scratch.in_priority_order().len() {
@@ -341,6 +408,18 @@ impl Supervisor {
                     }
                     choose::Decision::Keep => choose::Decision::Replace {
                         accel_mps2: ACCEL_MAX_MPS2,
+                        was_unsafe: false,
+                    },
+                    replaced => replaced,
+                }
+            } else if move_head == Some(i)
+                && accel_mps2[i] < PROGRESS_ACCEL_MPS2
+                && accel_mps2[i] > -ACCEL_MAX_MPS2
+            {
+                // Progress: the head goes at least this hard, if the property allows.
+                match self.decide(vehicles, i, PROGRESS_ACCEL_MPS2) {
+                    choose::Decision::Keep => choose::Decision::Replace {
+                        accel_mps2: PROGRESS_ACCEL_MPS2,
                         was_unsafe: false,
                     },
                     replaced => replaced,

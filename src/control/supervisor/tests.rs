@@ -206,7 +206,10 @@ fn property_run(
 ) -> RunStats {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let bound = noise_bound(c1);
-    let config = SupervisorConfig { noise: bound };
+    let config = SupervisorConfig {
+        noise: bound,
+        ..SupervisorConfig::default()
+    };
     let mut sup = Supervisor::new(config).expect("sound bound");
     let mut checker = Supervisor::new(config).expect("sound bound");
     let mut stats = RunStats::default();
@@ -414,6 +417,7 @@ fn crossing_vehicles_at_full_speed_one_yields() {
 fn an_unsound_bound_is_refused() {
     let config = SupervisorConfig {
         noise: noise_bound(1.0 / 6.0),
+        ..SupervisorConfig::default()
     };
     assert!(Supervisor::new(config).is_err());
 }
@@ -541,5 +545,59 @@ fn three_vehicles_stopped_in_the_box_cannot_wait_for_each_other() {
             scene.retain(|v| v.s_m < v.route.passed_s_m());
         }
         assert!(scene.is_empty(), "keys {keys:?}: still waiting {scene:?}");
+    }
+}
+
+/// The progress rule: the first vehicle of the list, held standing by its controller, is
+/// moved once it has stood `PROGRESS_AFTER_CYCLES_DEFAULT` cycles, and only it (the one
+/// behind it in its lane keeps its command); full braking is left alone; with the rule off
+/// nothing is moved.
+#[test]
+fn a_standing_head_of_the_list_is_moved_after_the_progress_time() {
+    use super::{PROGRESS_ACCEL_MPS2, PROGRESS_AFTER_CYCLES_DEFAULT};
+    let scene = [
+        SceneVehicle {
+            key: 3,
+            route: Route::DL,
+            s_m: 30.0,
+            speed_mps: 0.0,
+        },
+        SceneVehicle {
+            key: 5,
+            route: Route::DL,
+            s_m: 10.0,
+            speed_mps: 0.0,
+        },
+    ];
+    let mut sup = Supervisor::new(SupervisorConfig::default()).expect("sound");
+    for cycle in 1..PROGRESS_AFTER_CYCLES_DEFAULT {
+        let mut a = [0.0, 0.0];
+        sup.supervise(&scene, &mut a);
+        assert_eq!(a, [0.0, 0.0], "cycle {cycle}: not yet");
+    }
+    let mut a = [0.0, 0.0];
+    sup.supervise(&scene, &mut a);
+    assert_eq!(
+        a,
+        [PROGRESS_ACCEL_MPS2, 0.0],
+        "the head goes, the follower waits"
+    );
+    assert_eq!(sup.interventions().of_vehicle(3), 1);
+    let mut a = [4.0, 0.0];
+    sup.supervise(&scene, &mut a);
+    assert_eq!(a, [4.0, 0.0], "a harder command is kept");
+    let mut a = [-5.0, -5.0];
+    sup.supervise(&scene, &mut a);
+    assert_eq!(a, [-5.0, -5.0], "full braking is a deliberate hold");
+
+    let mut off = Supervisor::new(SupervisorConfig {
+        progress_after_cycles: None,
+        ..SupervisorConfig::default()
+    })
+    .expect("sound");
+    for _ in 0..3 * PROGRESS_AFTER_CYCLES_DEFAULT {
+        let mut a = [0.0, 0.0];
+        off.supervise(&scene, &mut a);
+        assert_eq!(a, [0.0, 0.0]);
     }
 }
