@@ -1,6 +1,7 @@
 //! The stochastic set policy and the critic deciding one scene, shared by real and virtual
-//! rollouts: features, value, mean commands, sampled commands and their log-probabilities.
+//! rollouts: features, value(s), mean commands, sampled commands and their log-probabilities.
 
+use super::credit::{VehicleCritic, VehicleCriticScratch};
 use super::critic::{scene_features, Critic, CriticScratch, SCENE_DIM};
 use crate::control::policy::set::{SetFeatures, SetPolicy};
 use crate::control::SceneVehicle;
@@ -14,8 +15,10 @@ use rand_distr::StandardNormal;
 pub struct Actor<'a> {
     /// The policy (its shared log-std is the exploration noise).
     pub policy: &'a SetPolicy,
-    /// The critic.
+    /// The centralised critic (team credit).
     pub critic: &'a Critic,
+    /// The per-vehicle critic (vehicle credit: it replaces the centralised one).
+    pub vehicle_critic: Option<&'a VehicleCritic>,
 }
 
 /// One decided scene (buffers reused between scenes).
@@ -25,8 +28,10 @@ pub struct Decision {
     pub features: SetFeatures,
     /// Scene features.
     pub scene: [f32; SCENE_DIM],
-    /// Critic's value (s).
+    /// Centralised critic's value (s; 0 under vehicle credit).
     pub value: f32,
+    /// Per-vehicle critic's values (s, scene order; empty under team credit).
+    pub vehicle_values: Vec<f32>,
     /// Sampled commands (m/s^2).
     pub action_mps2: Vec<f32>,
     /// Their log-probabilities.
@@ -37,6 +42,7 @@ pub struct Decision {
     scratch: SetScratch,
     raw: Option<DMatrix<f32>>,
     critic: CriticScratch,
+    vehicle_critic: VehicleCriticScratch,
 }
 
 impl Decision {
@@ -53,9 +59,23 @@ impl Decision {
     ) {
         self.features.build(scene, cycle);
         self.scene = scene_features(queues, scene.len(), flow_vph);
-        self.value = actor
-            .critic
-            .value(&self.scene, &self.features, &mut self.critic);
+        match actor.vehicle_critic {
+            Some(vc) => {
+                self.value = 0.0;
+                vc.values(
+                    &self.features,
+                    &self.scene,
+                    &mut self.vehicle_critic,
+                    &mut self.vehicle_values,
+                );
+            }
+            None => {
+                self.vehicle_values.clear();
+                self.value = actor
+                    .critic
+                    .value(&self.scene, &self.features, &mut self.critic);
+            }
+        }
         self.action_mps2.clear();
         self.log_prob.clear();
         self.command_mps2.clear();

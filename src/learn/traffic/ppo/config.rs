@@ -3,6 +3,7 @@
 //! The workload settings (wave share, flows, validation and test windows) are the BC
 //! trainer's ([`TrafficTrainConfig`](crate::learn::traffic::TrafficTrainConfig)).
 
+use super::credit::Credit;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the PPO stage.
@@ -64,6 +65,11 @@ pub struct PpoConfig {
     /// MA-PPO: every N-th real state is a start of a virtual rollout.
     #[arg(long, value_name = "N", default_value_t = 4)]
     pub ppo_virtual_stride: u64,
+    /// Credit assignment: `team` (one advantage per scene step from the centralised critic)
+    /// or `vehicle` (per-vehicle reward, critic and GAE; `ppo::credit`).
+    #[arg(long, value_enum, default_value_t = Credit::Team)]
+    #[serde(default)]
+    pub ppo_credit: Credit,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

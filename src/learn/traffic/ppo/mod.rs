@@ -4,6 +4,7 @@
 //!
 //! - [`reward`]: the delay reward and the collision penalty;
 //! - [`critic`]: the centralised critic, Deep Sets over the whole scene plus its queues;
+//! - [`credit`]: per-vehicle reward, critic and GAE (`--ppo-credit vehicle`);
 //! - [`actor`]: the stochastic policy and the critic deciding one scene;
 //! - [`samples`]: samples grouped by scene step, GAE, minibatches;
 //! - [`real_rollout`]: episodes on the noisy simulators (open traffic, the paper's waves);
@@ -13,6 +14,7 @@
 
 pub mod actor;
 pub mod config;
+pub mod credit;
 pub mod critic;
 pub mod real_rollout;
 pub mod reward;

@@ -2,14 +2,16 @@
 //! one of the paper's waves) on the noisy simulators with the stochastic set policy, bare.
 //! Every step is a sample (the scene's rows, the commands, the team delay reward, the
 //! critic's value); every `start_stride`-th non-empty state is kept as a start of MA-PPO's
-//! virtual rollouts.
+//! virtual rollouts. Under vehicle credit each row also gets its vehicle's reward and value,
+//! and GAE runs along each vehicle's life (`ppo::credit`).
 //!
 //! Ends: a wave's success or collision is terminal; a wave's timeout, the end of an
 //! open-traffic stretch and a deadlock are truncations, bootstrapped with the value of the
 //! last state decided (one step early: a 0.1 s approximation at the end of a long episode).
 
 use super::actor::{Actor, Decision};
-use super::reward::{collided_vehicles, delay_reward};
+use super::credit::{vehicle_rewards, EpisodeEnd};
+use super::reward::delay_reward;
 use super::samples::Samples;
 use super::virtual_rollout::VirtualStart;
 use crate::control::{simulator_scene, SceneVehicle};
@@ -67,6 +69,9 @@ struct Recorder {
     stride: u64,
     wave: bool,
     flow_vph: f64,
+    vehicle_credit: bool,
+    rewards: Vec<f32>,
+    keys: Vec<usize>,
 }
 
 impl Recorder {
@@ -92,7 +97,17 @@ impl Recorder {
         }
     }
 
-    fn record(&mut self, on_road: usize, queued: usize, collided: usize, end: StepEnd) {
+    /// Records the step just taken on `scene` (`queues` at its start, the keys removed in a
+    /// collision in it).
+    fn record(
+        &mut self,
+        scene: &[SceneVehicle],
+        queues: [usize; 4],
+        collided_keys: &[usize],
+        end: StepEnd,
+    ) {
+        let (on_road, queued) = (scene.len(), queues.iter().sum());
+        let collided = collided_keys.len();
         let reward = delay_reward(on_road, queued, collided);
         let d = &self.decision;
         self.out.samples.push_step(
@@ -104,6 +119,16 @@ impl Recorder {
             reward as f32,
             end,
         );
+        if self.vehicle_credit {
+            let hit = |k: usize| collided_keys.contains(&scene[k].key);
+            vehicle_rewards(scene, queues, hit, &mut self.rewards);
+            self.keys.clear();
+            self.keys.extend(scene.iter().map(|v| v.key));
+            let values = &self.decision.vehicle_values;
+            self.out
+                .samples
+                .push_vehicle_rows(&self.keys, &self.rewards, values);
+        }
         self.out.reward_sum += reward;
         self.out.vehicle_steps += on_road as u64;
         self.out.collided += collided as u64;
@@ -127,7 +152,11 @@ pub fn run_real<R: Rng + ?Sized>(
         stride: s.start_stride,
         wave: ep.source == Source::Wave,
         flow_vph,
+        vehicle_credit: actor.vehicle_critic.is_some(),
+        rewards: Vec::new(),
+        keys: Vec::new(),
     };
+    let mut episode_end = EpisodeEnd::Truncated;
     let mut scene = Vec::new();
     match ep.source {
         Source::Traffic {
@@ -152,8 +181,7 @@ pub fn run_real<R: Rng + ?Sized>(
                     StepEnd::Continue
                 };
                 r.out.passed += events.passed.len() as u64;
-                let queued = queues.iter().sum();
-                r.record(scene.len(), queued, events.collided.len(), end);
+                r.record(&scene, queues, &events.collided, end);
                 if sim.finished() {
                     break;
                 }
@@ -177,15 +205,26 @@ pub fn run_real<R: Rng + ?Sized>(
                 let end = match report.outcome {
                     None => StepEnd::Continue,
                     Some(Outcome::Timeout) => StepEnd::Truncated(r.decision.value),
-                    Some(_) => StepEnd::Terminal,
+                    Some(_) => {
+                        episode_end = EpisodeEnd::Terminal;
+                        StepEnd::Terminal
+                    }
                 };
                 r.out.passed += u64::from(report.passed_mask.count_ones());
-                let collided = collided_vehicles(sim.collisions());
-                r.record(scene.len(), 0, collided, end);
+                let mut collided: Vec<usize> =
+                    sim.collisions().iter().flat_map(|&(a, b)| [a, b]).collect();
+                collided.sort_unstable();
+                collided.dedup();
+                r.record(&scene, [0; 4], &collided, end);
                 step += 1;
             }
         }
     }
     r.out.samples.finish_episode(0, s.gamma, s.lambda);
+    if r.vehicle_credit {
+        r.out
+            .samples
+            .finish_vehicles(episode_end, s.gamma, s.lambda);
+    }
     Ok(r.out)
 }

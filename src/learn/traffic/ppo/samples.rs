@@ -3,8 +3,10 @@
 //! or from a virtual rollout) the team advantage and value target; per vehicle of the step
 //! its set observation, the command it took and that command's log-probability. Minibatches
 //! are drawn by scene steps, so the critic sees whole scenes and every vehicle of a step gets
-//! the step's advantage.
+//! the step's advantage. Under vehicle credit (`ppo::credit`) every row also carries its
+//! vehicle's reward, value, advantage and target, and the rows get their own advantages.
 
+use super::credit::{vehicle_gae, EpisodeEnd, VehicleCriticBatch};
 use super::critic::{CriticBatch, SCENE_DIM};
 use crate::control::policy::set::{SetFeatures, OWN_DIM, PAIR_DIM};
 use crate::learn::gae::{gae, StepEnd};
@@ -38,6 +40,16 @@ pub struct Samples {
     pub advantage: Vec<f32>,
     /// Value target of each step (s).
     pub target: Vec<f32>,
+    /// Vehicle credit, per row: the vehicle's key (real rollouts; empty otherwise).
+    pub row_key: Vec<usize>,
+    /// Vehicle credit, per row: the vehicle's reward (s).
+    pub row_reward: Vec<f32>,
+    /// Vehicle credit, per row: the per-vehicle critic's value (s).
+    pub row_value: Vec<f32>,
+    /// Vehicle credit, per row: the vehicle's advantage (empty under team credit).
+    pub row_advantage: Vec<f32>,
+    /// Vehicle credit, per row: the vehicle's value target (s).
+    pub row_target: Vec<f32>,
 }
 
 /// A policy minibatch: the rows of some steps with their pairs and the steps' advantages.
@@ -53,7 +65,7 @@ pub struct PolicyBatch {
     pub action_mps2: Vec<f32>,
     /// Old log-probability per row.
     pub log_prob: Vec<f32>,
-    /// Advantage per row (its step's).
+    /// Advantage per row (its step's, or its own under vehicle credit).
     pub advantage: Vec<f32>,
 }
 
@@ -100,6 +112,39 @@ impl Samples {
         debug_assert_eq!(actions_mps2.len(), features.vehicles());
     }
 
+    /// Whether the rows carry their own advantages (vehicle credit).
+    pub fn has_row_advantages(&self) -> bool {
+        self.rows() > 0 && self.row_advantage.len() == self.rows()
+    }
+
+    /// Vehicle credit: the keys, rewards and per-vehicle values of the last step's rows.
+    pub fn push_vehicle_rows(&mut self, keys: &[usize], rewards: &[f32], values: &[f32]) {
+        self.row_key.extend_from_slice(keys);
+        self.row_reward.extend_from_slice(rewards);
+        self.row_value.extend_from_slice(values);
+        debug_assert_eq!(self.row_key.len(), self.rows());
+        debug_assert_eq!(self.row_value.len(), self.rows());
+    }
+
+    /// Vehicle credit: per-row advantages and targets of one whole episode's samples (this
+    /// set from its first step), by GAE along each vehicle's life ([`vehicle_gae`]).
+    pub fn finish_vehicles(&mut self, end: EpisodeEnd, gamma: f32, lambda: f32) {
+        let n = self.rows();
+        self.row_advantage.resize(n, 0.0);
+        self.row_target.resize(n, 0.0);
+        vehicle_gae(
+            &self.row_key,
+            &self.row_start,
+            &self.row_reward,
+            &self.row_value,
+            end,
+            gamma,
+            lambda,
+            &mut self.row_advantage,
+            &mut self.row_target,
+        );
+    }
+
     /// Advantages and value targets of the steps from `first` on (one episode, ended by a
     /// terminal or truncated step), by GAE.
     pub fn finish_episode(&mut self, first: usize, gamma: f32, lambda: f32) {
@@ -140,29 +185,34 @@ impl Samples {
         self.end.extend_from_slice(&other.end);
         self.advantage.extend_from_slice(&other.advantage);
         self.target.extend_from_slice(&other.target);
+        self.row_key.extend_from_slice(&other.row_key);
+        self.row_reward.extend_from_slice(&other.row_reward);
+        self.row_value.extend_from_slice(&other.row_value);
+        self.row_advantage.extend_from_slice(&other.row_advantage);
+        self.row_target.extend_from_slice(&other.row_target);
     }
 
-    /// Standardises the advantages over the steps (mean 0, std 1; no-op below 2 steps).
+    /// Standardises the advantages (mean 0, std 1; no-op below 2): over the steps, or over
+    /// the rows when they carry their own (vehicle credit).
     pub fn normalize_advantages(&mut self) {
-        let n = self.advantage.len();
-        if n < 2 {
-            return;
-        }
-        let mean = self.advantage.iter().map(|&a| f64::from(a)).sum::<f64>() / n as f64;
-        let var = self
-            .advantage
-            .iter()
-            .map(|&a| (f64::from(a) - mean).powi(2))
-            .sum::<f64>()
-            / n as f64;
-        let inv = 1.0 / (var.sqrt() + 1e-8);
-        for a in &mut self.advantage {
-            *a = ((f64::from(*a) - mean) * inv) as f32;
+        if self.has_row_advantages() {
+            standardise(&mut self.row_advantage);
+        } else {
+            standardise(&mut self.advantage);
         }
     }
 
-    /// The policy and critic minibatches of `steps` (step indices).
-    pub fn gather(&self, steps: &[usize], policy: &mut PolicyBatch, critic: &mut CriticBatch) {
+    /// The policy and critic minibatches of `steps` (step indices): the centralised
+    /// critic's, or under vehicle credit the per-vehicle critic's (`vehicle`).
+    pub fn gather(
+        &self,
+        steps: &[usize],
+        policy: &mut PolicyBatch,
+        critic: &mut CriticBatch,
+        vehicle: &mut VehicleCriticBatch,
+    ) {
+        let per_row = self.has_row_advantages();
+        vehicle.clear();
         policy.own.clear();
         policy.pairs.clear();
         policy.owner.clear();
@@ -187,6 +237,26 @@ impl Samples {
                 .action_mps2
                 .extend_from_slice(&self.action_mps2[r0..r1]);
             policy.log_prob.extend_from_slice(&self.log_prob[r0..r1]);
+            if per_row {
+                policy
+                    .advantage
+                    .extend_from_slice(&self.row_advantage[r0..r1]);
+                let scene = &self.scene[t * SCENE_DIM..(t + 1) * SCENE_DIM];
+                let own = &self.own[r0 * OWN_DIM..r1 * OWN_DIM];
+                let base = vehicle.target.len() as u32;
+                for row in own.chunks_exact(OWN_DIM) {
+                    vehicle.own.extend_from_slice(row);
+                    vehicle.own.extend_from_slice(scene);
+                }
+                vehicle
+                    .pairs
+                    .extend_from_slice(&self.pairs[p0 * PAIR_DIM..p1 * PAIR_DIM]);
+                vehicle
+                    .owner
+                    .extend(self.owner[p0..p1].iter().map(|&o| o - r0 as u32 + base));
+                vehicle.target.extend_from_slice(&self.row_target[r0..r1]);
+                continue;
+            }
             policy
                 .advantage
                 .extend(std::iter::repeat_n(self.advantage[t], r1 - r0));
@@ -199,5 +269,23 @@ impl Samples {
             critic.owner.extend(std::iter::repeat_n(k as u32, r1 - r0));
             critic.target.push(self.target[t]);
         }
+    }
+}
+
+/// Standardises `xs` in place (mean 0, std 1; no-op below 2 entries).
+fn standardise(xs: &mut [f32]) {
+    let n = xs.len();
+    if n < 2 {
+        return;
+    }
+    let mean = xs.iter().map(|&a| f64::from(a)).sum::<f64>() / n as f64;
+    let var = xs
+        .iter()
+        .map(|&a| (f64::from(a) - mean).powi(2))
+        .sum::<f64>()
+        / n as f64;
+    let inv = 1.0 / (var.sqrt() + 1e-8);
+    for a in xs {
+        *a = ((f64::from(*a) - mean) * inv) as f32;
     }
 }

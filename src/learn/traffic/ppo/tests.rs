@@ -3,6 +3,7 @@
 
 use super::actor::{Actor, Decision};
 use super::config::PpoConfig;
+use super::credit::{vehicle_gae, vehicle_rewards, EpisodeEnd, VehicleCritic};
 use super::critic::Critic;
 use super::reward::{delay_reward, COLLISION_PENALTY_S};
 use super::samples::Samples;
@@ -14,8 +15,8 @@ use crate::control::{Controller, Scene, SceneVehicle};
 use crate::eval::traffic::scene_of;
 use crate::learn::traffic::TrafficTrainConfig;
 use crate::learn::Algo;
-use crate::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
-use crate::scenario::WorldParams;
+use crate::scenario::traffic::{Demand, StepEvents, TrafficConfig, TrafficLog, TrafficSim};
+use crate::scenario::{Route, WorldParams};
 use rand::SeedableRng;
 
 #[test]
@@ -28,28 +29,11 @@ fn the_reward_of_a_hand_made_scene_and_of_a_run_is_the_time_in_the_system() {
     assert_eq!(delay_reward(0, 0, 0), 0.0);
     // Over a whole run served by fcfs, the rewards sum to minus every vehicle's time from
     // joining its queue to passing.
-    let mut config = TrafficConfig::new(Demand::new(1800.0).expect("flow"), 3);
-    config.warmup_s = 0.0;
-    config.window_s = 20.0;
-    let mut sim = TrafficSim::new(config);
-    let mut fcfs = Fcfs::default();
-    let (mut scene, mut accel, mut sum) = (Vec::new(), Vec::new(), 0.0);
-    while !sim.finished() {
-        scene_of(sim.vehicles(), &mut scene);
-        accel.clear();
-        accel.resize(scene.len(), 0.0);
-        if !scene.is_empty() {
-            let view = Scene {
-                vehicles: &scene,
-                cycle: sim.step_index(),
-            };
-            fcfs.decide(&view, &mut accel).expect("fcfs decides");
-        }
-        let queued: usize = sim.queue_lengths().iter().sum();
-        let events = sim.step(&accel);
+    let mut sum = 0.0;
+    let log = fcfs_run(1800.0, 3, 20.0, |scene, queues, events| {
+        let queued: usize = queues.iter().sum();
         sum += delay_reward(scene.len(), queued, events.collided.len());
-    }
-    let log = sim.into_log();
+    });
     assert!(log.collisions.is_empty() && log.vehicles.len() > 5);
     let in_system_s: f64 = log
         .vehicles
@@ -62,6 +46,38 @@ fn the_reward_of_a_hand_made_scene_and_of_a_run_is_the_time_in_the_system() {
     assert!((sum + in_system_s).abs() < 1e-6, "{sum} vs {in_system_s}");
 }
 
+/// A run of open traffic served by fcfs from an empty road; `each` sees every step's scene,
+/// the queues at its start and its events. Returns the run's log.
+fn fcfs_run(
+    flow_vph: f64,
+    seed: u64,
+    window_s: f64,
+    mut each: impl FnMut(&[SceneVehicle], [usize; 4], &StepEvents),
+) -> TrafficLog {
+    let mut config = TrafficConfig::new(Demand::new(flow_vph).expect("flow"), seed);
+    config.warmup_s = 0.0;
+    config.window_s = window_s;
+    let mut sim = TrafficSim::new(config);
+    let mut fcfs = Fcfs::default();
+    let (mut scene, mut accel) = (Vec::new(), Vec::new());
+    while !sim.finished() {
+        scene_of(sim.vehicles(), &mut scene);
+        accel.clear();
+        accel.resize(scene.len(), 0.0);
+        if !scene.is_empty() {
+            let view = Scene {
+                vehicles: &scene,
+                cycle: sim.step_index(),
+            };
+            fcfs.decide(&view, &mut accel).expect("fcfs decides");
+        }
+        let queues = sim.queue_lengths();
+        let events = sim.step(&accel);
+        each(&scene, queues, &events);
+    }
+    sim.into_log()
+}
+
 /// Both settings groups from one command line.
 #[derive(clap::Parser)]
 struct Cli {
@@ -72,7 +88,11 @@ struct Cli {
 }
 
 fn tiny_options(algo: Algo) -> PpoOptions {
-    let Cli { traffic, ppo } = clap::Parser::parse_from([
+    tiny_options_with(algo, &[])
+}
+
+fn tiny_options_with(algo: Algo, extra: &[&str]) -> PpoOptions {
+    let base = [
         "t",
         "--ppo-episodes",
         "2",
@@ -98,7 +118,9 @@ fn tiny_options(algo: Algo) -> PpoOptions {
         "0.5",
         "--train-flow-max-vph",
         "1800",
-    ]);
+    ];
+    let Cli { traffic, ppo } =
+        clap::Parser::parse_from(base.iter().chain(extra).copied().collect::<Vec<_>>());
     PpoOptions {
         seed: 4,
         algo,
@@ -106,7 +128,11 @@ fn tiny_options(algo: Algo) -> PpoOptions {
         ppo,
         world: WorldParams::default(),
         threads: 1,
-        out: std::env::temp_dir().join(format!("crossway-ppo-test-{}.json", algo.name())),
+        out: std::env::temp_dir().join(format!(
+            "crossway-ppo-test-{}-{}.json",
+            algo.name(),
+            extra.len()
+        )),
         command: vec!["test".into()],
         git_rev: "test".into(),
         git_dirty: false,
@@ -120,15 +146,31 @@ fn policy() -> SetPolicy {
     p
 }
 
+fn initial() -> InitialPolicy {
+    InitialPolicy {
+        origin: "test".into(),
+        policy: policy(),
+        provenance: None,
+        hyperparameters: serde_json::json!({}),
+    }
+}
+
+/// 15 s of open traffic at 2400 veh/h with every vehicle accelerating.
+fn busy_sim() -> TrafficSim {
+    let mut config = TrafficConfig::new(Demand::new(2400.0).expect("flow"), 8);
+    config.warmup_s = 0.0;
+    let mut sim = TrafficSim::new(config);
+    for _ in 0..150 {
+        let n = sim.vehicles().len();
+        sim.step(&vec![1.0; n]);
+    }
+    sim
+}
+
 #[test]
 fn a_tiny_ppo_and_ma_ppo_iteration_runs_and_changes_the_networks() {
     for algo in [Algo::Ppo, Algo::MaPpo] {
-        let init = InitialPolicy {
-            origin: "test".into(),
-            policy: policy(),
-            provenance: None,
-            hyperparameters: serde_json::json!({}),
-        };
+        let init = initial();
         let before = init.policy.clone();
         let mut t = PpoTrainer::new(tiny_options(algo), init).expect("trainer");
         let r = t.train_step().expect("iteration");
@@ -150,13 +192,7 @@ fn a_tiny_ppo_and_ma_ppo_iteration_runs_and_changes_the_networks() {
 
 #[test]
 fn virtual_rollouts_leave_the_real_simulator_alone() {
-    let mut config = TrafficConfig::new(Demand::new(2400.0).expect("flow"), 8);
-    config.warmup_s = 0.0;
-    let mut sim = TrafficSim::new(config);
-    for _ in 0..150 {
-        let n = sim.vehicles().len();
-        sim.step(&vec![1.0; n]);
-    }
+    let mut sim = busy_sim();
     let snapshot = sim.clone();
     let p = policy();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
@@ -164,6 +200,7 @@ fn virtual_rollouts_leave_the_real_simulator_alone() {
     let actor = Actor {
         policy: &p,
         critic: &critic,
+        vehicle_critic: None,
     };
     let mut scene: Vec<SceneVehicle> = Vec::new();
     scene_of(sim.vehicles(), &mut scene);
@@ -206,4 +243,183 @@ fn virtual_rollouts_leave_the_real_simulator_alone() {
     }
     // The start state was copied, not moved: the scene still holds it.
     assert_eq!(start.scene, scene);
+}
+
+#[test]
+fn vehicle_rewards_charge_each_queue_to_its_last_entered_vehicle_and_sum_to_the_team_reward() {
+    let v = |key, route, s_m| SceneVehicle {
+        key,
+        route,
+        s_m,
+        speed_mps: 5.0,
+    };
+    // Two vehicles from D (the one at 5 m entered last), one from L; nobody from R.
+    let scene = [
+        v(7, Route::DU, 30.0),
+        v(8, Route::DL, 5.0),
+        v(9, Route::LR, 12.0),
+    ];
+    let queues = [2, 0, 1, 3];
+    let mut r = Vec::new();
+    vehicle_rewards(&scene, queues, |k| k == 2, &mut r);
+    let shared = 0.3 / 3.0;
+    let want = [
+        -0.1 - shared,
+        -0.1 - 0.2 - shared,
+        -0.1 - 0.1 - COLLISION_PENALTY_S - shared,
+    ];
+    for k in 0..3 {
+        assert!((f64::from(r[k]) - want[k]).abs() < 1e-5, "{k}: {r:?}");
+    }
+    let sum: f64 = r.iter().map(|&x| f64::from(x)).sum();
+    assert!((sum - delay_reward(3, 6, 1)).abs() < 1e-4, "{sum}");
+    // Empty road: nobody to charge.
+    vehicle_rewards(&[], queues, |_| false, &mut r);
+    assert!(r.is_empty());
+}
+
+#[test]
+fn per_vehicle_rewards_over_an_fcfs_run_sum_to_the_team_delay() {
+    let mut r = Vec::new();
+    let (mut team, mut vehicles, mut queued_steps) = (0.0f64, 0.0f64, 0u32);
+    fcfs_run(3000.0, 5, 30.0, |scene, queues, events| {
+        let queued: usize = queues.iter().sum();
+        queued_steps += u32::from(queued > 0);
+        let step_team = delay_reward(scene.len(), queued, events.collided.len());
+        let hit = |k: usize| events.collided.contains(&scene[k].key);
+        vehicle_rewards(scene, queues, hit, &mut r);
+        let step_vehicles: f64 = r.iter().map(|&x| f64::from(x)).sum();
+        if !scene.is_empty() {
+            assert!(
+                (step_team - step_vehicles).abs() < 1e-4,
+                "{step_team} {step_vehicles}"
+            );
+        }
+        team += step_team;
+        vehicles += step_vehicles;
+    });
+    assert!(queued_steps > 10, "the queues were used: {queued_steps}");
+    // Only a queue in front of an empty road is nobody's (one step per such arrival).
+    assert!(
+        team < -100.0 && (team - vehicles).abs() < 0.01 * team.abs(),
+        "{team} {vehicles}"
+    );
+}
+
+#[test]
+fn per_vehicle_returns_of_a_tiny_scripted_run() {
+    // Steps: 0 {1, 2}, 1 {1, 2}, 2 {2, 3}: vehicle 1 leaves after step 1 (terminal), 2 and 3
+    // are on the road at the last step.
+    let keys = [1, 2, 1, 2, 2, 3];
+    let row_start = [0, 2, 4, 6];
+    let rewards = [-0.1, -0.3, -0.1, -0.3, -0.1, -100.1];
+    let values = [0.0, 0.0, 0.0, 0.0, 2.0, 3.0];
+    let gae_of = |end, gamma| {
+        let (mut a, mut t) = ([0.0f32; 6], [0.0f32; 6]);
+        vehicle_gae(
+            &keys, &row_start, &rewards, &values, end, gamma, 1.0, &mut a, &mut t,
+        );
+        (a, t)
+    };
+    // gamma = lambda = 1: targets are the undiscounted returns along each vehicle's life.
+    let (a, t) = gae_of(EpisodeEnd::Truncated, 1.0);
+    // Truncated: vehicles 2 and 3 bootstrap with their value at the last step.
+    let want = [
+        -0.2,
+        -0.3 - 0.3 - 0.1 + 2.0,
+        -0.1,
+        -0.3 - 0.1 + 2.0,
+        -0.1 + 2.0,
+        -100.1 + 3.0,
+    ];
+    for k in 0..6 {
+        assert!((t[k] - want[k]).abs() < 1e-5, "target {k}: {t:?}");
+        assert!(
+            (a[k] - (want[k] - values[k])).abs() < 1e-5,
+            "adv {k}: {a:?}"
+        );
+    }
+    // Terminal (a wave's end): no bootstrap.
+    let (_, t) = gae_of(EpisodeEnd::Terminal, 1.0);
+    let want = [-0.2, -0.7, -0.1, -0.4, -0.1, -100.1];
+    for k in 0..6 {
+        assert!((t[k] - want[k]).abs() < 1e-5, "terminal target {k}: {t:?}");
+    }
+    // Discounted: gamma = 0.5, lambda = 1, vehicle 1: -0.1 + 0.5 (-0.1).
+    let (_, t) = gae_of(EpisodeEnd::Terminal, 0.5);
+    assert!((t[0] + 0.15).abs() < 1e-6, "{t:?}");
+}
+
+#[test]
+fn a_tiny_ppo_and_ma_ppo_iteration_with_vehicle_credit_runs() {
+    for algo in [Algo::Ppo, Algo::MaPpo] {
+        let init = initial();
+        let before = init.policy.clone();
+        let opts = tiny_options_with(algo, &["--ppo-credit", "vehicle"]);
+        let mut t = PpoTrainer::new(opts, init).expect("trainer");
+        let r = t.train_step().expect("iteration");
+        assert!(
+            r.real_steps > 0 && r.policy_updated && r.update.steps > 0,
+            "{r:?}"
+        );
+        assert!(r.update.value_loss.is_finite() && r.update.value_loss > 0.0);
+        assert!(
+            r.update.value_grad_norm > 0.0,
+            "the per-vehicle critic is trained"
+        );
+        assert!(t.policy().net != before.net, "{algo:?}: the policy moved");
+        if algo == Algo::MaPpo {
+            assert!(r.virtual_starts > 0 && r.virtual_samples > 0, "{r:?}");
+            assert!(r
+                .virtual_update
+                .is_some_and(|u| u.steps > 0 && u.value_loss > 0.0));
+        }
+        let file = t.policy_file(None);
+        let text = serde_json::to_string(&file).expect("file");
+        assert!(
+            text.contains("\"credit\":\"vehicle\""),
+            "recorded in the file"
+        );
+    }
+}
+
+#[test]
+fn a_virtual_rollout_with_vehicle_credit_gives_one_advantage_per_start_row() {
+    let sim = busy_sim();
+    let p = policy();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let critic = Critic::new(&mut rng).expect("critic");
+    let vc = VehicleCritic::new(&mut rng).expect("vehicle critic");
+    let actor = Actor {
+        policy: &p,
+        critic: &critic,
+        vehicle_critic: Some(&vc),
+    };
+    let mut scene: Vec<SceneVehicle> = Vec::new();
+    scene_of(sim.vehicles(), &mut scene);
+    let mut d = Decision::default();
+    let (cycle, queues) = (sim.step_index(), sim.queue_lengths());
+    d.decide(&actor, &scene, cycle, queues, 2400.0, &mut rng);
+    assert_eq!(d.vehicle_values.len(), scene.len());
+    let start = VirtualStart {
+        scene: scene.clone(),
+        queues,
+        flow_vph: 2400.0,
+        cycle,
+        features: d.features.clone(),
+        wave: false,
+    };
+    let mut out = Samples::default();
+    let mut ws = VirtualWorkspace::default();
+    extend(&start, &actor, 20, 0.99, 0.95, &mut rng, &mut ws, &mut out);
+    assert!(out.has_row_advantages() && out.rows() == scene.len());
+    assert!(out.row_advantage.iter().all(|a| a.is_finite()));
+    // Targets are the advantages plus the start values.
+    for k in 0..scene.len() {
+        let v0 = out.row_target[k] - out.row_advantage[k];
+        assert!((v0 - d.vehicle_values[k]).abs() < 1e-3, "{k}");
+    }
+    // Rows differ: each vehicle has its own advantage.
+    let first = out.row_advantage[0];
+    assert!(out.row_advantage.iter().any(|&a| (a - first).abs() > 1e-4));
 }

@@ -9,14 +9,18 @@
 
 use super::actor::Actor;
 use super::config::PpoConfig;
+use super::credit::{Credit, VehicleCritic};
 use super::critic::Critic;
 use super::real_rollout::{run_real, RealEpisode, RealSettings};
 use super::samples::Samples;
-use super::update::{update, Optimisers, UpdateSettings, UpdateStats, UpdateWorkspace};
+use super::update::{
+    update, Optimisers, UpdateSettings, UpdateStats, UpdateWorkspace, VehicleCriticMut,
+};
 use super::virtual_rollout::{extend, VirtualStart, VirtualWorkspace};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, LOG_STD_RANGE};
 use crate::control::policy::Provenance;
 use crate::learn::seeds::stream_rng;
+use crate::learn::traffic::bc::SetAdam;
 use crate::learn::traffic::collect::Source;
 use crate::learn::traffic::trainer::{test_figures, validate, Validation, TRAIN_SEED_LIMIT};
 use crate::learn::traffic::{TrafficTrainConfig, TrafficTrainError};
@@ -134,6 +138,9 @@ struct Checkpoint {
     policy: SetPolicy,
     critic: Critic,
     opt: Optimisers,
+    /// The per-vehicle critic and its Adam state (vehicle credit).
+    #[serde(default)]
+    vehicle_critic: Option<(VehicleCritic, SetAdam)>,
     best: Option<(f64, u32, SetPolicy)>,
     wall_s: f64,
     real_samples: u64,
@@ -175,6 +182,14 @@ impl PpoTrainer {
         init.policy.validate()?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed ^ 0xc417);
         let critic = Critic::new(&mut rng)?;
+        let vehicle_critic = match opts.ppo.ppo_credit {
+            Credit::Team => None,
+            Credit::Vehicle => {
+                let vc = VehicleCritic::new(&mut rng)?;
+                let opt = SetAdam::for_net(&vc.net);
+                Some((vc, opt))
+            }
+        };
         let mut policy = init.policy;
         if let Some(ls) = opts.ppo.ppo_log_std {
             policy.log_std = ls.clamp(LOG_STD_RANGE[0], LOG_STD_RANGE[1]);
@@ -190,6 +205,7 @@ impl PpoTrainer {
             opt: Optimisers::new(&policy, &critic),
             policy,
             critic,
+            vehicle_critic,
             best: None,
             wall_s: 0.0,
             real_samples: 0,
@@ -217,6 +233,14 @@ impl PpoTrainer {
             serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
         ck.policy.validate()?;
         ck.critic.validate()?;
+        if let Some((vc, _)) = &ck.vehicle_critic {
+            vc.validate()?;
+        }
+        if (ck.ppo.ppo_credit == Credit::Vehicle) != ck.vehicle_critic.is_some() {
+            return Err(TrafficTrainError::Config(
+                "checkpoint: --ppo-credit and the per-vehicle critic disagree".into(),
+            ));
+        }
         if let Some(n) = iterations {
             ck.ppo.ppo_iterations = n;
         }
@@ -308,6 +332,7 @@ impl PpoTrainer {
         let actor = Actor {
             policy: &self.ck.policy,
             critic: &self.ck.critic,
+            vehicle_critic: self.ck.vehicle_critic.as_ref().map(|(vc, _)| vc),
         };
         let indexed: Vec<(usize, RealEpisode)> = plans.into_iter().enumerate().collect();
         let share = crate::parallel::share_len(indexed.len(), threads);
@@ -353,15 +378,7 @@ impl PpoTrainer {
         };
         samples.normalize_advantages();
         let mut rng = stream_rng(seed, SHUFFLE_STREAM, u64::from(it), 0);
-        let real_update = update(
-            &mut self.ck.policy,
-            &mut self.ck.critic,
-            &mut self.ck.opt,
-            &samples,
-            &us,
-            &mut rng,
-            &mut self.ws,
-        );
+        let real_update = self.update(&samples, &us, &mut rng);
         let update_s = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
         let mut virtual_update = None;
@@ -372,15 +389,7 @@ impl PpoTrainer {
             virtual_starts = vs.steps() as u64;
             let mut vs = vs;
             vs.normalize_advantages();
-            virtual_update = Some(update(
-                &mut self.ck.policy,
-                &mut self.ck.critic,
-                &mut self.ck.opt,
-                &vs,
-                &us,
-                &mut rng,
-                &mut self.ws,
-            ));
+            virtual_update = Some(self.update(&vs, &us, &mut rng));
         }
         let virtual_s = t2.elapsed().as_secs_f64();
         self.ck.iterations_done = it;
@@ -403,6 +412,30 @@ impl PpoTrainer {
         })
     }
 
+    /// One update of the networks on `samples`.
+    fn update<R: Rng>(
+        &mut self,
+        samples: &Samples,
+        us: &UpdateSettings,
+        rng: &mut R,
+    ) -> UpdateStats {
+        let ck = &mut self.ck;
+        let vehicle = ck
+            .vehicle_critic
+            .as_mut()
+            .map(|(critic, opt)| VehicleCriticMut { critic, opt });
+        update(
+            &mut ck.policy,
+            &mut ck.critic,
+            &mut ck.opt,
+            vehicle,
+            samples,
+            us,
+            rng,
+            &mut self.ws,
+        )
+    }
+
     /// Virtual samples from `starts` with the current policy, over `threads`; returns them
     /// and the virtual vehicle-steps.
     fn virtual_samples(&self, starts: &[VirtualStart], it: u32, threads: usize) -> (Samples, u64) {
@@ -410,6 +443,7 @@ impl PpoTrainer {
         let actor = Actor {
             policy: &self.ck.policy,
             critic: &self.ck.critic,
+            vehicle_critic: self.ck.vehicle_critic.as_ref().map(|(vc, _)| vc),
         };
         let share = crate::parallel::share_len(starts.len(), threads);
         let seed = self.ck.seed;
@@ -545,8 +579,9 @@ impl PpoTrainer {
     pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
         let (it, policy) = self.shipped();
         let config = serde_json::json!({
-            "method": format!("{} on the delay reward, from {}", self.ck.algo.name(), self.ck.init_origin),
+            "method": format!("{} on the delay reward ({} credit), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), self.ck.init_origin),
             "algo": self.ck.algo.name(),
+            "credit": credit_name(self.ck.ppo.ppo_credit),
             "seed": self.ck.seed,
             "shipped_iteration": it,
             "best_validation_score": self.ck.best.as_ref().map(|b| b.0),
@@ -600,6 +635,13 @@ impl PpoTrainer {
         let text = serde_json::to_string(&self.ck).map_err(|e| fail(e.to_string()))?;
         crate::control::policy::file::write_atomic(&path, text.as_bytes())
             .map_err(|e| fail(e.to_string()))
+    }
+}
+
+fn credit_name(c: Credit) -> &'static str {
+    match c {
+        Credit::Team => "team",
+        Credit::Vehicle => "vehicle",
     }
 }
 

@@ -4,8 +4,10 @@
 //! per-agent clipped surrogate with a shared advantage), averaged over the rows; the mean
 //! is `MEAN_SCALE_MPS2 * net(o_i)`, the log-std is shared. Critic: squared error on the
 //! value targets, per scene. One Adam step per network per minibatch after global
-//! gradient-norm clipping (the policy's norm counts the log-std).
+//! gradient-norm clipping (the policy's norm counts the log-std). Under vehicle credit each
+//! row carries its own advantage and the per-vehicle critic is fitted per row instead.
 
+use super::credit::{VehicleCritic, VehicleCriticBatch, VehicleCriticWorkspace};
 use super::critic::{Critic, CriticBatch, CriticWorkspace};
 use super::samples::{PolicyBatch, Samples};
 use crate::control::policy::set::{SetPolicy, LOG_STD_RANGE, MEAN_SCALE_MPS2};
@@ -89,7 +91,17 @@ pub struct UpdateWorkspace {
     critic: CriticBatch,
     cache: SetCache,
     critic_ws: CriticWorkspace,
+    vehicle: VehicleCriticBatch,
+    vehicle_ws: VehicleCriticWorkspace,
     d_out: DMatrix<f32>,
+}
+
+/// The per-vehicle critic and its optimiser (vehicle credit).
+pub struct VehicleCriticMut<'a> {
+    /// The critic.
+    pub critic: &'a mut VehicleCritic,
+    /// Its Adam state.
+    pub opt: &'a mut SetAdam,
 }
 
 /// Policy loss and gradient of one minibatch (ADDED to `grads`; `d_log_std` set).
@@ -150,11 +162,15 @@ fn policy_loss_grad(
     out
 }
 
-/// Runs one update on `samples` (advantages as given: standardise them first).
+/// Runs one update on `samples` (advantages as given: standardise them first). When the
+/// rows carry their own advantages and `vehicle` is given, the per-vehicle critic is trained
+/// on the rows' targets in place of the centralised one.
+#[allow(clippy::too_many_arguments)]
 pub fn update<R: Rng + ?Sized>(
     policy: &mut SetPolicy,
     critic: &mut Critic,
     opt: &mut Optimisers,
+    mut vehicle: Option<VehicleCriticMut<'_>>,
     samples: &Samples,
     s: &UpdateSettings,
     rng: &mut R,
@@ -168,16 +184,30 @@ pub fn update<R: Rng + ?Sized>(
     let mut order: Vec<usize> = (0..n).collect();
     let mut pg = policy.net.grads();
     let mut cg = critic.net.grads();
+    let per_row = samples.has_row_advantages() && vehicle.is_some();
+    let mut vg = vehicle.as_ref().map(|v| v.critic.net.grads());
     'epochs: for _ in 0..s.epochs {
         order.shuffle(rng);
         for steps in order.chunks(s.minibatch_steps.max(1)) {
-            samples.gather(steps, &mut ws.policy, &mut ws.critic);
-            cg.encoder.zero();
-            cg.head.zero();
-            stats.value_loss += critic.loss_grad(&ws.critic, &mut ws.critic_ws, &mut cg);
-            stats.value_grad_norm +=
-                opt.critic
-                    .step_net(&mut critic.net, &mut cg, s.lr_critic, s.max_grad_norm);
+            samples.gather(steps, &mut ws.policy, &mut ws.critic, &mut ws.vehicle);
+            match (&mut vehicle, &mut vg) {
+                (Some(v), Some(g)) if per_row => {
+                    g.encoder.zero();
+                    g.head.zero();
+                    stats.value_loss += v.critic.loss_grad(&ws.vehicle, &mut ws.vehicle_ws, g);
+                    stats.value_grad_norm +=
+                        v.opt
+                            .step_net(&mut v.critic.net, g, s.lr_critic, s.max_grad_norm);
+                }
+                _ => {
+                    cg.encoder.zero();
+                    cg.head.zero();
+                    stats.value_loss += critic.loss_grad(&ws.critic, &mut ws.critic_ws, &mut cg);
+                    stats.value_grad_norm +=
+                        opt.critic
+                            .step_net(&mut critic.net, &mut cg, s.lr_critic, s.max_grad_norm);
+                }
+            }
             if s.lr_policy > 0.0 && !ws.policy.log_prob.is_empty() {
                 pg.encoder.zero();
                 pg.head.zero();

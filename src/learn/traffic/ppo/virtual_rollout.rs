@@ -14,9 +14,12 @@
 //!   end.
 //! - **Sample**: the start state's rows, the first sampled commands and their
 //!   log-probabilities, with the team advantage `sum_{l<D} (gamma lambda)^l delta_l`,
-//!   `delta_l = r_l + gamma V(s_{l+1}) - V(s_l)`, and value target `A + V(s_0)`.
+//!   `delta_l = r_l + gamma V(s_{l+1}) - V(s_l)`, and value target `A + V(s_0)`; under
+//!   vehicle credit one such advantage per start row, over the vehicle's own rewards and
+//!   the per-vehicle critic's values, ended when it passes or collides.
 
 use super::actor::{Actor, Decision};
+use super::credit::vehicle_rewards;
 use super::reward::delay_reward;
 use super::samples::Samples;
 use crate::control::policy::set::SetFeatures;
@@ -52,6 +55,11 @@ pub struct VirtualWorkspace {
     poses: Vec<Pose>,
     pairs: Vec<(usize, usize)>,
     hit: Vec<bool>,
+    /// Vehicle credit: row of the start state of each current vehicle.
+    origin: Vec<usize>,
+    rewards: Vec<f32>,
+    adv: Vec<f32>,
+    prev_v: Vec<f32>,
 }
 
 /// Extends `start` to depth `depth` and appends its one sample to `out` (advantage and
@@ -82,22 +90,13 @@ pub fn extend<R: Rng + ?Sized>(
         0.0,
         StepEnd::Continue,
     );
+    if actor.vehicle_critic.is_some() {
+        return extend_vehicles(start, actor, (depth, gamma, lambda), rng, ws, out);
+    }
     let (mut adv, mut coef, mut prev_v, mut steps) = (0.0f32, 1.0f32, v0, 0u64);
     for l in 0..depth {
-        let n = ws.vehicles.len();
+        let n = advance(ws);
         steps += n as u64;
-        ws.poses.clear();
-        for (v, &a) in ws.vehicles.iter_mut().zip(&d.command_mps2) {
-            (v.s_m, v.speed_mps) = step_prior(v.s_m, v.speed_mps, a);
-            ws.poses.push(v.route.pose(v.s_m));
-        }
-        overlapping_pairs(&ws.poses, |_| true, |_, _| true, &mut ws.pairs);
-        ws.hit.clear();
-        ws.hit.resize(n, false);
-        for &(i, j) in &ws.pairs {
-            ws.hit[i] = true;
-            ws.hit[j] = true;
-        }
         let collided = ws.hit.iter().filter(|&&h| h).count();
         let mut k = 0;
         let hit = &ws.hit;
@@ -112,14 +111,114 @@ pub fn extend<R: Rng + ?Sized>(
             break;
         }
         let cycle = start.cycle + u64::from(l) + 1;
-        d.decide(actor, &ws.vehicles, cycle, queues, flow, rng);
-        adv += coef * (reward + gamma * d.value - prev_v);
+        ws.decision
+            .decide(actor, &ws.vehicles, cycle, queues, flow, rng);
+        adv += coef * (reward + gamma * ws.decision.value - prev_v);
         coef *= gamma * lambda;
-        prev_v = d.value;
+        prev_v = ws.decision.value;
     }
     out.advantage.resize(out.steps() - 1, 0.0);
     out.target.resize(out.steps() - 1, 0.0);
     out.advantage.push(adv);
     out.target.push(adv + v0);
+    steps
+}
+
+/// One step of the scene on the prior model with the decision's commands; marks in `hit`
+/// the vehicles whose bodies overlap another's. Returns the vehicles stepped.
+fn advance(ws: &mut VirtualWorkspace) -> usize {
+    let n = ws.vehicles.len();
+    ws.poses.clear();
+    for (v, &a) in ws.vehicles.iter_mut().zip(&ws.decision.command_mps2) {
+        (v.s_m, v.speed_mps) = step_prior(v.s_m, v.speed_mps, a);
+        ws.poses.push(v.route.pose(v.s_m));
+    }
+    overlapping_pairs(&ws.poses, |_| true, |_, _| true, &mut ws.pairs);
+    ws.hit.clear();
+    ws.hit.resize(n, false);
+    for &(i, j) in &ws.pairs {
+        ws.hit[i] = true;
+        ws.hit[j] = true;
+    }
+    n
+}
+
+/// Vehicle credit: the rest of [`extend`] once the start state is decided and pushed; each
+/// start row gets its own D-step advantage `sum_l (gamma lambda)^l delta_{i,l}` over its own
+/// rewards ([`vehicle_rewards`]) and per-vehicle values, ended (value 0 after) when it passes
+/// or collides, and for a wave when the rollout ends; target `A_i + V_i(s_0)`.
+fn extend_vehicles<R: Rng + ?Sized>(
+    start: &VirtualStart,
+    actor: &Actor<'_>,
+    (depth, gamma, lambda): (u32, f32, f32),
+    rng: &mut R,
+    ws: &mut VirtualWorkspace,
+    out: &mut Samples,
+) -> u64 {
+    let (queues, flow) = (start.queues, start.flow_vph);
+    let n0 = ws.vehicles.len();
+    ws.origin.clear();
+    ws.origin.extend(0..n0);
+    ws.adv.clear();
+    ws.adv.resize(n0, 0.0);
+    ws.prev_v.clone_from(&ws.decision.vehicle_values);
+    let v0 = ws.prev_v.clone();
+    let (mut coef, mut steps) = (1.0f32, 0u64);
+    for l in 0..depth {
+        if ws.vehicles.is_empty() {
+            break;
+        }
+        let n = advance(ws);
+        steps += n as u64;
+        let hit = &ws.hit;
+        vehicle_rewards(&ws.vehicles, queues, |k| hit[k], &mut ws.rewards);
+        let gone: Vec<bool> = (0..n)
+            .map(|k| hit[k] || has_passed(ws.vehicles[k].route, ws.vehicles[k].s_m))
+            .collect();
+        let ends_all = start.wave && (gone.iter().all(|&g| g) || hit.iter().any(|&h| h));
+        // Vehicles that leave (or every vehicle, when a wave's rollout ends): no value after.
+        for k in 0..n {
+            if gone[k] || ends_all {
+                let i = ws.origin[k];
+                ws.adv[i] += coef * (ws.rewards[k] - ws.prev_v[i]);
+            }
+        }
+        if ends_all {
+            break;
+        }
+        let mut k = 0;
+        ws.vehicles.retain(|_| {
+            k += 1;
+            !gone[k - 1]
+        });
+        let mut k = 0;
+        ws.origin.retain(|_| {
+            k += 1;
+            !gone[k - 1]
+        });
+        let kept: Vec<f32> = (0..n)
+            .filter(|&k| !gone[k])
+            .map(|k| ws.rewards[k])
+            .collect();
+        let cycle = start.cycle + u64::from(l) + 1;
+        ws.decision
+            .decide(actor, &ws.vehicles, cycle, queues, flow, rng);
+        for (k, &i) in ws.origin.iter().enumerate() {
+            let v = ws.decision.vehicle_values[k];
+            ws.adv[i] += coef * (kept[k] + gamma * v - ws.prev_v[i]);
+            ws.prev_v[i] = v;
+        }
+        coef *= gamma * lambda;
+    }
+    out.advantage.resize(out.steps() - 1, 0.0);
+    out.target.resize(out.steps() - 1, 0.0);
+    out.advantage.push(0.0);
+    out.target.push(0.0);
+    let rows = out.rows();
+    out.row_advantage.resize(rows - n0, 0.0);
+    out.row_target.resize(rows - n0, 0.0);
+    out.row_advantage.extend_from_slice(&ws.adv);
+    out.row_target
+        .extend(ws.adv.iter().zip(&v0).map(|(&a, &v)| a + v));
     steps
 }
