@@ -373,15 +373,39 @@ impl SetNet {
             let (mean_col, max_col) = ((own + h) * n, (own + embed + h) * n);
             data[mean_col..mean_col + n].fill(0.0);
             data[max_col..max_col + n].fill(0.0);
-            for (p, &o) in batch.owner.iter().enumerate() {
-                let (o, e) = (o as usize, enc[h * m + p]);
-                data[mean_col + o] += e;
-                let best = &mut pool.argmax[o * embed + h];
-                if *best == u32::MAX || e > data[max_col + o] {
-                    *best = p as u32;
-                    data[max_col + o] = e;
+        }
+        // Pairs come in runs of one owner (a scene's features list each vehicle's pairs
+        // together): each run is pooled in registers, then merged into its owner's entries
+        // (in pair order, so a max tie keeps the earlier pair, as one pass over pairs would).
+        let mut start = 0;
+        while start < m {
+            let o = batch.owner[start] as usize;
+            let len = batch.owner[start..]
+                .iter()
+                .take_while(|&&x| x as usize == o)
+                .count();
+            for h in 0..embed {
+                let run = &enc[h * m + start..h * m + start + len];
+                let (mut sum, mut best, mut arg) = (0.0f32, run[0], 0usize);
+                for (k, &e) in run.iter().enumerate() {
+                    sum += e;
+                    if e > best {
+                        best = e;
+                        arg = k;
+                    }
+                }
+                let (mean_col, max_col) = ((own + h) * n, (own + embed + h) * n);
+                data[mean_col + o] += sum;
+                let slot = &mut pool.argmax[o * embed + h];
+                if *slot == u32::MAX || best > data[max_col + o] {
+                    *slot = (start + arg) as u32;
+                    data[max_col + o] = best;
                 }
             }
+            start += len;
+        }
+        for h in 0..embed {
+            let mean_col = (own + h) * n;
             for i in 0..n {
                 data[mean_col + i] /= pool.count[i].max(1) as f32;
             }
