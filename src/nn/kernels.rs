@@ -8,16 +8,7 @@
 //! instances are selected at run time when the CPU supports them, so no `-C target-cpu` flag
 //! is required.
 
-use super::activation::tanh_fast;
-
-#[inline(always)]
-fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
-    if FMA {
-        a.mul_add(b, c)
-    } else {
-        a * b + c
-    }
-}
+use super::activation::{madd, tanh_with};
 
 /// Outputs `col0..col0+BW` of one dense layer.
 #[inline(always)]
@@ -155,7 +146,7 @@ fn forward_generic<const FMA: bool, const WIDE: bool>(job: Job<'_>) {
         dense::<FMA, WIDE>(w, b, src, dst);
         if !last {
             for v in dst.iter_mut() {
-                *v = tanh_fast(*v);
+                *v = tanh_with::<FMA>(*v);
             }
         }
     }
