@@ -1,13 +1,14 @@
 //! The shipped policies' commands, as the real-time controllers compute them (fast tanh,
 //! batched products, pooling), on fixed scenes:
 //!
-//! - against the commands recorded at commit f6636a0 (before the set policy's compute work,
-//!   `tests/data/shipped_commands.json`): within 1e-5 m/s^2 on every vehicle;
+//! - against the commands recorded with the exact code of commit f6636a0 (before the set
+//!   policy's compute work, `tests/data/shipped_commands.json`; `traffic.json`, added later,
+//!   recorded with the code it was added at): within 1e-5 m/s^2 on every vehicle;
 //! - against a plain f64 evaluation of the same networks with the standard `tanh`: within
 //!   5e-5 m/s^2 (f32 arithmetic alone is 1.8e-5 away on `traffic.json`, at f6636a0 too).
 //!
 //! `CROSSWAY_RECORD_COMMANDS=1 cargo test --release --test shipped_commands` rewrites the
-//! recorded file from the code at hand.
+//! recorded file from the code at hand (keep the entries of files that did not change).
 
 use crossway::control::policy::guard::is_past_exit;
 use crossway::control::policy::observation::{clear_slots, write_slot};
@@ -27,10 +28,11 @@ const EXACT_TOLERANCE_MPS2: f64 = 5e-5;
 /// The recorded commands.
 const RECORDED: &str = "tests/data/shipped_commands.json";
 /// The policies checked.
-const SET_POLICIES: [&str; 3] = [
+const SET_POLICIES: [&str; 4] = [
     "policies/traffic.json",
     "policies/traffic-vics-bc.json",
     "policies/traffic-fcfs-bc.json",
+    "policies/traffic-vics-bc-s3.json",
 ];
 /// The eight-slot policy checked.
 const SLOT_POLICY: &str = "policies/ma-ppo.json";
