@@ -50,10 +50,12 @@ pub use supervised::Supervised;
 /// of the accumulated noise (docs/supervisor.md says why 3, and what 4 costs).
 pub const K_SIGMA_DEFAULT: f64 = 3.0;
 
-/// Default of [`SupervisorConfig::progress_after_cycles`]: 3 s of standing.
+/// Default of [`SupervisorConfig::progress_after_cycles`]: 3 s of crawling.
 pub const PROGRESS_AFTER_CYCLES_DEFAULT: u32 = 30;
-/// Below this speed (m/s) the head of the priority list counts as standing.
-pub const STANDING_SPEED_MPS: f64 = 0.5;
+/// Below this speed (m/s) the head of the priority list counts as crawling: held by its
+/// controller. A learned policy that creeps at 0.5-1 m/s holds the list as surely as one
+/// that stops (a first rule at 0.5 m/s let such a run stand 60 s without a vehicle passing).
+pub const CRAWLING_SPEED_MPS: f64 = 2.0;
 /// Least command (m/s^2) proposed for a head of the list the progress rule moves.
 pub const PROGRESS_ACCEL_MPS2: f64 = 2.0;
 
@@ -63,13 +65,14 @@ pub struct SupervisorConfig {
     /// The per-step noise bound protected against.
     pub noise: NoiseBound,
     /// The progress rule: once the first vehicle of the priority list still short of its
-    /// exit has stood (below [`STANDING_SPEED_MPS`]) this many cycles, its proposed command is
+    /// exit has crawled (below [`CRAWLING_SPEED_MPS`]) this many cycles, its proposed command is
     /// raised to at least [`PROGRESS_ACCEL_MPS2`] until it leaves the head (it passes, or the
     /// list changes), and then checked like any other. Nobody yields to a vehicle that is
     /// first in the list, so it can always go; a controller that holds it (a learned one that
-    /// creeps) would otherwise hold everyone behind it. Full braking is taken as a deliberate
-    /// hold and left alone (the coordinator's last resort brakes everyone), as are commands that
-    /// are not numbers. `None`: off.
+    /// creeps) would otherwise hold everyone behind it. A command of exactly full braking
+    /// (-5 m/s^2, what the coordinator's last resort sends everyone) is taken as a deliberate
+    /// hold and left alone, as are commands that are not numbers; a raw command below -5 (a
+    /// policy's output before the clamp) is not a hold. `None`: off.
     pub progress_after_cycles: Option<u32>,
 }
 
@@ -101,14 +104,14 @@ impl SupervisorConfig {
     }
 }
 
-/// The progress rule's memory: which vehicle heads the list and how long it has stood.
+/// The progress rule's memory: which vehicle heads the list and how long it has crawled.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct HeadWatch {
     /// Key of the first vehicle of the list still short of its exit, last cycle.
     key: Option<usize>,
-    /// Cycles it has stood in a row.
-    standing_cycles: u32,
-    /// The rule moves it (set once it has stood long enough, kept while it heads the list).
+    /// Cycles it has crawled in a row.
+    slow_cycles: u32,
+    /// The rule moves it (set once it has crawled long enough, kept while it heads the list).
     moving_it: bool,
 }
 
@@ -219,20 +222,16 @@ impl Supervisor {
             return None;
         };
         let v = &vehicles[i];
-        let standing = v.speed_mps < STANDING_SPEED_MPS;
+        let slow = v.speed_mps < CRAWLING_SPEED_MPS;
         if self.head.key != Some(v.key) {
             self.head = HeadWatch {
                 key: Some(v.key),
-                standing_cycles: 0,
+                slow_cycles: 0,
                 moving_it: false,
             };
         }
-        self.head.standing_cycles = if standing {
-            self.head.standing_cycles + 1
-        } else {
-            0
-        };
-        if self.head.standing_cycles >= after {
+        self.head.slow_cycles = if slow { self.head.slow_cycles + 1 } else { 0 };
+        if self.head.slow_cycles >= after {
             self.head.moving_it = true;
         }
         self.head.moving_it.then_some(i)
@@ -414,7 +413,7 @@ impl Supervisor {
                 }
             } else if move_head == Some(i)
                 && accel_mps2[i] < PROGRESS_ACCEL_MPS2
-                && accel_mps2[i] > -ACCEL_MAX_MPS2
+                && accel_mps2[i] != -ACCEL_MAX_MPS2
             {
                 // Progress: the head goes at least this hard, if the property allows.
                 match self.decide(vehicles, i, PROGRESS_ACCEL_MPS2) {
