@@ -168,10 +168,10 @@ pub fn vehicle_gae(
     }
 }
 
-/// Appends to `out` the critic's own rows of a scene: each vehicle's own features, then the
-/// scene's.
-pub fn critic_rows(features: &SetFeatures, scene: &[f32; SCENE_DIM], out: &mut Vec<f32>) {
-    for row in features.own.chunks_exact(OWN_DIM) {
+/// Appends to `out` the critic's own rows of a scene: each vehicle's own features (`own`,
+/// `OWN_DIM` per vehicle), then the scene's.
+pub fn critic_rows(own: &[f32], scene: &[f32], out: &mut Vec<f32>) {
+    for row in own.chunks_exact(OWN_DIM) {
         out.extend_from_slice(row);
         out.extend_from_slice(scene);
     }
@@ -256,7 +256,7 @@ impl VehicleCritic {
             return;
         }
         s.own.clear();
-        critic_rows(features, scene, &mut s.own);
+        critic_rows(&features.own, scene, &mut s.own);
         let y = s.out.get_or_insert_with(|| DMatrix::zeros(0, 0));
         let batch = SetBatch {
             own: &s.own,

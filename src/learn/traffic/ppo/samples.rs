@@ -244,10 +244,7 @@ impl Samples {
                 let scene = &self.scene[t * SCENE_DIM..(t + 1) * SCENE_DIM];
                 let own = &self.own[r0 * OWN_DIM..r1 * OWN_DIM];
                 let base = vehicle.target.len() as u32;
-                for row in own.chunks_exact(OWN_DIM) {
-                    vehicle.own.extend_from_slice(row);
-                    vehicle.own.extend_from_slice(scene);
-                }
+                super::credit::critic_rows(own, scene, &mut vehicle.own);
                 vehicle
                     .pairs
                     .extend_from_slice(&self.pairs[p0 * PAIR_DIM..p1 * PAIR_DIM]);
