@@ -8,6 +8,7 @@ use super::{BcTeacher, TeacherSpec, TrafficTrainError};
 use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
+use crate::control::policy::PolicyController;
 use crate::control::supervisor::{Supervised, SupervisorConfig};
 use crate::control::vics::{Vics, VicsConfig};
 use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
@@ -67,14 +68,20 @@ pub struct Collected {
     pub passed: u64,
 }
 
-/// The teacher: `fcfs` or `vics` behind the supervisor. VICS runs on a [`ManualClock`] that
-/// is never advanced, so its wall-clock budget never cuts a solve: the fixed iteration cap
-/// `spec.vics_max_iterations` bounds the work, and the labels are the same on any machine
-/// and under any load.
-pub fn teacher(world: &WorldParams, spec: TeacherSpec) -> Result<Supervised, TrafficTrainError> {
-    let inner: Box<dyn Controller> = match spec.kind {
-        BcTeacher::Fcfs => Box::new(Fcfs::default()),
-        BcTeacher::Vics => {
+/// The teacher of an episode from `source`: `fcfs` or `vics` behind the supervisor, or on
+/// the paper's waves the eight-slot policy `spec.wave_policy` if given. VICS runs on a
+/// [`ManualClock`] that is never advanced, so its wall-clock budget never cuts a solve: the
+/// fixed iteration cap `spec.vics_max_iterations` bounds the work, and the labels are the
+/// same on any machine and under any load.
+pub fn teacher(
+    world: &WorldParams,
+    spec: &TeacherSpec,
+    source: Source,
+) -> Result<Supervised, TrafficTrainError> {
+    let inner: Box<dyn Controller> = match (spec.kind, &spec.wave_policy, source) {
+        (_, Some(file), Source::Wave) => Box::new(PolicyController::from_file((**file).clone())),
+        (BcTeacher::Fcfs, _, _) => Box::new(Fcfs::default()),
+        (BcTeacher::Vics, _, _) => {
             let mut config = VicsConfig::fallback();
             config.max_iterations = spec.vics_max_iterations.max(1);
             let mut vics = Vics::new(config);
@@ -146,7 +153,7 @@ pub fn collect(
     policy: &SetPolicy,
     world: &WorldParams,
     stride: u64,
-    spec: TeacherSpec,
+    spec: &TeacherSpec,
 ) -> Result<Collected, TrafficTrainError> {
     let learner = || Box::new(SetPolicyController::new(policy.clone())) as Box<dyn Controller>;
     let driver: Option<Box<dyn Controller>> = match plan.driver {
@@ -158,7 +165,7 @@ pub fn collect(
         )?)),
     };
     let mut r = Runner {
-        teacher: teacher(world, spec)?,
+        teacher: teacher(world, spec, plan.source)?,
         driver,
         features: SetFeatures::default(),
         label: Vec::new(),

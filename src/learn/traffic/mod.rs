@@ -27,8 +27,11 @@ mod tests;
 
 pub use trainer::{TrafficTrainOptions, TrafficTrainer};
 
+use crate::control::policy::PolicyFile;
+use crate::scenario::WorldParams;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// The controller the DAgger rounds clone, always behind the supervisor.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -43,13 +46,16 @@ pub enum BcTeacher {
     Vics,
 }
 
-/// The teacher of a run: which controller, and VICS's iteration cap per solve.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The teacher of a run: which controller, VICS's iteration cap per solve, and the
+/// eight-slot policy that teaches the paper's waves instead, if any.
+#[derive(Debug, Clone)]
 pub struct TeacherSpec {
     /// Which controller.
     pub kind: BcTeacher,
     /// Most solver iterations per VICS solve (unused by `fcfs`).
     pub vics_max_iterations: u32,
+    /// Teacher of the paper's waves (behind the supervisor) in place of `kind`.
+    pub wave_policy: Option<Arc<PolicyFile>>,
 }
 
 impl TeacherSpec {
@@ -57,14 +63,25 @@ impl TeacherSpec {
     pub const FCFS: TeacherSpec = TeacherSpec {
         kind: BcTeacher::Fcfs,
         vics_max_iterations: 0,
+        wave_policy: None,
     };
 
-    /// The teacher `config` asks for.
-    pub fn of(config: &TrafficTrainConfig) -> Self {
-        Self {
+    /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
+    /// `world`) if given.
+    pub fn of(config: &TrafficTrainConfig, world: &WorldParams) -> Result<Self, TrafficTrainError> {
+        let wave_policy = match &config.bc_wave_policy {
+            None => None,
+            Some(path) => Some(Arc::new(PolicyFile::load(path, world).map_err(|e| {
+                TrafficTrainError::Config(format!(
+                    "--bc-wave-policy takes an eight-slot policy file (e.g. policies/ma-ppo.json): {e}"
+                ))
+            })?)),
+        };
+        Ok(Self {
             kind: config.bc_teacher,
             vics_max_iterations: config.bc_vics_iterations,
-        }
+            wave_policy,
+        })
     }
 }
 
@@ -143,6 +160,17 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "FILE")]
     #[serde(default)]
     pub bc_init: Option<PathBuf>,
+    /// Teacher of the paper's waves: this eight-slot policy file behind the supervisor
+    /// (e.g. `policies/ma-ppo.json`, the best controller on them) instead of `--bc-teacher`,
+    /// which still teaches open traffic.
+    #[arg(long, value_name = "FILE")]
+    #[serde(default)]
+    pub bc_wave_policy: Option<PathBuf>,
+    /// Weight of the validation waves' mean length in the validation score (s of delay per
+    /// step of mean length; 0: the score ignores the length).
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    #[serde(default)]
+    pub val_length_weight: f64,
 }
 
 /// Errors of set-policy training.

@@ -30,7 +30,7 @@ fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_reco
             driver: Driver::Teacher,
             seed: 11,
         };
-        let c = collect(&plan, &p, &world, 2, TeacherSpec::FCFS).expect("collects");
+        let c = collect(&plan, &p, &world, 2, &TeacherSpec::FCFS).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
         assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
         assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
@@ -55,7 +55,7 @@ fn regression_fits_the_teachers_commands() {
             seed,
         };
         data.push(
-            collect(&plan, &p, &world, 1, TeacherSpec::FCFS)
+            collect(&plan, &p, &world, 1, &TeacherSpec::FCFS)
                 .expect("collects")
                 .chunk,
         );
@@ -136,16 +136,69 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
         let vics = TeacherSpec {
             kind: BcTeacher::Vics,
             vics_max_iterations: DEFAULT_VICS_TEACHER_ITERATIONS,
+            wave_policy: None,
         };
-        let c = collect(&plan, &p, &world, 2, vics).expect("collects");
+        let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
         assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
         assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
-        let again = collect(&plan, &p, &world, 2, vics).expect("collects");
+        let again = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.chunk.data.target, again.chunk.data.target, "{source:?}");
-        let fcfs = collect(&plan, &p, &world, 2, TeacherSpec::FCFS).expect("collects");
+        let fcfs = collect(&plan, &p, &world, 2, &TeacherSpec::FCFS).expect("collects");
         assert_ne!(c.chunk.data.target, fcfs.chunk.data.target, "{source:?}");
     }
+}
+
+/// `--bc-wave-policy`: the eight-slot policy labels the paper's waves (without a collision,
+/// and not as fcfs would), while open traffic keeps the `--bc-teacher`'s labels.
+#[test]
+fn the_wave_policy_teaches_the_waves_only() {
+    let world = WorldParams::default();
+    let p = policy();
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/ma-ppo.json");
+    let config = {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            traffic: super::TrafficTrainConfig,
+        }
+        let Cli { traffic } =
+            clap::Parser::parse_from(["t", "--bc-wave-policy", file.to_str().expect("utf-8 path")]);
+        traffic
+    };
+    let spec = TeacherSpec::of(&config, &world).expect("loads the eight-slot file");
+    assert!(spec.wave_policy.is_some() && spec.kind == BcTeacher::Fcfs);
+    for (source, same_as_fcfs) in [
+        (Source::Wave, false),
+        (
+            Source::Traffic {
+                flow_vph: 1800.0,
+                duration_s: 15.0,
+            },
+            true,
+        ),
+    ] {
+        let plan = EpisodePlan {
+            source,
+            driver: Driver::Teacher,
+            seed: 11,
+        };
+        let c = collect(&plan, &p, &world, 2, &spec).expect("collects");
+        assert_eq!(c.collisions, 0, "{source:?}");
+        assert!(c.passed > 0, "{source:?}");
+        let fcfs = collect(&plan, &p, &world, 2, &TeacherSpec::FCFS).expect("collects");
+        assert_eq!(
+            c.chunk.data.target == fcfs.chunk.data.target,
+            same_as_fcfs,
+            "{source:?}"
+        );
+    }
+    // A set-policy file is refused with a message that says what to give.
+    let mut bad = config.clone();
+    bad.bc_wave_policy =
+        Some(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json"));
+    let err = TeacherSpec::of(&bad, &world).expect_err("a set file is refused");
+    assert!(err.to_string().contains("eight-slot"), "{err}");
 }
 
 /// One DAgger round with the VICS teacher, started from the shipped set policy

@@ -257,10 +257,11 @@ impl TrafficTrainer {
         let threads = self.opts.threads.max(1);
         let share = crate::parallel::share_len(plans.len(), threads);
         let (policy, world) = (&self.ck.policy, self.opts.world);
-        let (stride, spec) = (self.ck.config.bc_stride, TeacherSpec::of(&self.ck.config));
+        let stride = self.ck.config.bc_stride;
+        let spec = TeacherSpec::of(&self.ck.config, &world)?;
         let results = crate::parallel::run_parts(plans.chunks(share), |_, part| {
             part.iter()
-                .map(|p| collect(p, policy, &world, stride, spec))
+                .map(|p| collect(p, policy, &world, stride, &spec))
                 .collect::<Result<Vec<Collected>, _>>()
         });
         let (mut new_rows, mut vehicle_steps, mut collisions) = (0, 0, 0);
@@ -318,7 +319,7 @@ impl TrafficTrainer {
         validate(
             &self.ck.policy,
             &self.opts.world,
-            self.ck.config.val_window_s,
+            &self.ck.config,
             self.opts.threads,
         )
     }
@@ -379,7 +380,14 @@ impl TrafficTrainer {
             obj.insert("seed".into(), self.ck.seed.into());
             obj.insert("shipped_round".into(), round.into());
             let teacher = self.ck.config.bc_teacher.label();
-            obj.insert("method".into(), format!("dagger-bc of {teacher}").into());
+            let method = match &self.ck.config.bc_wave_policy {
+                None => format!("dagger-bc of {teacher}"),
+                Some(p) => format!(
+                    "dagger-bc of {teacher} (waves: supervised:policy {})",
+                    p.display()
+                ),
+            };
+            obj.insert("method".into(), method.into());
         }
         let provenance = Provenance {
             command: self.opts.command.clone(),
@@ -402,17 +410,19 @@ impl TrafficTrainer {
     }
 }
 
-/// Validation runs of `policy` (validation seeds only, `window_s` each): the bare policy at
-/// [`VAL_FLOWS_VPH`], the supervised one at the highest, and [`VAL_EPISODES`] paper episodes
-/// bare; the score (lower is better) is the supervised mean delay at the highest flow (s),
-/// plus 10 x bare collisions, plus 100 x the waves' collision rate, plus 1000 if the
-/// supervised run deadlocked.
+/// Validation runs of `policy` (validation seeds only, `config.val_window_s` each): the bare
+/// policy at [`VAL_FLOWS_VPH`], the supervised one at the highest, and [`VAL_EPISODES`]
+/// paper episodes bare; the score (lower is better) is the supervised mean delay at the
+/// highest flow (s), plus 10 x bare collisions, plus 100 x the waves' collision rate, plus
+/// `config.val_length_weight` x their mean length (steps), plus 1000 if the supervised run
+/// deadlocked.
 pub fn validate(
     policy: &SetPolicy,
     world: &WorldParams,
-    window_s: f64,
+    config: &TrafficTrainConfig,
     threads: usize,
 ) -> Result<Validation, TrafficTrainError> {
+    let window_s = config.val_window_s;
     let threads = threads.max(1);
     let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
     jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
@@ -438,6 +448,7 @@ pub fn validate(
     let score = delay
         + 10.0 * bare_collisions as f64
         + 100.0 * waves.collision_rate
+        + config.val_length_weight * waves.mean_episode_length
         + if supervised.deadlock { 1e3 } else { 0.0 };
     Ok(Validation {
         bare: all,

@@ -480,7 +480,7 @@ impl PpoTrainer {
         let v = validate(
             &self.ck.policy,
             &self.opts.world,
-            self.ck.traffic.val_window_s,
+            &self.ck.traffic,
             self.opts.threads,
         )?;
         if self
