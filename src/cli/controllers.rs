@@ -25,6 +25,11 @@ pub struct ControllerOptions {
     /// Wall-clock budget per VICS solve (ms).
     #[arg(long, value_name = "MS", default_value_t = 50.0)]
     pub vics_budget_ms: f64,
+    /// Most solver iterations per VICS solve [default: the controller's own cap, 800 for
+    /// `vics`]; with a large `--vics-budget-ms` the work, and so the commands, no longer
+    /// depend on the machine (the set-policy trainer's VICS teacher uses 100).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub vics_iterations: Option<u32>,
     /// Noise bound of `supervised:NAME` controllers, in standard deviations of one step's
     /// position noise (k * c1 must stay below 1/2).
     #[arg(long, value_name = "K", default_value_t = crossway::control::supervisor::K_SIGMA_DEFAULT)]
@@ -149,7 +154,10 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         help: "VICS MPC fallback (paper's cost + car following, stretch risk, priority order)",
         build: |i| {
             let o = i.options;
-            let config = VicsConfig::fallback().with_budget_ms(o.vics_budget_ms);
+            let mut config = VicsConfig::fallback().with_budget_ms(o.vics_budget_ms);
+            if let Some(n) = o.vics_iterations {
+                config.max_iterations = n;
+            }
             Ok(Box::new(Vics::new(config)))
         },
         open_traffic: OpenTrafficNeeds::STANDARD,
@@ -159,7 +167,10 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         help: "VICS exactly as in the paper (Sec. IV-B), solved with SLSQP",
         build: |i| {
             let o = i.options;
-            let config = VicsConfig::paper().with_budget_ms(o.vics_budget_ms);
+            let mut config = VicsConfig::paper().with_budget_ms(o.vics_budget_ms);
+            if let Some(n) = o.vics_iterations {
+                config.max_iterations = n;
+            }
             Ok(Box::new(Vics::new(config)))
         },
         open_traffic: OpenTrafficNeeds::STANDARD,

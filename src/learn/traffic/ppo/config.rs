@@ -70,6 +70,19 @@ pub struct PpoConfig {
     #[arg(long, value_enum, default_value_t = Credit::Team)]
     #[serde(default)]
     pub ppo_credit: Credit,
+    /// Real samples behind the safety supervisor: the simulator applies the supervised
+    /// commands, the policy is updated on the commands it proposed (the supervisor is part
+    /// of the environment), so it learns what the deployed `supervised:policy` does. MA-PPO's
+    /// virtual rollouts stay bare on the prior model.
+    #[arg(long)]
+    #[serde(default)]
+    pub ppo_supervised: bool,
+    /// With `--ppo-supervised`: cost of each command the supervisor replaced (s of delay, as
+    /// a vehicle-step costs 0.1 s), so the policy also learns to propose safe commands and
+    /// stays safe bare.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_intervention_cost_s: f64,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

@@ -1,5 +1,7 @@
 //! Real samples: one episode (a stretch of open traffic at one flow from an empty road, or
-//! one of the paper's waves) on the noisy simulators with the stochastic set policy, bare.
+//! one of the paper's waves) on the noisy simulators with the stochastic set policy, bare or
+//! behind the safety supervisor (`--ppo-supervised`: the simulator gets the supervised
+//! commands, the samples keep the proposed ones, each replaced command may cost reward).
 //! Every step is a sample (the scene's rows, the commands, the team delay reward, the
 //! critic's value); every `start_stride`-th non-empty state is kept as a start of MA-PPO's
 //! virtual rollouts. Under vehicle credit each row also gets its vehicle's reward and value,
@@ -14,6 +16,7 @@ use super::credit::{vehicle_rewards, EpisodeEnd};
 use super::reward::delay_reward;
 use super::samples::Samples;
 use super::virtual_rollout::VirtualStart;
+use crate::control::supervisor::{Supervisor, SupervisorConfig};
 use crate::control::{simulator_scene, SceneVehicle};
 use crate::eval::traffic::scene_of;
 use crate::learn::gae::StepEnd;
@@ -61,6 +64,10 @@ pub struct RealSettings {
     pub lambda: f32,
     /// Keep every N-th state as a virtual start (0: none).
     pub start_stride: u64,
+    /// Run behind this supervisor (the simulator gets the supervised commands).
+    pub supervisor: Option<SupervisorConfig>,
+    /// Reward cost of each replaced command (s), behind the supervisor.
+    pub intervention_cost_s: f64,
 }
 
 struct Recorder {
@@ -72,6 +79,10 @@ struct Recorder {
     vehicle_credit: bool,
     rewards: Vec<f32>,
     keys: Vec<usize>,
+    supervisor: Option<Supervisor>,
+    intervention_cost_s: f64,
+    /// Commands replaced by the supervisor in the step being decided.
+    replaced: u32,
 }
 
 impl Recorder {
@@ -85,6 +96,10 @@ impl Recorder {
     ) {
         let d = &mut self.decision;
         d.decide(actor, scene, step, queues, self.flow_vph, rng);
+        self.replaced = match self.supervisor.as_mut() {
+            Some(sup) => sup.supervise(scene, &mut d.command_mps2).replaced,
+            None => 0,
+        };
         if self.stride > 0 && !scene.is_empty() && step.is_multiple_of(self.stride) {
             self.out.starts.push(VirtualStart {
                 scene: scene.to_vec(),
@@ -108,7 +123,8 @@ impl Recorder {
     ) {
         let (on_road, queued) = (scene.len(), queues.iter().sum());
         let collided = collided_keys.len();
-        let reward = delay_reward(on_road, queued, collided);
+        let reward = delay_reward(on_road, queued, collided)
+            - self.intervention_cost_s * f64::from(self.replaced);
         let d = &self.decision;
         self.out.samples.push_step(
             &d.features,
@@ -155,6 +171,9 @@ pub fn run_real<R: Rng + ?Sized>(
         vehicle_credit: actor.vehicle_critic.is_some(),
         rewards: Vec::new(),
         keys: Vec::new(),
+        supervisor: s.supervisor.map(Supervisor::new).transpose()?,
+        intervention_cost_s: s.intervention_cost_s,
+        replaced: 0,
     };
     let mut episode_end = EpisodeEnd::Truncated;
     let mut scene = Vec::new();

@@ -423,3 +423,67 @@ fn a_virtual_rollout_with_vehicle_credit_gives_one_advantage_per_start_row() {
     let first = out.row_advantage[0];
     assert!(out.row_advantage.iter().any(|&a| (a - first).abs() > 1e-4));
 }
+
+/// `--ppo-supervised`: the same wild policy and noise collide bare but not behind the
+/// supervisor, the samples keep the proposed commands, and each replaced command costs
+/// the reward the intervention cost says.
+#[test]
+fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions() {
+    use super::real_rollout::{run_real, RealEpisode, RealSettings};
+    use crate::control::supervisor::SupervisorConfig;
+    use crate::learn::traffic::collect::Source;
+    let mut p = policy();
+    p.log_std = 1.5; // commands spread over the whole range
+    p.net = crate::nn::SetNet::new(
+        p.net.sizes(),
+        0.01,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
+    )
+    .expect("net"); // a mean near 0: vehicles keep rolling into each other
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let critic = Critic::new(&mut rng).expect("critic");
+    let actor = Actor {
+        policy: &p,
+        critic: &critic,
+        vehicle_critic: None,
+    };
+    let world = WorldParams::default();
+    let ep = RealEpisode {
+        source: Source::Traffic {
+            flow_vph: 3600.0,
+            duration_s: 60.0,
+        },
+        seed: 3,
+    };
+    let settings = |supervisor: Option<SupervisorConfig>, cost: f64| RealSettings {
+        world,
+        gamma: 0.99,
+        lambda: 0.95,
+        start_stride: 0,
+        supervisor,
+        intervention_cost_s: cost,
+    };
+    let run = |s: RealSettings| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        run_real(&ep, &actor, &s, &mut rng).expect("runs")
+    };
+    let bare = run(settings(None, 0.0));
+    assert!(bare.collided > 0, "the wild policy collides bare");
+    let sup = SupervisorConfig::for_world(&world);
+    let free = run(settings(Some(sup), 0.0));
+    assert_eq!(free.collided, 0, "behind the supervisor nothing collides");
+    assert!(free.passed > 0);
+    let costly = run(settings(Some(sup), 0.5));
+    // Same noise, same proposals, same supervised commands: only the reward differs.
+    assert_eq!(costly.samples.action_mps2, free.samples.action_mps2);
+    assert_eq!(costly.vehicle_steps, free.vehicle_steps);
+    assert!(
+        costly.reward_sum < free.reward_sum - 1.0,
+        "{} vs {}",
+        costly.reward_sum,
+        free.reward_sum
+    );
+    // The proposals are what the policy sampled, not what the supervisor sent: some lie
+    // above anything a braking supervisor sends in a crowded scene.
+    assert!(free.samples.action_mps2.iter().any(|&a| a > 2.0));
+}

@@ -19,6 +19,7 @@ use super::update::{
 use super::virtual_rollout::{extend, VirtualStart, VirtualWorkspace};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, LOG_STD_RANGE};
 use crate::control::policy::Provenance;
+use crate::control::supervisor::SupervisorConfig;
 use crate::learn::seeds::stream_rng;
 use crate::learn::traffic::bc::SetAdam;
 use crate::learn::traffic::collect::Source;
@@ -328,6 +329,10 @@ impl PpoTrainer {
             } else {
                 0
             },
+            supervisor: p
+                .ppo_supervised
+                .then(|| SupervisorConfig::for_world(&self.opts.world)),
+            intervention_cost_s: p.ppo_intervention_cost_s,
         };
         let actor = Actor {
             policy: &self.ck.policy,
@@ -579,7 +584,7 @@ impl PpoTrainer {
     pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
         let (it, policy) = self.shipped();
         let config = serde_json::json!({
-            "method": format!("{} on the delay reward ({} credit), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), self.ck.init_origin),
+            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin),
             "algo": self.ck.algo.name(),
             "credit": credit_name(self.ck.ppo.ppo_credit),
             "seed": self.ck.seed,
@@ -670,6 +675,14 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     }
     if p.ppo_log_std.is_some_and(|x| !x.is_finite()) {
         return bad("--ppo-log-std must be finite");
+    }
+    if !(p.ppo_intervention_cost_s.is_finite() && p.ppo_intervention_cost_s >= 0.0) {
+        return bad("--ppo-intervention-cost-s must be >= 0");
+    }
+    if p.ppo_intervention_cost_s > 0.0 && !p.ppo_supervised {
+        return bad(
+            "--ppo-intervention-cost-s needs --ppo-supervised (a bare run has no interventions)",
+        );
     }
     Ok(())
 }
