@@ -155,6 +155,15 @@ fn initial() -> InitialPolicy {
     }
 }
 
+/// An actor with team credit (no per-vehicle critic).
+fn team_actor<'a>(policy: &'a SetPolicy, critic: &'a Critic) -> Actor<'a> {
+    Actor {
+        policy,
+        critic,
+        vehicle_critic: None,
+    }
+}
+
 /// 15 s of open traffic at 2400 veh/h with every vehicle accelerating.
 fn busy_sim() -> TrafficSim {
     let mut config = TrafficConfig::new(Demand::new(2400.0).expect("flow"), 8);
@@ -197,11 +206,7 @@ fn virtual_rollouts_leave_the_real_simulator_alone() {
     let p = policy();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let critic = Critic::new(&mut rng).expect("critic");
-    let actor = Actor {
-        policy: &p,
-        critic: &critic,
-        vehicle_critic: None,
-    };
+    let actor = team_actor(&p, &critic);
     let mut scene: Vec<SceneVehicle> = Vec::new();
     scene_of(sim.vehicles(), &mut scene);
     assert!(scene.len() > 3);
@@ -442,11 +447,7 @@ fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions(
     .expect("net"); // a mean near 0: vehicles keep rolling into each other
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let critic = Critic::new(&mut rng).expect("critic");
-    let actor = Actor {
-        policy: &p,
-        critic: &critic,
-        vehicle_critic: None,
-    };
+    let actor = team_actor(&p, &critic);
     let world = WorldParams::default();
     let ep = RealEpisode {
         source: Source::Traffic {
