@@ -171,6 +171,12 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     #[serde(default)]
     pub val_length_weight: f64,
+    /// Validate on a sweep instead: bare and supervised at 600..4800 veh/h (every 600) and
+    /// 1000 paper episodes, scored by the mean supervised delay first (use with
+    /// `--val-window-s 600`; about 3 s per validation on this box).
+    #[arg(long)]
+    #[serde(default)]
+    pub val_sweep: bool,
 }
 
 /// Errors of set-policy training.

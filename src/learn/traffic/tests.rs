@@ -262,3 +262,38 @@ fn a_round_with_the_vics_teacher_from_an_initial_policy_runs() {
         let _ = std::fs::remove_file(out.with_extension(ext));
     }
 }
+
+/// `--val-sweep`: bare and supervised runs at every sweep flow, the supervised one at the
+/// top flow reported as before, and a score that starts from the mean supervised delay.
+#[test]
+fn the_sweep_validation_runs_every_flow_bare_and_supervised() {
+    use super::trainer::{validate, VAL_SWEEP_FLOWS_VPH};
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        traffic: super::TrafficTrainConfig,
+    }
+    let Cli { traffic } = clap::Parser::parse_from(["t", "--val-sweep", "--val-window-s", "5"]);
+    let world = WorldParams::default();
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    let policy = crate::control::policy::set::SetPolicyFile::load(&file, &world)
+        .expect("shipped file")
+        .policy;
+    let v = validate(&policy, &world, &traffic, 2).expect("validates");
+    assert_eq!(v.bare.len(), VAL_SWEEP_FLOWS_VPH.len());
+    assert_eq!(v.supervised_sweep.len(), VAL_SWEEP_FLOWS_VPH.len());
+    assert_eq!(v.supervised_sweep.last(), Some(&v.supervised));
+    assert_eq!(v.waves.episodes, 1000);
+    let mean = v
+        .supervised_sweep
+        .iter()
+        .map(|f| f.delay_mean_s)
+        .sum::<f64>()
+        / VAL_SWEEP_FLOWS_VPH.len() as f64;
+    assert!(
+        mean.is_finite() && v.score >= mean - 1e-12,
+        "{} vs {mean}",
+        v.score
+    );
+    assert!(v.supervised_sweep.iter().all(|f| f.collisions == 0));
+}

@@ -29,6 +29,12 @@ const EVAL_WARMUP_S: f64 = 60.0;
 pub const VAL_FLOWS_VPH: [f64; 2] = [1800.0, 3600.0];
 /// Paper episodes of the per-round validation.
 pub const VAL_EPISODES: usize = 200;
+/// Flows of the sweep validation (`--val-sweep`, veh/h): bare and supervised at each.
+pub const VAL_SWEEP_FLOWS_VPH: [f64; 8] = [
+    600.0, 1200.0, 1800.0, 2400.0, 3000.0, 3600.0, 4200.0, 4800.0,
+];
+/// Paper episodes of the sweep validation.
+pub const VAL_SWEEP_EPISODES: usize = 1000;
 /// Flows of the test-set runs written into the file (veh/h).
 pub const TEST_FLOWS_VPH: [f64; 4] = [600.0, 1800.0, 3000.0, 4200.0];
 /// Initial log-std of the shipped policy's exploration noise (m/s^2; unused by the mean
@@ -81,6 +87,10 @@ pub struct Validation {
     pub supervised: TrafficFigures,
     /// Bare policy on the first validation episodes.
     pub waves: EvalFigures,
+    /// `--val-sweep`: the supervised runs at every flow of [`VAL_SWEEP_FLOWS_VPH`] (the last
+    /// is `supervised`); empty otherwise.
+    #[serde(default)]
+    pub supervised_sweep: Vec<TrafficFigures>,
     /// The score the shipped round is chosen by (lower is better).
     pub score: f64,
 }
@@ -424,6 +434,9 @@ pub fn validate(
 ) -> Result<Validation, TrafficTrainError> {
     let window_s = config.val_window_s;
     let threads = threads.max(1);
+    if config.val_sweep {
+        return validate_sweep(policy, world, config, threads);
+    }
     let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
     jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
     let mut all = traffic_jobs(
@@ -454,6 +467,61 @@ pub fn validate(
         bare: all,
         supervised,
         waves,
+        supervised_sweep: Vec::new(),
+        score,
+    })
+}
+
+/// `--val-sweep`: bare and supervised runs at every flow of [`VAL_SWEEP_FLOWS_VPH`] and
+/// [`VAL_SWEEP_EPISODES`] paper episodes bare, validation seeds only. The score weighs the
+/// deployed system first: the mean supervised delay over the flows (s), plus 0.01 s per bare
+/// collision, plus 10 x the waves' collision rate, plus `config.val_length_weight` x their
+/// mean length (steps), plus 1000 if a supervised run deadlocked. One bare collision then
+/// costs what 0.01 s of mean delay does, so a safer bare policy wins only between near
+/// equals.
+fn validate_sweep(
+    policy: &SetPolicy,
+    world: &WorldParams,
+    config: &TrafficTrainConfig,
+    threads: usize,
+) -> Result<Validation, TrafficTrainError> {
+    let jobs: Vec<(bool, f64)> = [false, true]
+        .iter()
+        .flat_map(|&sup| VAL_SWEEP_FLOWS_VPH.iter().map(move |&q| (sup, q)))
+        .collect();
+    let mut bare = traffic_jobs(
+        policy,
+        world,
+        &jobs,
+        VALIDATION_FIRST_SEED,
+        config.val_window_s,
+        threads,
+    )?;
+    let supervised_sweep = bare.split_off(VAL_SWEEP_FLOWS_VPH.len());
+    let supervised = supervised_sweep
+        .last()
+        .cloned()
+        .ok_or_else(|| TrafficTrainError::Config("validation produced no supervised run".into()))?;
+    let specs = evaluation_set(VALIDATION_FIRST_SEED, VAL_SWEEP_EPISODES);
+    let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
+    let finite = |d: f64| if d.is_finite() { d } else { 1e3 };
+    let delay = supervised_sweep
+        .iter()
+        .map(|f| finite(f.delay_mean_s))
+        .sum::<f64>()
+        / supervised_sweep.len() as f64;
+    let bare_collisions: u64 = bare.iter().map(|f| f.collisions).sum();
+    let deadlock = supervised_sweep.iter().any(|f| f.deadlock);
+    let score = delay
+        + 0.01 * bare_collisions as f64
+        + 10.0 * waves.collision_rate
+        + config.val_length_weight * waves.mean_episode_length
+        + if deadlock { 1e3 } else { 0.0 };
+    Ok(Validation {
+        bare,
+        supervised,
+        waves,
+        supervised_sweep,
         score,
     })
 }
