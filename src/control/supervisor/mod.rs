@@ -50,8 +50,11 @@ pub use supervised::Supervised;
 /// of the accumulated noise (docs/supervisor.md says why 3, and what 4 costs).
 pub const K_SIGMA_DEFAULT: f64 = 3.0;
 
-/// Default of [`SupervisorConfig::progress_after_cycles`]: 3 s of crawling.
-pub const PROGRESS_AFTER_CYCLES_DEFAULT: u32 = 30;
+/// Default of [`SupervisorConfig::progress_after_cycles`]: 1 s of crawling (3 s until
+/// 2026-12-17: on validation the set policy's stalls at high flow cost a 4200 veh/h run
+/// 2.34 s of mean delay at 3 s and 1.30 s at 1 s; no other controller's figures moved,
+/// docs/supervisor.md "Progress").
+pub const PROGRESS_AFTER_CYCLES_DEFAULT: u32 = 10;
 /// Below this speed (m/s) the head of the priority list counts as crawling: held by its
 /// controller. A learned policy that creeps at 0.5-1 m/s holds the list as surely as one
 /// that stops (a first rule at 0.5 m/s let such a run stand 60 s without a vehicle passing).
