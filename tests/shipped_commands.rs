@@ -2,8 +2,8 @@
 //! batched products, pooling), on fixed scenes:
 //!
 //! - against the commands recorded with the exact code of commit f6636a0 (before the set
-//!   policy's compute work, `tests/data/shipped_commands.json`; `traffic.json`, added later,
-//!   recorded with the code it was added at): within 1e-5 m/s^2 on every vehicle;
+//!   policy's compute work, `tests/data/shipped_commands.json`; the files added later,
+//!   recorded with the code they were added at): within 1e-5 m/s^2 on every vehicle;
 //! - against a plain f64 evaluation of the same networks with the standard `tanh`: within
 //!   5e-5 m/s^2 (f32 arithmetic alone is 1.8e-5 away on `traffic.json`, at f6636a0 too).
 //!
@@ -28,8 +28,10 @@ const EXACT_TOLERANCE_MPS2: f64 = 5e-5;
 /// The recorded commands.
 const RECORDED: &str = "tests/data/shipped_commands.json";
 /// The policies checked.
-const SET_POLICIES: [&str; 4] = [
+const SET_POLICIES: [&str; 6] = [
     "policies/traffic.json",
+    "policies/traffic-vbc-ppo.json",
+    "policies/traffic-wave-bc.json",
     "policies/traffic-vics-bc.json",
     "policies/traffic-fcfs-bc.json",
     "policies/traffic-vics-bc-s3.json",

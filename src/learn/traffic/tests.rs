@@ -258,6 +258,14 @@ fn a_round_with_the_vics_teacher_from_an_initial_policy_runs() {
         file.training_config["bc_teacher"],
         serde_json::json!("vics")
     );
+    // The initial file's commands come first in the provenance.
+    let init_file =
+        crate::control::policy::set::SetPolicyFile::load(&init, &WorldParams::default())
+            .expect("initial file");
+    assert_eq!(
+        file.provenance.earlier_commands.last(),
+        Some(&init_file.provenance.command)
+    );
     for ext in ["log.jsonl", "ckpt.json"] {
         let _ = std::fs::remove_file(out.with_extension(ext));
     }

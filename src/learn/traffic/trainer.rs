@@ -151,9 +151,16 @@ impl TrafficTrainer {
     pub fn new(opts: TrafficTrainOptions) -> Result<Self, TrafficTrainError> {
         check(&opts.config)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
-        let policy = match &opts.config.bc_init {
-            Some(path) => SetPolicyFile::load(path, &opts.world)?.policy,
-            None => SetPolicy::new(LOG_STD_INIT, &mut rng)?,
+        // From an initial file, its commands come first in the provenance (as the PPO
+        // stage's do), so the file says how its whole network was made.
+        let (policy, earlier_commands) = match &opts.config.bc_init {
+            Some(path) => {
+                let init = SetPolicyFile::load(path, &opts.world)?;
+                let mut earlier = init.provenance.earlier_commands;
+                earlier.push(init.provenance.command);
+                (init.policy, earlier)
+            }
+            None => (SetPolicy::new(LOG_STD_INIT, &mut rng)?, Vec::new()),
         };
         let ck = Checkpoint {
             seed: opts.seed,
@@ -165,7 +172,7 @@ impl TrafficTrainer {
             wall_s: 0.0,
             real_samples: 0,
             command: opts.command.clone(),
-            earlier_commands: Vec::new(),
+            earlier_commands,
         };
         // A fresh run starts a fresh log.
         let _ = std::fs::remove_file(opts.log_path());
