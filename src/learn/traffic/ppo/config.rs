@@ -79,7 +79,8 @@ pub struct PpoConfig {
     pub ppo_supervised: bool,
     /// With `--ppo-supervised`: cost of each command the supervisor replaced (s of delay, as
     /// a vehicle-step costs 0.1 s), so the policy also learns to propose safe commands and
-    /// stays safe bare.
+    /// stays safe bare. Charged to the team reward (under `--ppo-credit vehicle` the
+    /// per-vehicle rewards do not carry it).
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_intervention_cost_s: f64,
