@@ -142,6 +142,8 @@ pub struct TrafficTrainer {
     ck: Checkpoint,
     data: Dataset,
     ws: BcWorkspace,
+    /// The teacher (with `--bc-wave-policy` loaded), made once for the run.
+    teacher: TeacherSpec,
     started: Instant,
     wall_at_start: f64,
 }
@@ -176,7 +178,7 @@ impl TrafficTrainer {
         };
         // A fresh run starts a fresh log.
         let _ = std::fs::remove_file(opts.log_path());
-        Ok(Self::with(opts, ck))
+        Self::with(opts, ck)
     }
 
     /// Continues from a checkpoint; `rounds` (when given) replaces its round count.
@@ -200,20 +202,22 @@ impl TrafficTrainer {
         }
         opts.seed = ck.seed;
         opts.config = ck.config.clone();
-        Ok(Self::with(opts, ck))
+        Self::with(opts, ck)
     }
 
-    fn with(opts: TrafficTrainOptions, ck: Checkpoint) -> Self {
+    fn with(opts: TrafficTrainOptions, ck: Checkpoint) -> Result<Self, TrafficTrainError> {
         let data = Dataset::new(ck.config.bc_buffer_rows);
         let wall_at_start = ck.wall_s;
-        Self {
+        let teacher = TeacherSpec::of(&ck.config, &opts.world)?;
+        Ok(Self {
             opts,
             ck,
             data,
             ws: BcWorkspace::default(),
+            teacher,
             started: Instant::now(),
             wall_at_start,
-        }
+        })
     }
 
     /// Rounds done so far.
@@ -274,11 +278,10 @@ impl TrafficTrainer {
         let threads = self.opts.threads.max(1);
         let share = crate::parallel::share_len(plans.len(), threads);
         let (policy, world) = (&self.ck.policy, self.opts.world);
-        let stride = self.ck.config.bc_stride;
-        let spec = TeacherSpec::of(&self.ck.config, &world)?;
+        let (stride, spec) = (self.ck.config.bc_stride, &self.teacher);
         let results = crate::parallel::run_parts(plans.chunks(share), |_, part| {
             part.iter()
-                .map(|p| collect(p, policy, &world, stride, &spec))
+                .map(|p| collect(p, policy, &world, stride, spec))
                 .collect::<Result<Vec<Collected>, _>>()
         });
         let (mut new_rows, mut vehicle_steps, mut collisions) = (0, 0, 0);
