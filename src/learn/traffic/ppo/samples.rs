@@ -222,17 +222,11 @@ impl Samples {
         critic.clear();
         for (k, &t) in steps.iter().enumerate() {
             let (r0, r1) = (self.row_start[t] as usize, self.row_start[t + 1] as usize);
-            let (p0, p1) = (self.pair_start[t] as usize, self.pair_start[t + 1] as usize);
+            let own = &self.own[r0 * OWN_DIM..r1 * OWN_DIM];
+            let scene = &self.scene[t * SCENE_DIM..(t + 1) * SCENE_DIM];
             let local = policy.log_prob.len() as u32;
-            policy
-                .own
-                .extend_from_slice(&self.own[r0 * OWN_DIM..r1 * OWN_DIM]);
-            policy
-                .pairs
-                .extend_from_slice(&self.pairs[p0 * PAIR_DIM..p1 * PAIR_DIM]);
-            policy
-                .owner
-                .extend(self.owner[p0..p1].iter().map(|&o| o - r0 as u32 + local));
+            policy.own.extend_from_slice(own);
+            self.append_pairs(t, local, &mut policy.pairs, &mut policy.owner);
             policy
                 .action_mps2
                 .extend_from_slice(&self.action_mps2[r0..r1]);
@@ -241,31 +235,29 @@ impl Samples {
                 policy
                     .advantage
                     .extend_from_slice(&self.row_advantage[r0..r1]);
-                let scene = &self.scene[t * SCENE_DIM..(t + 1) * SCENE_DIM];
-                let own = &self.own[r0 * OWN_DIM..r1 * OWN_DIM];
                 let base = vehicle.target.len() as u32;
                 super::credit::critic_rows(own, scene, &mut vehicle.own);
-                vehicle
-                    .pairs
-                    .extend_from_slice(&self.pairs[p0 * PAIR_DIM..p1 * PAIR_DIM]);
-                vehicle
-                    .owner
-                    .extend(self.owner[p0..p1].iter().map(|&o| o - r0 as u32 + base));
+                self.append_pairs(t, base, &mut vehicle.pairs, &mut vehicle.owner);
                 vehicle.target.extend_from_slice(&self.row_target[r0..r1]);
                 continue;
             }
             policy
                 .advantage
                 .extend(std::iter::repeat_n(self.advantage[t], r1 - r0));
-            critic
-                .scene
-                .extend_from_slice(&self.scene[t * SCENE_DIM..(t + 1) * SCENE_DIM]);
-            critic
-                .vehicles
-                .extend_from_slice(&self.own[r0 * OWN_DIM..r1 * OWN_DIM]);
+            critic.scene.extend_from_slice(scene);
+            critic.vehicles.extend_from_slice(own);
             critic.owner.extend(std::iter::repeat_n(k as u32, r1 - r0));
             critic.target.push(self.target[t]);
         }
+    }
+
+    /// Appends step `t`'s pairs to `pairs` and their owners to `owner`, renumbered so the
+    /// step's first row is row `first_row` of the batch being built.
+    fn append_pairs(&self, t: usize, first_row: u32, pairs: &mut Vec<f32>, owner: &mut Vec<u32>) {
+        let r0 = self.row_start[t];
+        let (p0, p1) = (self.pair_start[t] as usize, self.pair_start[t + 1] as usize);
+        pairs.extend_from_slice(&self.pairs[p0 * PAIR_DIM..p1 * PAIR_DIM]);
+        owner.extend(self.owner[p0..p1].iter().map(|&o| o - r0 + first_row));
     }
 }
 
