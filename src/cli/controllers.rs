@@ -43,6 +43,17 @@ pub struct ControllerOptions {
     pub supervisor_progress_s: f64,
 }
 
+impl ControllerOptions {
+    /// `base` with the wall-clock budget and, if given, the iteration cap of these options.
+    fn vics_config(&self, base: VicsConfig) -> VicsConfig {
+        let mut config = base.with_budget_ms(self.vics_budget_ms);
+        if let Some(n) = self.vics_iterations {
+            config.max_iterations = n;
+        }
+        config
+    }
+}
+
 /// What a builder is given: the command-line options and, under open traffic, the run's demand.
 #[derive(Debug, Clone, Copy)]
 pub struct BuildInputs<'a> {
@@ -153,12 +164,7 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         name: "vics",
         help: "VICS MPC fallback (paper's cost + car following, stretch risk, priority order)",
         build: |i| {
-            let o = i.options;
-            let mut config = VicsConfig::fallback().with_budget_ms(o.vics_budget_ms);
-            if let Some(n) = o.vics_iterations {
-                config.max_iterations = n;
-            }
-            Ok(Box::new(Vics::new(config)))
+            Ok(Box::new(Vics::new(i.options.vics_config(VicsConfig::fallback()))))
         },
         open_traffic: OpenTrafficNeeds::STANDARD,
     },
@@ -166,12 +172,7 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         name: "vics-paper",
         help: "VICS exactly as in the paper (Sec. IV-B), solved with SLSQP",
         build: |i| {
-            let o = i.options;
-            let mut config = VicsConfig::paper().with_budget_ms(o.vics_budget_ms);
-            if let Some(n) = o.vics_iterations {
-                config.max_iterations = n;
-            }
-            Ok(Box::new(Vics::new(config)))
+            Ok(Box::new(Vics::new(i.options.vics_config(VicsConfig::paper()))))
         },
         open_traffic: OpenTrafficNeeds::STANDARD,
     },
