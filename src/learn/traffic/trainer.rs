@@ -81,14 +81,15 @@ impl TrafficTrainOptions {
 /// Validation figures of one round.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Validation {
-    /// Bare runs at [`VAL_FLOWS_VPH`].
+    /// Bare runs at [`VAL_FLOWS_VPH`] (with `--val-sweep`: at [`VAL_SWEEP_FLOWS_VPH`]).
     pub bare: Vec<TrafficFigures>,
     /// Supervised run at the highest validation flow.
     pub supervised: TrafficFigures,
     /// Bare policy on the first validation episodes.
     pub waves: EvalFigures,
-    /// `--val-sweep`: the supervised runs at every flow of [`VAL_SWEEP_FLOWS_VPH`] (the last
-    /// is `supervised`); empty otherwise.
+    /// The supervised runs (the last is `supervised`): at every flow of
+    /// [`VAL_SWEEP_FLOWS_VPH`] with `--val-sweep`, else the one at the highest of
+    /// [`VAL_FLOWS_VPH`] (empty in logs written before 2026-12-17).
     #[serde(default)]
     pub supervised_sweep: Vec<TrafficFigures>,
     /// The score the shipped round is chosen by (lower is better).
@@ -430,74 +431,58 @@ impl TrafficTrainer {
     }
 }
 
-/// Validation runs of `policy` (validation seeds only, `config.val_window_s` each): the bare
-/// policy at [`VAL_FLOWS_VPH`], the supervised one at the highest, and [`VAL_EPISODES`]
-/// paper episodes bare; the score (lower is better) is the supervised mean delay at the
-/// highest flow (s), plus 10 x bare collisions, plus 100 x the waves' collision rate, plus
-/// `config.val_length_weight` x their mean length (steps), plus 1000 if the supervised run
-/// deadlocked.
+/// What a validation runs and how it scores: bare runs at `bare_flows_vph`, supervised ones
+/// at `supervised_flows_vph`, `episodes` paper episodes bare; score = the mean supervised
+/// delay (s; 1000 for a run with none) + `per_bare_collision_s` x bare collisions +
+/// `per_wave_collision_rate_s` x the waves' collision rate + `config.val_length_weight` x
+/// their mean length (steps) + 1000 if a supervised run deadlocked.
+struct ValidationPlan {
+    bare_flows_vph: &'static [f64],
+    supervised_flows_vph: &'static [f64],
+    episodes: usize,
+    per_bare_collision_s: f64,
+    per_wave_collision_rate_s: f64,
+}
+
+/// The per-round validation: bare at [`VAL_FLOWS_VPH`], supervised at the highest,
+/// [`VAL_EPISODES`] waves; a bare collision costs 10 s, the waves' collision rate 100 s.
+const SHORT_VALIDATION: ValidationPlan = ValidationPlan {
+    bare_flows_vph: &VAL_FLOWS_VPH,
+    supervised_flows_vph: &[VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]],
+    episodes: VAL_EPISODES,
+    per_bare_collision_s: 10.0,
+    per_wave_collision_rate_s: 100.0,
+};
+
+/// `--val-sweep`: bare and supervised at every flow of [`VAL_SWEEP_FLOWS_VPH`],
+/// [`VAL_SWEEP_EPISODES`] waves. It weighs the deployed system first: one bare collision
+/// costs what 0.01 s of mean supervised delay does, so a safer bare policy wins only
+/// between near equals; the waves' collision rate costs 10 s.
+const SWEEP_VALIDATION: ValidationPlan = ValidationPlan {
+    bare_flows_vph: &VAL_SWEEP_FLOWS_VPH,
+    supervised_flows_vph: &VAL_SWEEP_FLOWS_VPH,
+    episodes: VAL_SWEEP_EPISODES,
+    per_bare_collision_s: 0.01,
+    per_wave_collision_rate_s: 10.0,
+};
+
+/// Validation runs of `policy` (validation seeds only, `config.val_window_s` each), as
+/// [`SWEEP_VALIDATION`] with `--val-sweep`, else as [`SHORT_VALIDATION`] (the score
+/// formula is [`ValidationPlan`]'s).
 pub fn validate(
     policy: &SetPolicy,
     world: &WorldParams,
     config: &TrafficTrainConfig,
     threads: usize,
 ) -> Result<Validation, TrafficTrainError> {
-    let window_s = config.val_window_s;
-    let threads = threads.max(1);
-    if config.val_sweep {
-        return validate_sweep(policy, world, config, threads);
-    }
-    let mut jobs: Vec<(bool, f64)> = VAL_FLOWS_VPH.iter().map(|&q| (false, q)).collect();
-    jobs.push((true, VAL_FLOWS_VPH[VAL_FLOWS_VPH.len() - 1]));
-    let mut all = traffic_jobs(
-        policy,
-        world,
-        &jobs,
-        VALIDATION_FIRST_SEED,
-        window_s,
-        threads,
-    )?;
-    let supervised = all
-        .pop()
-        .ok_or_else(|| TrafficTrainError::Config("validation produced no supervised run".into()))?;
-    let specs = evaluation_set(VALIDATION_FIRST_SEED, VAL_EPISODES);
-    let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
-    let bare_collisions: u64 = all.iter().map(|f| f.collisions).sum();
-    let delay = if supervised.delay_mean_s.is_finite() {
-        supervised.delay_mean_s
+    let plan = if config.val_sweep {
+        &SWEEP_VALIDATION
     } else {
-        1e3
+        &SHORT_VALIDATION
     };
-    let score = delay
-        + 10.0 * bare_collisions as f64
-        + 100.0 * waves.collision_rate
-        + config.val_length_weight * waves.mean_episode_length
-        + if supervised.deadlock { 1e3 } else { 0.0 };
-    Ok(Validation {
-        bare: all,
-        supervised,
-        waves,
-        supervised_sweep: Vec::new(),
-        score,
-    })
-}
-
-/// `--val-sweep`: bare and supervised runs at every flow of [`VAL_SWEEP_FLOWS_VPH`] and
-/// [`VAL_SWEEP_EPISODES`] paper episodes bare, validation seeds only. The score weighs the
-/// deployed system first: the mean supervised delay over the flows (s), plus 0.01 s per bare
-/// collision, plus 10 x the waves' collision rate, plus `config.val_length_weight` x their
-/// mean length (steps), plus 1000 if a supervised run deadlocked. One bare collision then
-/// costs what 0.01 s of mean delay does, so a safer bare policy wins only between near
-/// equals.
-fn validate_sweep(
-    policy: &SetPolicy,
-    world: &WorldParams,
-    config: &TrafficTrainConfig,
-    threads: usize,
-) -> Result<Validation, TrafficTrainError> {
-    let jobs: Vec<(bool, f64)> = [false, true]
-        .iter()
-        .flat_map(|&sup| VAL_SWEEP_FLOWS_VPH.iter().map(move |&q| (sup, q)))
+    let threads = threads.max(1);
+    let jobs: Vec<(bool, f64)> = (plan.bare_flows_vph.iter().map(|&q| (false, q)))
+        .chain(plan.supervised_flows_vph.iter().map(|&q| (true, q)))
         .collect();
     let mut bare = traffic_jobs(
         policy,
@@ -507,12 +492,12 @@ fn validate_sweep(
         config.val_window_s,
         threads,
     )?;
-    let supervised_sweep = bare.split_off(VAL_SWEEP_FLOWS_VPH.len());
+    let supervised_sweep = bare.split_off(plan.bare_flows_vph.len());
     let supervised = supervised_sweep
         .last()
         .cloned()
         .ok_or_else(|| TrafficTrainError::Config("validation produced no supervised run".into()))?;
-    let specs = evaluation_set(VALIDATION_FIRST_SEED, VAL_SWEEP_EPISODES);
+    let specs = evaluation_set(VALIDATION_FIRST_SEED, plan.episodes);
     let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
     let finite = |d: f64| if d.is_finite() { d } else { 1e3 };
     let delay = supervised_sweep
@@ -523,8 +508,8 @@ fn validate_sweep(
     let bare_collisions: u64 = bare.iter().map(|f| f.collisions).sum();
     let deadlock = supervised_sweep.iter().any(|f| f.deadlock);
     let score = delay
-        + 0.01 * bare_collisions as f64
-        + 10.0 * waves.collision_rate
+        + plan.per_bare_collision_s * bare_collisions as f64
+        + plan.per_wave_collision_rate_s * waves.collision_rate
         + config.val_length_weight * waves.mean_episode_length
         + if deadlock { 1e3 } else { 0.0 };
     Ok(Validation {
