@@ -13,13 +13,15 @@
 //! - [`collect`]: one episode with a driver and the teacher;
 //! - [`bc`]: the regression step and the optimiser state;
 //! - [`evaluate`]: open-traffic and episode figures of a policy;
-//! - [`trainer`]: rounds, log, checkpoint, validation, the policy file.
+//! - [`trainer`]: rounds, validation, the policy file;
+//! - [`run`]: what both stages share about a run (log, checkpoint, best policy, wall clock).
 
 pub mod bc;
 pub mod collect;
 pub mod dataset;
 pub mod evaluate;
 pub mod ppo;
+pub mod run;
 pub mod trainer;
 
 #[cfg(test)]

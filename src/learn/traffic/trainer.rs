@@ -7,6 +7,7 @@ use super::bc::{regress, BcWorkspace, SetAdam};
 use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
 use super::evaluate::{episodes, traffic_run};
+use super::run::{self, RunClock};
 use super::{TeacherSpec, TrafficTrainConfig, TrafficTrainError};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, TrafficFigures};
 use crate::control::policy::{EvalFigures, Provenance};
@@ -15,9 +16,7 @@ use crate::learn::seeds::stream_rng;
 use crate::scenario::WorldParams;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// Purpose tag of the round's random stream (episode draws and minibatches).
 const ROUND_STREAM: u64 = 0x5e7;
@@ -63,18 +62,14 @@ pub struct TrafficTrainOptions {
 }
 
 impl TrafficTrainOptions {
-    fn sibling(&self, ext: &str) -> PathBuf {
-        self.out.with_extension(ext)
-    }
-
     /// The log's path.
     pub fn log_path(&self) -> PathBuf {
-        self.sibling("log.jsonl")
+        run::log_path(&self.out)
     }
 
     /// The checkpoint's path.
     pub fn checkpoint_path(&self) -> PathBuf {
-        self.sibling("ckpt.json")
+        run::checkpoint_path(&self.out)
     }
 }
 
@@ -127,7 +122,7 @@ struct Checkpoint {
     rounds_done: u32,
     policy: SetPolicy,
     adam: SetAdam,
-    best: Option<(f64, u32, SetPolicy)>,
+    best: run::Best,
     wall_s: f64,
     real_samples: u64,
     /// The command line of the segment that wrote the checkpoint (absent in checkpoints
@@ -145,8 +140,7 @@ pub struct TrafficTrainer {
     ws: BcWorkspace,
     /// The teacher (with `--bc-wave-policy` loaded), made once for the run.
     teacher: TeacherSpec,
-    started: Instant,
-    wall_at_start: f64,
+    clock: RunClock,
 }
 
 impl TrafficTrainer {
@@ -188,11 +182,7 @@ impl TrafficTrainer {
         path: &Path,
         rounds: Option<u32>,
     ) -> Result<Self, TrafficTrainError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| TrafficTrainError::File(p.clone(), e.to_string()))?;
-        let mut ck: Checkpoint =
-            serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
+        let mut ck: Checkpoint = run::read_checkpoint(path)?;
         ck.policy.validate()?;
         if let Some(r) = rounds {
             ck.config.bc_rounds = r;
@@ -208,7 +198,7 @@ impl TrafficTrainer {
 
     fn with(opts: TrafficTrainOptions, ck: Checkpoint) -> Result<Self, TrafficTrainError> {
         let data = Dataset::new(ck.config.bc_buffer_rows);
-        let wall_at_start = ck.wall_s;
+        let clock = RunClock::new(ck.wall_s);
         let teacher = TeacherSpec::of(&ck.config, &opts.world)?;
         Ok(Self {
             opts,
@@ -216,8 +206,7 @@ impl TrafficTrainer {
             data,
             ws: BcWorkspace::default(),
             teacher,
-            started: Instant::now(),
-            wall_at_start,
+            clock,
         })
     }
 
@@ -234,10 +223,6 @@ impl TrafficTrainer {
     /// The options in use.
     pub fn options(&self) -> &TrafficTrainOptions {
         &self.opts
-    }
-
-    fn wall_s(&self) -> f64 {
-        self.wall_at_start + self.started.elapsed().as_secs_f64()
     }
 
     /// The episodes of round `round` (0-based).
@@ -310,15 +295,13 @@ impl TrafficTrainer {
         );
         let validation = self.validate()?;
         self.ck.rounds_done += 1;
-        if self
-            .ck
-            .best
-            .as_ref()
-            .is_none_or(|(score, _, _)| validation.score < *score)
-        {
-            self.ck.best = Some((validation.score, round + 1, self.ck.policy.clone()));
-        }
-        self.ck.wall_s = self.wall_s();
+        run::keep_if_best(
+            &mut self.ck.best,
+            validation.score,
+            round + 1,
+            &self.ck.policy,
+        );
+        self.ck.wall_s = self.clock.wall_s();
         let record = RoundRecord {
             round: round + 1,
             rows: self.data.rows(),
@@ -330,8 +313,8 @@ impl TrafficTrainer {
             validation,
             wall_s: self.ck.wall_s,
         };
-        self.append_log(&record)?;
-        self.save_checkpoint()?;
+        run::append_log_line(&self.opts.log_path(), &record)?;
+        run::write_checkpoint(&self.opts.checkpoint_path(), &self.ck)?;
         Ok(record)
     }
 
@@ -345,26 +328,6 @@ impl TrafficTrainer {
         )
     }
 
-    fn append_log(&self, record: &RoundRecord) -> Result<(), TrafficTrainError> {
-        let path = self.opts.log_path();
-        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
-        let line = serde_json::to_string(record).map_err(|e| fail(e.to_string()))?;
-        let mut f = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .map_err(|e| fail(e.to_string()))?;
-        writeln!(f, "{line}").map_err(|e| fail(e.to_string()))
-    }
-
-    fn save_checkpoint(&self) -> Result<(), TrafficTrainError> {
-        let path = self.opts.checkpoint_path();
-        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
-        let text = serde_json::to_string(&self.ck).map_err(|e| fail(e.to_string()))?;
-        crate::control::policy::file::write_atomic(&path, text.as_bytes())
-            .map_err(|e| fail(e.to_string()))
-    }
-
     /// Runs the remaining rounds, calling `progress` after each.
     pub fn run(&mut self, mut progress: impl FnMut(&RoundRecord)) -> Result<(), TrafficTrainError> {
         while self.ck.rounds_done < self.ck.config.bc_rounds {
@@ -376,10 +339,7 @@ impl TrafficTrainer {
 
     /// The policy to ship: the best validated round's (the last one if none validated).
     pub fn shipped(&self) -> (u32, &SetPolicy) {
-        match &self.ck.best {
-            Some((_, round, p)) => (*round, p),
-            None => (self.ck.rounds_done, &self.ck.policy),
-        }
+        run::shipped(&self.ck.best, self.ck.rounds_done, &self.ck.policy)
     }
 
     /// Test-set figures of the shipped policy ([`test_figures`]).
@@ -416,14 +376,11 @@ impl TrafficTrainer {
             git_rev: self.opts.git_rev.clone(),
             git_dirty: self.opts.git_dirty,
             threads: self.opts.threads,
-            wall_s: self.wall_s(),
+            wall_s: self.clock.wall_s(),
             iterations_done: self.ck.rounds_done,
             real_samples: self.ck.real_samples,
             virtual_samples: 0,
-            written_unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0),
+            written_unix_s: run::unix_now_s(),
         };
         let mut file = SetPolicyFile::new(policy.clone(), self.opts.world, config, provenance);
         file.evaluation = evaluation;

@@ -4,6 +4,7 @@
 //! trainer's ([`TrafficTrainConfig`](crate::learn::traffic::TrafficTrainConfig)).
 
 use super::credit::Credit;
+use super::reward::COLLISION_PENALTY_S;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the PPO stage.
@@ -84,7 +85,17 @@ pub struct PpoConfig {
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_intervention_cost_s: f64,
+    /// Penalty per vehicle removed in a collision in the reward (s of delay; a vehicle-step
+    /// costs 0.1 s). The default, 100, is `ppo::reward`'s choice; larger values weigh bare
+    /// safety more against delay.
+    #[arg(long, value_name = "S", default_value_t = COLLISION_PENALTY_S)]
+    #[serde(default = "default_collision_penalty_s")]
+    pub ppo_collision_penalty_s: f64,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,
+}
+
+fn default_collision_penalty_s() -> f64 {
+    COLLISION_PENALTY_S
 }

@@ -9,7 +9,7 @@
 //!   the simulator's admission rule waits for, `TrafficSim::insert_head`); with no vehicle of
 //!   that entrance on the road, the queue's cost is split equally over the scene's vehicles
 //!   (nobody holds it up; the head enters at the next step);
-//! - [`COLLISION_PENALTY_S`] for each vehicle involved in a collision in the step.
+//! - the collision penalty (`--ppo-collision-penalty-s`, default [`super::reward::COLLISION_PENALTY_S`]) for each vehicle involved in a collision in the step.
 //!
 //! Why this and not more: lane followers and conflict neighbours already pay their own
 //! delay in their own reward, so charging it to the vehicle that holds them up as well
@@ -26,7 +26,7 @@
 //! the reward), the end of the episode while it is on the road bootstraps with its value.
 
 use super::critic::SCENE_DIM;
-use super::reward::{COLLISION_PENALTY_S, STEP_COST_S};
+use super::reward::STEP_COST_S;
 use crate::control::policy::set::{SetFeatures, OWN_DIM, PAIR_DIM, POLICY_SET_SIZES};
 use crate::control::SceneVehicle;
 use crate::learn::gae::{gae, StepEnd};
@@ -63,17 +63,18 @@ pub const VEHICLE_VALUE_SCALE_S: f32 = 10.0;
 
 /// Writes into `out` the reward (s) of each vehicle of `scene` for one step: `queues` (D, U,
 /// L, R) waiting at the step's start, `collided(k)` whether the `k`-th vehicle of the scene
-/// was removed in a collision in the step (module doc).
+/// was removed in a collision in the step (module doc), at `collision_penalty_s` each.
 pub fn vehicle_rewards(
     scene: &[SceneVehicle],
     queues: [usize; 4],
     collided: impl Fn(usize) -> bool,
+    collision_penalty_s: f64,
     out: &mut Vec<f32>,
 ) {
     out.clear();
     out.extend((0..scene.len()).map(|k| {
         let penalty = if collided(k) {
-            COLLISION_PENALTY_S
+            collision_penalty_s
         } else {
             0.0
         };

@@ -68,6 +68,8 @@ pub struct RealSettings {
     pub supervisor: Option<SupervisorConfig>,
     /// Reward cost of each replaced command (s), behind the supervisor.
     pub intervention_cost_s: f64,
+    /// Penalty per vehicle removed in a collision (s).
+    pub collision_penalty_s: f64,
 }
 
 struct Recorder {
@@ -81,6 +83,7 @@ struct Recorder {
     keys: Vec<usize>,
     supervisor: Option<Supervisor>,
     intervention_cost_s: f64,
+    collision_penalty_s: f64,
     /// Commands replaced by the supervisor in the step being decided.
     replaced: u32,
 }
@@ -123,7 +126,7 @@ impl Recorder {
     ) {
         let (on_road, queued) = (scene.len(), queues.iter().sum());
         let collided = collided_keys.len();
-        let reward = delay_reward(on_road, queued, collided)
+        let reward = delay_reward(on_road, queued, collided, self.collision_penalty_s)
             - self.intervention_cost_s * f64::from(self.replaced);
         let d = &self.decision;
         self.out.samples.push_step(
@@ -137,7 +140,13 @@ impl Recorder {
         );
         if self.vehicle_credit {
             let hit = |k: usize| collided_keys.contains(&scene[k].key);
-            vehicle_rewards(scene, queues, hit, &mut self.rewards);
+            vehicle_rewards(
+                scene,
+                queues,
+                hit,
+                self.collision_penalty_s,
+                &mut self.rewards,
+            );
             self.keys.clear();
             self.keys.extend(scene.iter().map(|v| v.key));
             let values = &self.decision.vehicle_values;
@@ -173,6 +182,7 @@ pub fn run_real<R: Rng + ?Sized>(
         keys: Vec::new(),
         supervisor: s.supervisor.map(Supervisor::new).transpose()?,
         intervention_cost_s: s.intervention_cost_s,
+        collision_penalty_s: s.collision_penalty_s,
         replaced: 0,
     };
     let mut episode_end = EpisodeEnd::Truncated;

@@ -16,13 +16,20 @@ use crate::scenario::params::DT_S;
 /// Cost of one vehicle for one step (s of delay).
 pub const STEP_COST_S: f64 = DT_S;
 
-/// Penalty per vehicle removed in a collision (s of delay).
+/// Default penalty per vehicle removed in a collision (s of delay;
+/// `--ppo-collision-penalty-s` changes it).
 pub const COLLISION_PENALTY_S: f64 = 100.0;
 
 /// Reward of one step: `on_road` vehicles in the scene decided and `queued` in the entry
-/// queues at the start of the step, `collided` vehicles removed in a collision in it.
-pub fn delay_reward(on_road: usize, queued: usize, collided: usize) -> f64 {
-    -STEP_COST_S * (on_road + queued) as f64 - COLLISION_PENALTY_S * collided as f64
+/// queues at the start of the step, `collided` vehicles removed in a collision in it, each
+/// costing `collision_penalty_s`.
+pub fn delay_reward(
+    on_road: usize,
+    queued: usize,
+    collided: usize,
+    collision_penalty_s: f64,
+) -> f64 {
+    -STEP_COST_S * (on_road + queued) as f64 - collision_penalty_s * collided as f64
 }
 
 /// Vehicles involved in the colliding `pairs` (each counted once).

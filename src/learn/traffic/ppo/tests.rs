@@ -22,17 +22,22 @@ use rand::SeedableRng;
 #[test]
 fn the_reward_of_a_hand_made_scene_and_of_a_run_is_the_time_in_the_system() {
     // Three vehicles on the road, three queued: 0.6 s of delay this step.
-    assert!((delay_reward(3, 3, 0) + 0.6).abs() < 1e-12);
+    assert!((delay_reward(3, 3, 0, COLLISION_PENALTY_S) + 0.6).abs() < 1e-12);
     // Two of them collide: the penalty twice on top.
-    let r = delay_reward(3, 3, 2);
+    let r = delay_reward(3, 3, 2, COLLISION_PENALTY_S);
     assert!((r + 0.6 + 2.0 * COLLISION_PENALTY_S).abs() < 1e-9);
-    assert_eq!(delay_reward(0, 0, 0), 0.0);
+    assert_eq!(delay_reward(0, 0, 0, COLLISION_PENALTY_S), 0.0);
     // Over a whole run served by fcfs, the rewards sum to minus every vehicle's time from
     // joining its queue to passing.
     let mut sum = 0.0;
     let log = fcfs_run(1800.0, 3, 20.0, |scene, queues, events| {
         let queued: usize = queues.iter().sum();
-        sum += delay_reward(scene.len(), queued, events.collided.len());
+        sum += delay_reward(
+            scene.len(),
+            queued,
+            events.collided.len(),
+            COLLISION_PENALTY_S,
+        );
     });
     assert!(log.collisions.is_empty() && log.vehicles.len() > 5);
     let in_system_s: f64 = log
@@ -229,7 +234,14 @@ fn virtual_rollouts_leave_the_real_simulator_alone() {
     };
     let mut out = Samples::default();
     let mut ws = VirtualWorkspace::default();
-    let steps = extend(&start, &actor, 30, 0.99, 0.95, &mut rng, &mut ws, &mut out);
+    let steps = extend(
+        &start,
+        &actor,
+        &virtual_settings(30),
+        &mut rng,
+        &mut ws,
+        &mut out,
+    );
     assert!(steps >= 30 * 3, "{steps}");
     assert_eq!(out.steps(), 1);
     assert_eq!(out.rows(), scene.len());
@@ -266,7 +278,7 @@ fn vehicle_rewards_charge_each_queue_to_its_last_entered_vehicle_and_sum_to_the_
     ];
     let queues = [2, 0, 1, 3];
     let mut r = Vec::new();
-    vehicle_rewards(&scene, queues, |k| k == 2, &mut r);
+    vehicle_rewards(&scene, queues, |k| k == 2, COLLISION_PENALTY_S, &mut r);
     let shared = 0.3 / 3.0;
     let want = [
         -0.1 - shared,
@@ -277,9 +289,12 @@ fn vehicle_rewards_charge_each_queue_to_its_last_entered_vehicle_and_sum_to_the_
         assert!((f64::from(r[k]) - want[k]).abs() < 1e-5, "{k}: {r:?}");
     }
     let sum: f64 = r.iter().map(|&x| f64::from(x)).sum();
-    assert!((sum - delay_reward(3, 6, 1)).abs() < 1e-4, "{sum}");
+    assert!(
+        (sum - delay_reward(3, 6, 1, COLLISION_PENALTY_S)).abs() < 1e-4,
+        "{sum}"
+    );
     // Empty road: nobody to charge.
-    vehicle_rewards(&[], queues, |_| false, &mut r);
+    vehicle_rewards(&[], queues, |_| false, COLLISION_PENALTY_S, &mut r);
     assert!(r.is_empty());
 }
 
@@ -290,9 +305,14 @@ fn per_vehicle_rewards_over_an_fcfs_run_sum_to_the_team_delay() {
     fcfs_run(3000.0, 5, 30.0, |scene, queues, events| {
         let queued: usize = queues.iter().sum();
         queued_steps += u32::from(queued > 0);
-        let step_team = delay_reward(scene.len(), queued, events.collided.len());
+        let step_team = delay_reward(
+            scene.len(),
+            queued,
+            events.collided.len(),
+            COLLISION_PENALTY_S,
+        );
         let hit = |k: usize| events.collided.contains(&scene[k].key);
-        vehicle_rewards(scene, queues, hit, &mut r);
+        vehicle_rewards(scene, queues, hit, COLLISION_PENALTY_S, &mut r);
         let step_vehicles: f64 = r.iter().map(|&x| f64::from(x)).sum();
         if !scene.is_empty() {
             assert!(
@@ -416,7 +436,14 @@ fn a_virtual_rollout_with_vehicle_credit_gives_one_advantage_per_start_row() {
     };
     let mut out = Samples::default();
     let mut ws = VirtualWorkspace::default();
-    extend(&start, &actor, 20, 0.99, 0.95, &mut rng, &mut ws, &mut out);
+    extend(
+        &start,
+        &actor,
+        &virtual_settings(20),
+        &mut rng,
+        &mut ws,
+        &mut out,
+    );
     assert!(out.has_row_advantages() && out.rows() == scene.len());
     assert!(out.row_advantage.iter().all(|a| a.is_finite()));
     // Targets are the advantages plus the start values.
@@ -463,6 +490,7 @@ fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions(
         start_stride: 0,
         supervisor,
         intervention_cost_s: cost,
+        collision_penalty_s: COLLISION_PENALTY_S,
     };
     let run = |s: RealSettings| {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
@@ -470,6 +498,18 @@ fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions(
     };
     let bare = run(settings(None, 0.0));
     assert!(bare.collided > 0, "the wild policy collides bare");
+    // `--ppo-collision-penalty-s`: same run, each collided vehicle costs 400 s more.
+    let harsh = run(RealSettings {
+        collision_penalty_s: COLLISION_PENALTY_S + 400.0,
+        ..settings(None, 0.0)
+    });
+    assert_eq!(harsh.samples.action_mps2, bare.samples.action_mps2);
+    let extra = bare.reward_sum - harsh.reward_sum;
+    assert!(
+        (extra - 400.0 * bare.collided as f64).abs() < 1e-6 * extra.abs().max(1.0),
+        "{extra} for {} collided vehicles",
+        bare.collided
+    );
     let sup = SupervisorConfig::for_world(&world);
     let free = run(settings(Some(sup), 0.0));
     assert_eq!(free.collided, 0, "behind the supervisor nothing collides");
@@ -487,4 +527,14 @@ fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions(
     // The proposals are what the policy sampled, not what the supervisor sent: some lie
     // above anything a braking supervisor sends in a crowded scene.
     assert!(free.samples.action_mps2.iter().any(|&a| a > 2.0));
+}
+
+/// The virtual rollouts' settings at depth `depth` with the usual discounts and penalty.
+fn virtual_settings(depth: u32) -> super::virtual_rollout::VirtualSettings {
+    super::virtual_rollout::VirtualSettings {
+        depth,
+        gamma: 0.99,
+        lambda: 0.95,
+        collision_penalty_s: COLLISION_PENALTY_S,
+    }
 }

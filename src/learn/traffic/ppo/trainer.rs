@@ -16,20 +16,20 @@ use super::samples::Samples;
 use super::update::{
     update, Optimisers, UpdateSettings, UpdateStats, UpdateWorkspace, VehicleCriticMut,
 };
-use super::virtual_rollout::{extend, VirtualStart, VirtualWorkspace};
+use super::virtual_rollout::{extend, VirtualSettings, VirtualStart, VirtualWorkspace};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, LOG_STD_RANGE};
 use crate::control::policy::Provenance;
 use crate::control::supervisor::SupervisorConfig;
 use crate::learn::seeds::stream_rng;
 use crate::learn::traffic::bc::SetAdam;
 use crate::learn::traffic::collect::Source;
+use crate::learn::traffic::run::{self, RunClock};
 use crate::learn::traffic::trainer::{test_figures, validate, Validation, TRAIN_SEED_LIMIT};
 use crate::learn::traffic::{TrafficTrainConfig, TrafficTrainError};
 use crate::learn::Algo;
 use crate::scenario::WorldParams;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -82,12 +82,12 @@ pub struct PpoOptions {
 impl PpoOptions {
     /// The log's path.
     pub fn log_path(&self) -> PathBuf {
-        self.out.with_extension("log.jsonl")
+        run::log_path(&self.out)
     }
 
     /// The checkpoint's path.
     pub fn checkpoint_path(&self) -> PathBuf {
-        self.out.with_extension("ckpt.json")
+        run::checkpoint_path(&self.out)
     }
 }
 
@@ -142,7 +142,7 @@ struct Checkpoint {
     /// The per-vehicle critic and its Adam state (vehicle credit).
     #[serde(default)]
     vehicle_critic: Option<(VehicleCritic, SetAdam)>,
-    best: Option<(f64, u32, SetPolicy)>,
+    best: run::Best,
     wall_s: f64,
     real_samples: u64,
     virtual_samples: u64,
@@ -159,11 +159,7 @@ pub fn is_ppo_checkpoint(path: &Path) -> Result<bool, TrafficTrainError> {
     struct Head {
         stage: Option<String>,
     }
-    let p = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| TrafficTrainError::File(p.clone(), e.to_string()))?;
-    let head: Head =
-        serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
+    let head: Head = run::read_checkpoint(path)?;
     Ok(head.stage.as_deref() == Some(PPO_STAGE))
 }
 
@@ -172,8 +168,7 @@ pub struct PpoTrainer {
     opts: PpoOptions,
     ck: Checkpoint,
     ws: UpdateWorkspace,
-    started: Instant,
-    wall_at_start: f64,
+    clock: RunClock,
 }
 
 impl PpoTrainer {
@@ -227,11 +222,7 @@ impl PpoTrainer {
         path: &Path,
         iterations: Option<u32>,
     ) -> Result<Self, TrafficTrainError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| TrafficTrainError::File(p.clone(), e.to_string()))?;
-        let mut ck: Checkpoint =
-            serde_json::from_str(&text).map_err(|e| TrafficTrainError::File(p, e.to_string()))?;
+        let mut ck: Checkpoint = run::read_checkpoint(path)?;
         ck.policy.validate()?;
         ck.critic.validate()?;
         if let Some((vc, _)) = &ck.vehicle_critic {
@@ -255,13 +246,12 @@ impl PpoTrainer {
     }
 
     fn with(opts: PpoOptions, ck: Checkpoint) -> Self {
-        let wall_at_start = ck.wall_s;
+        let clock = RunClock::new(ck.wall_s);
         Self {
             opts,
             ck,
             ws: UpdateWorkspace::default(),
-            started: Instant::now(),
-            wall_at_start,
+            clock,
         }
     }
 
@@ -283,10 +273,6 @@ impl PpoTrainer {
     /// The current policy.
     pub fn policy(&self) -> &SetPolicy {
         &self.ck.policy
-    }
-
-    fn wall_s(&self) -> f64 {
-        self.wall_at_start + self.started.elapsed().as_secs_f64()
     }
 
     /// The episodes of iteration `it` (from 1).
@@ -333,6 +319,7 @@ impl PpoTrainer {
                 .ppo_supervised
                 .then(|| SupervisorConfig::for_world(&self.opts.world)),
             intervention_cost_s: p.ppo_intervention_cost_s,
+            collision_penalty_s: p.ppo_collision_penalty_s,
         };
         let actor = Actor {
             policy: &self.ck.policy,
@@ -413,7 +400,7 @@ impl PpoTrainer {
             virtual_update,
             validation: None,
             seconds: [collect_s, update_s, virtual_s, 0.0],
-            wall_s: self.wall_s(),
+            wall_s: self.clock.wall_s(),
         })
     }
 
@@ -452,22 +439,19 @@ impl PpoTrainer {
         };
         let share = crate::parallel::share_len(starts.len(), threads);
         let seed = self.ck.seed;
+        let vs = VirtualSettings {
+            depth: p.ppo_depth,
+            gamma: p.ppo_gamma,
+            lambda: p.ppo_lambda,
+            collision_penalty_s: p.ppo_collision_penalty_s,
+        };
         let parts = crate::parallel::run_parts(starts.chunks(share), |k, part| {
             let mut rng = stream_rng(seed, VIRTUAL_STREAM, u64::from(it), k as u64);
             let mut ws = VirtualWorkspace::default();
             let mut out = Samples::default();
             let mut steps = 0;
             for s in part {
-                steps += extend(
-                    s,
-                    &actor,
-                    p.ppo_depth,
-                    p.ppo_gamma,
-                    p.ppo_lambda,
-                    &mut rng,
-                    &mut ws,
-                    &mut out,
-                );
+                steps += extend(s, &actor, &vs, &mut rng, &mut ws, &mut out);
             }
             (out, steps)
         });
@@ -488,17 +472,15 @@ impl PpoTrainer {
             &self.ck.traffic,
             self.opts.threads,
         )?;
-        if self
-            .ck
-            .best
-            .as_ref()
-            .is_none_or(|(score, _, _)| v.score < *score)
-        {
-            self.ck.best = Some((v.score, record.iteration, self.ck.policy.clone()));
-        }
+        run::keep_if_best(
+            &mut self.ck.best,
+            v.score,
+            record.iteration,
+            &self.ck.policy,
+        );
         record.validation = Some(v);
         record.seconds[3] = t.elapsed().as_secs_f64();
-        record.wall_s = self.wall_s();
+        record.wall_s = self.clock.wall_s();
         Ok(())
     }
 
@@ -526,7 +508,7 @@ impl PpoTrainer {
         };
         self.validate_current(&mut r)?;
         self.ck.validated_initial = true;
-        self.ck.wall_s = self.wall_s();
+        self.ck.wall_s = self.clock.wall_s();
         self.append_log(&r)?;
         self.save_checkpoint()?;
         Ok(Some(r))
@@ -539,7 +521,7 @@ impl PpoTrainer {
         if r.iteration.is_multiple_of(every) || r.iteration == self.ck.ppo.ppo_iterations {
             self.validate_current(&mut r)?;
         }
-        self.ck.wall_s = self.wall_s();
+        self.ck.wall_s = self.clock.wall_s();
         r.wall_s = self.ck.wall_s;
         self.append_log(&r)?;
         self.save_checkpoint()?;
@@ -563,10 +545,7 @@ impl PpoTrainer {
 
     /// The policy to ship: the best validated one (iteration 0 is the initial policy).
     pub fn shipped(&self) -> (u32, &SetPolicy) {
-        match &self.ck.best {
-            Some((_, it, p)) => (*it, p),
-            None => (self.ck.iterations_done, &self.ck.policy),
-        }
+        run::shipped(&self.ck.best, self.ck.iterations_done, &self.ck.policy)
     }
 
     /// Test-set figures of the shipped policy.
@@ -608,14 +587,11 @@ impl PpoTrainer {
             git_rev: self.opts.git_rev.clone(),
             git_dirty: self.opts.git_dirty,
             threads: self.opts.threads,
-            wall_s: self.wall_s(),
+            wall_s: self.clock.wall_s(),
             iterations_done: self.ck.iterations_done,
             real_samples: self.ck.real_samples,
             virtual_samples: self.ck.virtual_samples,
-            written_unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0),
+            written_unix_s: run::unix_now_s(),
         };
         let mut file = SetPolicyFile::new(policy.clone(), self.opts.world, config, provenance);
         file.evaluation = evaluation;
@@ -623,23 +599,11 @@ impl PpoTrainer {
     }
 
     fn append_log(&self, record: &IterationRecord) -> Result<(), TrafficTrainError> {
-        let path = self.opts.log_path();
-        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
-        let line = serde_json::to_string(record).map_err(|e| fail(e.to_string()))?;
-        let mut f = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&path)
-            .map_err(|e| fail(e.to_string()))?;
-        writeln!(f, "{line}").map_err(|e| fail(e.to_string()))
+        run::append_log_line(&self.opts.log_path(), record)
     }
 
     fn save_checkpoint(&self) -> Result<(), TrafficTrainError> {
-        let path = self.opts.checkpoint_path();
-        let fail = |e: String| TrafficTrainError::File(path.display().to_string(), e);
-        let text = serde_json::to_string(&self.ck).map_err(|e| fail(e.to_string()))?;
-        crate::control::policy::file::write_atomic(&path, text.as_bytes())
-            .map_err(|e| fail(e.to_string()))
+        run::write_checkpoint(&self.opts.checkpoint_path(), &self.ck)
     }
 }
 
@@ -678,6 +642,9 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     }
     if !(p.ppo_intervention_cost_s.is_finite() && p.ppo_intervention_cost_s >= 0.0) {
         return bad("--ppo-intervention-cost-s must be >= 0");
+    }
+    if !(p.ppo_collision_penalty_s.is_finite() && p.ppo_collision_penalty_s >= 0.0) {
+        return bad("--ppo-collision-penalty-s must be >= 0");
     }
     if p.ppo_intervention_cost_s > 0.0 && !p.ppo_supervised {
         return bad(

@@ -62,14 +62,25 @@ pub struct VirtualWorkspace {
     prev_v: Vec<f32>,
 }
 
-/// Extends `start` to depth `depth` and appends its one sample to `out` (advantage and
+/// How far and how a virtual rollout is extended and scored.
+#[derive(Debug, Clone, Copy)]
+pub struct VirtualSettings {
+    /// Depth D (steps of 0.1 s).
+    pub depth: u32,
+    /// Discount.
+    pub gamma: f32,
+    /// GAE lambda.
+    pub lambda: f32,
+    /// Penalty per vehicle removed in a collision (s).
+    pub collision_penalty_s: f64,
+}
+
+/// Extends `start` to depth `vs.depth` and appends its one sample to `out` (advantage and
 /// target set); returns the vehicle-steps simulated on the prior model.
 pub fn extend<R: Rng + ?Sized>(
     start: &VirtualStart,
     actor: &Actor<'_>,
-    depth: u32,
-    gamma: f32,
-    lambda: f32,
+    vs: &VirtualSettings,
     rng: &mut R,
     ws: &mut VirtualWorkspace,
     out: &mut Samples,
@@ -91,8 +102,14 @@ pub fn extend<R: Rng + ?Sized>(
         StepEnd::Continue,
     );
     if actor.vehicle_critic.is_some() {
-        return extend_vehicles(start, actor, (depth, gamma, lambda), rng, ws, out);
+        return extend_vehicles(start, actor, vs, rng, ws, out);
     }
+    let VirtualSettings {
+        depth,
+        gamma,
+        lambda,
+        collision_penalty_s,
+    } = *vs;
     let (mut adv, mut coef, mut prev_v, mut steps) = (0.0f32, 1.0f32, v0, 0u64);
     for l in 0..depth {
         let n = advance(ws);
@@ -105,7 +122,7 @@ pub fn extend<R: Rng + ?Sized>(
             k += 1;
             keep
         });
-        let reward = delay_reward(n, queued, collided) as f32;
+        let reward = delay_reward(n, queued, collided, collision_penalty_s) as f32;
         if start.wave && (ws.vehicles.is_empty() || collided > 0) {
             adv += coef * (reward - prev_v);
             break;
@@ -150,12 +167,12 @@ fn advance(ws: &mut VirtualWorkspace) -> usize {
 fn extend_vehicles<R: Rng + ?Sized>(
     start: &VirtualStart,
     actor: &Actor<'_>,
-    (depth, gamma, lambda): (u32, f32, f32),
+    vs: &VirtualSettings,
     rng: &mut R,
     ws: &mut VirtualWorkspace,
     out: &mut Samples,
 ) -> u64 {
-    let (queues, flow) = (start.queues, start.flow_vph);
+    let (queues, flow, gamma) = (start.queues, start.flow_vph, vs.gamma);
     let n0 = ws.vehicles.len();
     ws.origin.clear();
     ws.origin.extend(0..n0);
@@ -164,14 +181,20 @@ fn extend_vehicles<R: Rng + ?Sized>(
     ws.prev_v.clone_from(&ws.decision.vehicle_values);
     let v0 = ws.prev_v.clone();
     let (mut coef, mut steps) = (1.0f32, 0u64);
-    for l in 0..depth {
+    for l in 0..vs.depth {
         if ws.vehicles.is_empty() {
             break;
         }
         let n = advance(ws);
         steps += n as u64;
         let hit = &ws.hit;
-        vehicle_rewards(&ws.vehicles, queues, |k| hit[k], &mut ws.rewards);
+        vehicle_rewards(
+            &ws.vehicles,
+            queues,
+            |k| hit[k],
+            vs.collision_penalty_s,
+            &mut ws.rewards,
+        );
         let gone: Vec<bool> = (0..n)
             .map(|k| hit[k] || has_passed(ws.vehicles[k].route, ws.vehicles[k].s_m))
             .collect();
@@ -208,7 +231,7 @@ fn extend_vehicles<R: Rng + ?Sized>(
             ws.adv[i] += coef * (kept[k] + gamma * v - ws.prev_v[i]);
             ws.prev_v[i] = v;
         }
-        coef *= gamma * lambda;
+        coef *= gamma * vs.lambda;
     }
     out.advantage.resize(out.steps() - 1, 0.0);
     out.target.resize(out.steps() - 1, 0.0);
