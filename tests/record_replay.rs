@@ -35,7 +35,10 @@ fn count_before(text: &str, line_start: &str, marker: &str) -> usize {
 
 #[test]
 fn the_demo_recording_replays_to_the_recorded_commands() {
-    let (ok, stdout, stderr) = replay(&["recordings/demo.mcap"]);
+    // Recorded when the default chain's policy was the eight-slot one: a replay is given
+    // what its recording was made with.
+    let (ok, stdout, stderr) =
+        replay(&["recordings/demo.mcap", "--policy", "policies/ma-ppo.json"]);
     assert!(ok, "replay failed:\n{stdout}\n{stderr}");
     assert!(stdout.contains("differences: 0"), "{stdout}");
     assert!(stdout.contains("recorded commands reproduced"), "{stdout}");
@@ -58,6 +61,8 @@ fn a_different_controller_is_caught() {
     // The same recording through a chain it was not made with must not pass.
     let (ok, stdout, stderr) = replay(&[
         "recordings/demo.mcap",
+        "--policy",
+        "policies/ma-ppo.json",
         "--chain",
         "fcfs,brake",
         "--list",

@@ -25,7 +25,7 @@ pub const DEFAULT_EPISODES: u32 = 10;
 /// First scenario seed by default (the evaluation range, as `crossway eval`).
 pub const DEFAULT_FIRST_SEED: u64 = 1_000_000;
 /// Policy file the coordinator loads by default (its fallback chain covers a missing file).
-pub const DEFAULT_POLICY: &str = "policies/ma-ppo.json";
+pub const DEFAULT_POLICY: &str = "policies/traffic.json";
 /// How long the coordinator may take to finish its recording after SIGINT.
 const STOP_TIMEOUT: Duration = Duration::from_secs(20);
 /// Upper bound on one episode's wall time (600 steps of 0.1 s, plus discovery).
@@ -60,8 +60,8 @@ pub struct DemoArgs {
     /// With --traffic: run seed (the arrivals of `crossway traffic --seed`).
     #[arg(long, default_value_t = 1, requires = "traffic")]
     pub seed: u64,
-    /// Policy file of the coordinator's `policy` link: the paper's eight-slot policy or a set
-    /// policy for any traffic (`policies/traffic.json`) [default: policies/ma-ppo.json].
+    /// Policy file of the coordinator's `policy` link: a set policy for any traffic or the
+    /// paper's eight-slot policy (`policies/ma-ppo.json`) [default: policies/traffic.json].
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
     /// Run the coordinator without its safety supervisor (`crossway serve
@@ -227,7 +227,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The shipped policy: `policies/ma-ppo.json` under the current directory, else
+/// The shipped policy: `policies/traffic.json` under the current directory, else
 /// under the source tree the binary was built from (so `cargo run` works from anywhere).
 fn default_policy() -> PathBuf {
     let here = PathBuf::from(DEFAULT_POLICY);

@@ -120,7 +120,9 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<()> {
     list(&report.differences, args.list);
     if !report.reproduced_all() {
         anyhow::bail!(
-            "{} commands not reproduced (see the list above)",
+            "{} commands not reproduced (see the list above); a recording made with another \
+             policy or chain replays with the same --policy / --chain (recordings made before \
+             2026-12-17 used --policy policies/ma-ppo.json)",
             report.differences.len()
         );
     }

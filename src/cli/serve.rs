@@ -15,14 +15,15 @@ use crossway::ros::coordinator::supervision::CycleSupervisor;
 
 use super::controllers::{build_controller, ControllerOptions};
 
-/// Default policy file of the chain's `policy` link.
-const DEFAULT_POLICY: &str = "policies/ma-ppo.json";
+/// Default policy file of the chain's `policy` link: the set policy for any traffic (the
+/// paper's eight-slot policy is `policies/ma-ppo.json`).
+const DEFAULT_POLICY: &str = "policies/traffic.json";
 
 /// How the coordinator decides a cycle: shared by `serve` and `replay` (a replay is given
 /// what its recording was made with).
 #[derive(Debug, Clone, clap::Args)]
 #[command(
-    mut_arg("policy", |a| a.help("Policy file of the chain's `policy` link [default: policies/ma-ppo.json]")),
+    mut_arg("policy", |a| a.help("Policy file of the chain's `policy` link: the set policy for any traffic, or the paper's eight-slot `policies/ma-ppo.json` [default: policies/traffic.json]")),
     mut_arg("supervisor_k", |a| a.help(
         "Noise bound of the coordinator's safety supervisor, in standard deviations of one \
          step's position noise (k * c1 must stay below 1/2)")),
@@ -32,8 +33,8 @@ const DEFAULT_POLICY: &str = "policies/ma-ppo.json";
 )]
 pub struct ChainArgs {
     /// Fallback chain, tried in order every cycle (comma-separated controller names). The
-    /// default is the paper's policy, VICS when the policy cannot serve, the reservation
-    /// controller when VICS overruns its budget, and brake as the last resort. The chain
+    /// default is the learned set policy (`--policy`), VICS when the policy cannot serve, the
+    /// reservation controller when VICS overruns its budget, and brake as the last resort. The chain
     /// must end in `brake` (the chain's built-in last resort, which always serves) and name
     /// it only there. Whoever decides, the safety supervisor checks the commands.
     #[arg(
@@ -50,7 +51,7 @@ pub struct ChainArgs {
     #[arg(long, value_name = "MS", default_value_t = coordinator::registry::DEFAULT_LEAD_MS as f64)]
     pub lead_ms: f64,
     /// Options of the controllers and of the supervisor (`--policy`, default
-    /// policies/ma-ppo.json; `--vics-budget-ms`; `--supervisor-k`, `--supervisor-noise`).
+    /// policies/traffic.json; `--vics-budget-ms`; `--supervisor-k`, `--supervisor-noise`).
     #[command(flatten)]
     pub options: ControllerOptions,
 }
