@@ -1,7 +1,9 @@
 //! Benchmark of the set policy's real-time path: one whole decision (features + batched
 //! forward + commands) for scenes of 30 vehicles taken from open traffic, beside the
 //! eight-slot policy's decision on its eight-vehicle scenes in the same run (the reference
-//! for a loaded machine). Run with `cargo bench --bench set_policy`.
+//! for a loaded machine). Each figure is given by the wall clock and by the thread's CPU
+//! time, which leaves out the time the thread was preempted (`common/timing.rs`). Run with
+//! `cargo bench --bench set_policy`.
 //!
 //! The set policy is the shipped `policies/traffic.json` when it loads, else a freshly
 //! initialised one of the same sizes (the cost does not depend on the weights).
@@ -16,7 +18,10 @@ use crossway::scenario::{Arm, EpisodeSpec, Route, WorldParams};
 use rand::{Rng, SeedableRng};
 use std::hint::black_box;
 use std::path::Path;
-use std::time::Instant;
+
+#[path = "common/timing.rs"]
+mod timing;
+use timing::{report, timed, Sample};
 
 /// Vehicles per benchmarked scene.
 const SCENE_VEHICLES: usize = 30;
@@ -24,18 +29,6 @@ const SCENE_VEHICLES: usize = 30;
 const SCENES: usize = 200;
 /// Timed decisions per controller.
 const DECISIONS: usize = 20_000;
-
-fn report(name: &str, mut samples_us: Vec<f64>) {
-    crossway::stats::sort(&mut samples_us);
-    let q = |p| crossway::stats::nearest_rank(&samples_us, p);
-    println!(
-        "{name:<52} p50 {:>8.2} us   p99 {:>8.2} us   max {:>9.2} us   (n = {})",
-        q(0.5),
-        q(0.99),
-        samples_us.last().copied().unwrap_or(0.0),
-        samples_us.len()
-    );
-}
 
 /// Dense scenes of exactly `SCENE_VEHICLES` vehicles: on each approach six vehicles 7 m
 /// apart (routes of that entrance drawn at random), and six more past the box, random speeds.
@@ -106,7 +99,7 @@ fn traffic_scenes() -> Vec<Vec<SceneVehicle>> {
     out
 }
 
-fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Vec<f64> {
+fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Vec<Sample> {
     let mut accel = vec![0.0; 64];
     for (k, s) in scenes.iter().cycle().take(2_000).enumerate() {
         let view = Scene {
@@ -121,10 +114,10 @@ fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Ve
             vehicles: s,
             cycle: 2_000 + k as u64,
         };
-        let t = Instant::now();
-        let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
-        black_box((&r, &accel));
-        samples.push(t.elapsed().as_secs_f64() * 1e6);
+        samples.push(timed(|| {
+            let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
+            black_box((&r, &accel));
+        }));
     }
     samples
 }
@@ -153,45 +146,45 @@ fn main() {
         .unwrap_or_else(|e| panic!("{e}"));
     let mut set = SetPolicyController::new(policy);
     // Interleave the two so both see the same machine load.
-    let mut set_us = Vec::new();
-    let mut slot_us = Vec::new();
-    let mut set_on_eight_us = Vec::new();
-    let mut set_real_us = Vec::new();
+    let mut set_times = Vec::new();
+    let mut slot_times = Vec::new();
+    let mut set_on_eight_times = Vec::new();
+    let mut set_real_times = Vec::new();
     for _ in 0..3 {
-        set_us.extend(time_decisions(&mut set, &scenes));
-        set_real_us.extend(time_decisions(&mut set, &real));
-        slot_us.extend(time_decisions(&mut eight_slot, &eight));
-        set_on_eight_us.extend(time_decisions(&mut set, &eight));
+        set_times.extend(time_decisions(&mut set, &scenes));
+        set_real_times.extend(time_decisions(&mut set, &real));
+        slot_times.extend(time_decisions(&mut eight_slot, &eight));
+        set_on_eight_times.extend(time_decisions(&mut set, &eight));
     }
     report(
         &format!("set policy decide, dense {SCENE_VEHICLES}-vehicle scenes"),
-        set_us,
+        &set_times,
     );
     report(
         &format!(
             "set policy decide, open traffic (mean {real_mean:.1} veh, {} scenes)",
             real.len()
         ),
-        set_real_us,
+        &set_real_times,
     );
     report(
         "set policy decide, paper's 8-vehicle scenes",
-        set_on_eight_us,
+        &set_on_eight_times,
     );
     let mut features = SetFeatures::default();
-    let mut features_us = Vec::with_capacity(DECISIONS);
+    let mut features_times = Vec::with_capacity(DECISIONS);
     for (k, s) in scenes.iter().cycle().take(DECISIONS).enumerate() {
-        let t = Instant::now();
-        features.build(black_box(s), k as u64);
-        black_box(&features);
-        features_us.push(t.elapsed().as_secs_f64() * 1e6);
+        features_times.push(timed(|| {
+            features.build(black_box(s), k as u64);
+            black_box(&features);
+        }));
     }
     report(
         &format!("  of which features, dense {SCENE_VEHICLES}-vehicle scenes"),
-        features_us,
+        &features_times,
     );
     report(
         "eight-slot policy decide, paper's 8-vehicle scenes",
-        slot_us,
+        &slot_times,
     );
 }

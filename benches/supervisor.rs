@@ -12,68 +12,14 @@ use crossway::control::{simulator_scene, Controller, Scene};
 use crossway::eval::traffic::scene_of;
 use crossway::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
 use crossway::scenario::{EpisodeSpec, Simulator, WorldParams};
-use std::time::Instant;
+
+#[path = "common/timing.rs"]
+mod timing;
+use timing::{report, timed, Sample};
 
 /// Open-traffic flows of the dense scenes (veh/h), 30 minutes each: from near the
 /// supervised cruise's capacity to well past it, scenes of 10 to 40 vehicles.
 const DENSE_FLOWS_VPH: [f64; 3] = [3000.0, 3600.0, 4200.0];
-
-/// A wall-clock and a thread-CPU-time sample of one call (s).
-#[derive(Clone, Copy)]
-struct Sample {
-    wall_s: f64,
-    cpu_s: f64,
-}
-
-/// CPU time of the calling thread (s); NaN if the clock cannot be read.
-fn thread_cpu_s() -> f64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime only writes the timespec it is given, which lives on our stack.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc == 0 {
-        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
-    } else {
-        f64::NAN
-    }
-}
-
-/// Times `f` both ways.
-fn timed(f: impl FnOnce()) -> Sample {
-    let (w0, c0) = (Instant::now(), thread_cpu_s());
-    f();
-    let cpu_s = thread_cpu_s() - c0;
-    Sample {
-        wall_s: w0.elapsed().as_secs_f64(),
-        cpu_s,
-    }
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
-/// Prints p50, p99 and max of wall and CPU time; returns the CPU p50 and p99.
-fn report(name: &str, samples: &[Sample]) -> (f64, f64) {
-    let mut wall: Vec<f64> = samples.iter().map(|s| s.wall_s).collect();
-    let mut cpu: Vec<f64> = samples.iter().map(|s| s.cpu_s).collect();
-    wall.sort_by(f64::total_cmp);
-    cpu.sort_by(f64::total_cmp);
-    let us = |x: f64| x * 1e6;
-    println!(
-        "{name:<40} wall p50 {:>7.2} p99 {:>8.2} max {:>9.2} | cpu p50 {:>7.2} p99 {:>7.2} max {:>8.2} us (n = {})",
-        us(percentile(&wall, 0.5)),
-        us(percentile(&wall, 0.99)),
-        us(wall[wall.len() - 1]),
-        us(percentile(&cpu, 0.5)),
-        us(percentile(&cpu, 0.99)),
-        us(cpu[cpu.len() - 1]),
-        samples.len()
-    );
-    (percentile(&cpu, 0.5), percentile(&cpu, 0.99))
-}
 
 /// Paper episodes under the supervised policy: (policy decision times, supervisor times).
 fn eight_vehicles(policy_path: &str, episodes: u64) -> (Vec<Sample>, Vec<Sample>) {
@@ -175,8 +121,8 @@ fn main() {
     // Warm-up.
     let _ = eight_vehicles(&policy_path, 5);
     let (t_policy, t_sup8) = eight_vehicles(&policy_path, 200);
-    let (p50_policy, p99_policy) = report("policy decision, 8 vehicles", &t_policy);
-    let (p50_8, p99_8) = report("supervisor, 8 vehicles (paper episodes)", &t_sup8);
+    let (_, policy) = report("policy decision, 8 vehicles", &t_policy);
+    let (_, sup8) = report("supervisor, 8 vehicles (paper episodes)", &t_sup8);
     let mut dense = Vec::new();
     for flow_vph in DENSE_FLOWS_VPH {
         dense.extend(open_traffic(flow_vph, 1800.0));
@@ -197,12 +143,12 @@ fn main() {
         eprintln!("supervisor bench: no open-traffic cycle with 28 to 30 vehicles");
         std::process::exit(1);
     }
-    let (p50_30, p99_30) = report("supervisor, 28-30 vehicles", &top);
+    let (_, sup30) = report("supervisor, 28-30 vehicles", &top);
     println!(
         "supervisor / policy (cpu): p50 {:.1}x, p99 {:.1}x at 8 vehicles; 28-30 vehicles p50 {:.1}x, p99 {:.1}x the policy's",
-        p50_8 / p50_policy,
-        p99_8 / p99_policy,
-        p50_30 / p50_policy,
-        p99_30 / p99_policy
+        sup8.p50_s / policy.p50_s,
+        sup8.p99_s / policy.p99_s,
+        sup30.p50_s / policy.p50_s,
+        sup30.p99_s / policy.p99_s
     );
 }
