@@ -69,7 +69,8 @@ pub struct Collected {
 }
 
 /// The teacher of an episode from `source`: `fcfs` or `vics` behind the supervisor, or on
-/// the paper's waves the eight-slot policy `spec.wave_policy` if given. VICS runs on a
+/// the paper's waves the eight-slot policy `spec.wave_policy` if given, or in every episode
+/// the set policy `spec.set_policy` if given. VICS runs on a
 /// [`ManualClock`] that is never advanced, so its wall-clock budget never cuts a solve: the
 /// fixed iteration cap `spec.vics_max_iterations` bounds the work, and the labels are the
 /// same on any machine and under any load.
@@ -78,6 +79,13 @@ pub fn teacher(
     spec: &TeacherSpec,
     source: Source,
 ) -> Result<Supervised, TrafficTrainError> {
+    if let Some(policy) = &spec.set_policy {
+        let inner = SetPolicyController::new((**policy).clone());
+        return Ok(Supervised::new(
+            Box::new(inner),
+            SupervisorConfig::for_world(world),
+        )?);
+    }
     let inner: Box<dyn Controller> = match (spec.kind, &spec.wave_policy, source) {
         (_, Some(file), Source::Wave) => Box::new(PolicyController::from_file((**file).clone())),
         (BcTeacher::Fcfs, _, _) => Box::new(Fcfs::default()),

@@ -29,6 +29,8 @@ mod tests;
 
 pub use trainer::{TrafficTrainOptions, TrafficTrainer};
 
+use crate::control::policy::set::SetPolicy;
+use crate::control::policy::set::SetPolicyFile;
 use crate::control::policy::PolicyFile;
 use crate::scenario::WorldParams;
 use serde::{Deserialize, Serialize};
@@ -58,6 +60,9 @@ pub struct TeacherSpec {
     pub vics_max_iterations: u32,
     /// Teacher of the paper's waves (behind the supervisor) in place of `kind`.
     pub wave_policy: Option<Arc<PolicyFile>>,
+    /// A set policy (behind the supervisor) that teaches every episode in place of `kind`
+    /// and `wave_policy`: the supervisor's replacements of its commands become labels.
+    pub set_policy: Option<Arc<SetPolicy>>,
 }
 
 impl TeacherSpec {
@@ -66,6 +71,7 @@ impl TeacherSpec {
         kind: BcTeacher::Fcfs,
         vics_max_iterations: 0,
         wave_policy: None,
+        set_policy: None,
     };
 
     /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
@@ -79,10 +85,28 @@ impl TeacherSpec {
                 ))
             })?)),
         };
+        let set_policy = match &config.bc_teacher_policy {
+            None => None,
+            Some(path) => Some(Arc::new(
+                SetPolicyFile::load(path, world)
+                    .map_err(|e| {
+                        TrafficTrainError::Config(format!(
+                            "--bc-teacher-policy takes a set-policy file (e.g. policies/traffic.json): {e}"
+                        ))
+                    })?
+                    .policy,
+            )),
+        };
+        if set_policy.is_some() && wave_policy.is_some() {
+            return Err(TrafficTrainError::Config(
+                "--bc-teacher-policy teaches the waves too: drop --bc-wave-policy".into(),
+            ));
+        }
         Ok(Self {
             kind: config.bc_teacher,
             vics_max_iterations: config.bc_vics_iterations,
             wave_policy,
+            set_policy,
         })
     }
 }
@@ -168,6 +192,13 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "FILE")]
     #[serde(default)]
     pub bc_wave_policy: Option<PathBuf>,
+    /// Teacher of every episode: this set-policy file behind the supervisor, in place of
+    /// `--bc-teacher` (and `--bc-wave-policy`). From the same file (`--bc-init`) the labels
+    /// are the learner's own commands except where the supervisor replaced them, so the
+    /// bare policy learns to avoid what the supervisor has to correct.
+    #[arg(long, value_name = "FILE")]
+    #[serde(default)]
+    pub bc_teacher_policy: Option<PathBuf>,
     /// Weight of the validation waves' mean length in the validation score (s of delay per
     /// step of mean length; 0: the score ignores the length).
     #[arg(long, value_name = "S", default_value_t = 0.0)]

@@ -137,6 +137,7 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             kind: BcTeacher::Vics,
             vics_max_iterations: DEFAULT_VICS_TEACHER_ITERATIONS,
             wave_policy: None,
+            set_policy: None,
         };
         let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
@@ -304,4 +305,61 @@ fn the_sweep_validation_runs_every_flow_bare_and_supervised() {
         v.score
     );
     assert!(v.supervised_sweep.iter().all(|f| f.collisions == 0));
+}
+
+/// `--bc-teacher-policy`: a set-policy file behind the supervisor labels every episode
+/// (waves and traffic, without a collision, not as fcfs would); an eight-slot file, or the
+/// option beside `--bc-wave-policy`, is refused with a message that says what to give.
+#[test]
+fn a_set_policy_file_teaches_every_episode_behind_the_supervisor() {
+    let world = WorldParams::default();
+    let p = policy();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let parse = |args: &[&str]| {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            traffic: super::TrafficTrainConfig,
+        }
+        let Cli { traffic } =
+            clap::Parser::parse_from(std::iter::once("t").chain(args.iter().copied()));
+        traffic
+    };
+    let set_file = root.join("policies/traffic.json");
+    let set_arg = set_file.to_str().expect("utf-8 path");
+    let config = parse(&["--bc-teacher-policy", set_arg]);
+    let spec = TeacherSpec::of(&config, &world).expect("loads the set-policy file");
+    assert!(spec.set_policy.is_some());
+    for source in [
+        Source::Wave,
+        Source::Traffic {
+            flow_vph: 2400.0,
+            duration_s: 20.0,
+        },
+    ] {
+        let plan = EpisodePlan {
+            source,
+            driver: Driver::Teacher,
+            seed: 11,
+        };
+        let c = collect(&plan, &p, &world, 2, &spec).expect("collects");
+        assert_eq!(c.collisions, 0, "{source:?}");
+        assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
+        assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
+        let fcfs = collect(&plan, &p, &world, 2, &TeacherSpec::FCFS).expect("collects");
+        assert_ne!(c.chunk.data.target, fcfs.chunk.data.target, "{source:?}");
+    }
+    let eight_slot = root.join("policies/ma-ppo.json");
+    let eight_arg = eight_slot.to_str().expect("utf-8 path");
+    let err = TeacherSpec::of(&parse(&["--bc-teacher-policy", eight_arg]), &world)
+        .expect_err("an eight-slot file is refused");
+    assert!(err.to_string().contains("set-policy file"), "{err}");
+    let both = parse(&[
+        "--bc-teacher-policy",
+        set_arg,
+        "--bc-wave-policy",
+        eight_arg,
+    ]);
+    let err = TeacherSpec::of(&both, &world).expect_err("both teachers are refused");
+    assert!(err.to_string().contains("--bc-wave-policy"), "{err}");
 }

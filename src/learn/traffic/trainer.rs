@@ -361,9 +361,11 @@ impl TrafficTrainer {
             obj.insert("seed".into(), self.ck.seed.into());
             obj.insert("shipped_round".into(), round.into());
             let teacher = self.ck.config.bc_teacher.label();
-            let method = match &self.ck.config.bc_wave_policy {
-                None => format!("dagger-bc of {teacher}"),
-                Some(p) => format!(
+            let config = &self.ck.config;
+            let method = match (&config.bc_teacher_policy, &config.bc_wave_policy) {
+                (Some(p), _) => format!("dagger-bc of supervised:policy {}", p.display()),
+                (None, None) => format!("dagger-bc of {teacher}"),
+                (None, Some(p)) => format!(
                     "dagger-bc of {teacher} (waves: supervised:policy {})",
                     p.display()
                 ),
