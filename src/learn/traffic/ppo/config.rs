@@ -91,6 +91,14 @@ pub struct PpoConfig {
     #[arg(long, value_name = "S", default_value_t = COLLISION_PENALTY_S)]
     #[serde(default = "default_collision_penalty_s")]
     pub ppo_collision_penalty_s: f64,
+    /// Weight of the shield-imitation loss: on every row whose command the supervisor
+    /// replaced (the real one with `--ppo-supervised`, otherwise a shadow supervisor that
+    /// watches the bare rollout without acting), the squared distance of the policy's mean
+    /// to the supervisor's command (in units of the mean's scale) joins the policy loss with
+    /// this weight, so the bare policy learns the corrections it would have needed. 0: off.
+    #[arg(long, value_name = "C", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_shield_coef: f32,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

@@ -2,6 +2,8 @@
 //! one of the paper's waves) on the noisy simulators with the stochastic set policy, bare or
 //! behind the safety supervisor (`--ppo-supervised`: the simulator gets the supervised
 //! commands, the samples keep the proposed ones, each replaced command may cost reward).
+//! With shield imitation each row also records the supervisor's replacement of its command
+//! (a shadow supervisor's on a bare rollout).
 //! Every step is a sample (the scene's rows, the commands, the team delay reward, the
 //! critic's value); every `start_stride`-th non-empty state is kept as a start of MA-PPO's
 //! virtual rollouts. Under vehicle credit each row also gets its vehicle's reward and value,
@@ -70,6 +72,10 @@ pub struct RealSettings {
     pub intervention_cost_s: f64,
     /// Penalty per vehicle removed in a collision (s).
     pub collision_penalty_s: f64,
+    /// Record the supervisor's replacements per row (shield imitation): the real
+    /// supervisor's when there is one, else a shadow supervisor's that watches the bare
+    /// rollout (its priority list follows the rollout) without acting.
+    pub shield_targets: bool,
 }
 
 struct Recorder {
@@ -86,6 +92,14 @@ struct Recorder {
     collision_penalty_s: f64,
     /// Commands replaced by the supervisor in the step being decided.
     replaced: u32,
+    /// The shadow supervisor (shield targets on a bare rollout).
+    shadow: Option<Supervisor>,
+    /// Shield targets of the step being decided (empty: none recorded).
+    shield: Vec<f32>,
+    /// Whether shield targets are recorded.
+    shield_targets: bool,
+    /// The commands before the supervisor, for the shield targets.
+    proposed: Vec<f64>,
 }
 
 impl Recorder {
@@ -99,10 +113,30 @@ impl Recorder {
     ) {
         let d = &mut self.decision;
         d.decide(actor, scene, step, queues, self.flow_vph, rng);
+        self.proposed.clone_from(&d.command_mps2);
         self.replaced = match self.supervisor.as_mut() {
             Some(sup) => sup.supervise(scene, &mut d.command_mps2).replaced,
             None => 0,
         };
+        if self.shield_targets {
+            let corrected = match self.shadow.as_mut() {
+                Some(shadow) => {
+                    let mut c = self.proposed.clone();
+                    shadow.supervise(scene, &mut c);
+                    c
+                }
+                None => d.command_mps2.clone(),
+            };
+            self.shield.clear();
+            self.shield
+                .extend(self.proposed.iter().zip(&corrected).map(|(&p, &c)| {
+                    if (p - c).abs() > 1e-9 {
+                        c as f32
+                    } else {
+                        f32::NAN
+                    }
+                }));
+        }
         if self.stride > 0 && !scene.is_empty() && step.is_multiple_of(self.stride) {
             self.out.starts.push(VirtualStart {
                 scene: scene.to_vec(),
@@ -138,6 +172,9 @@ impl Recorder {
             reward as f32,
             end,
         );
+        if self.shield_targets {
+            self.out.samples.push_shield_targets(&self.shield);
+        }
         if self.vehicle_credit {
             let hit = |k: usize| collided_keys.contains(&scene[k].key);
             vehicle_rewards(
@@ -184,6 +221,13 @@ pub fn run_real<R: Rng + ?Sized>(
         intervention_cost_s: s.intervention_cost_s,
         collision_penalty_s: s.collision_penalty_s,
         replaced: 0,
+        shadow: match (s.shield_targets, s.supervisor) {
+            (true, None) => Some(Supervisor::new(SupervisorConfig::for_world(&s.world))?),
+            _ => None,
+        },
+        shield: Vec::new(),
+        shield_targets: s.shield_targets,
+        proposed: Vec::new(),
     };
     let mut episode_end = EpisodeEnd::Truncated;
     let mut scene = Vec::new();

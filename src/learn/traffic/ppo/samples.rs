@@ -50,6 +50,10 @@ pub struct Samples {
     pub row_advantage: Vec<f32>,
     /// Vehicle credit, per row: the vehicle's value target (s).
     pub row_target: Vec<f32>,
+    /// Per row: the command the supervisor (real or shadow) put in place of the row's
+    /// command (m/s^2), NaN where it kept it or none watched; may be shorter than the rows
+    /// (missing entries are NaN).
+    pub row_shield_mps2: Vec<f32>,
 }
 
 /// A policy minibatch: the rows of some steps with their pairs and the steps' advantages.
@@ -67,6 +71,8 @@ pub struct PolicyBatch {
     pub log_prob: Vec<f32>,
     /// Advantage per row (its step's, or its own under vehicle credit).
     pub advantage: Vec<f32>,
+    /// The supervisor's replacement per row (m/s^2), NaN for none.
+    pub shield_mps2: Vec<f32>,
 }
 
 impl Samples {
@@ -110,6 +116,16 @@ impl Samples {
         self.value.push(value);
         self.end.push(end);
         debug_assert_eq!(actions_mps2.len(), features.vehicles());
+    }
+
+    /// The supervisor's replacements of the last step's rows (one entry per row, NaN where
+    /// it kept the command); call after [`Samples::push_step`].
+    pub fn push_shield_targets(&mut self, targets_mps2: &[f32]) {
+        let rows = self.rows();
+        self.row_shield_mps2
+            .resize(rows.saturating_sub(targets_mps2.len()), f32::NAN);
+        self.row_shield_mps2.extend_from_slice(targets_mps2);
+        debug_assert_eq!(self.row_shield_mps2.len(), rows);
     }
 
     /// Whether the rows carry their own advantages (vehicle credit).
@@ -166,6 +182,11 @@ impl Samples {
     /// Appends `other` (its advantages and targets must be set).
     pub fn append(&mut self, other: &Samples) {
         let (row_base, pair_base) = (self.rows() as u32, self.owner.len() as u32);
+        if !other.row_shield_mps2.is_empty() {
+            self.row_shield_mps2.resize(self.rows(), f32::NAN);
+            self.row_shield_mps2
+                .extend_from_slice(&other.row_shield_mps2);
+        }
         if self.row_start.is_empty() {
             self.row_start.push(0);
             self.pair_start.push(0);
@@ -219,6 +240,7 @@ impl Samples {
         policy.action_mps2.clear();
         policy.log_prob.clear();
         policy.advantage.clear();
+        policy.shield_mps2.clear();
         critic.clear();
         for (k, &t) in steps.iter().enumerate() {
             let (r0, r1) = (self.row_start[t] as usize, self.row_start[t + 1] as usize);
@@ -231,6 +253,9 @@ impl Samples {
                 .action_mps2
                 .extend_from_slice(&self.action_mps2[r0..r1]);
             policy.log_prob.extend_from_slice(&self.log_prob[r0..r1]);
+            policy
+                .shield_mps2
+                .extend((r0..r1).map(|r| self.row_shield_mps2.get(r).copied().unwrap_or(f32::NAN)));
             if per_row {
                 policy
                     .advantage

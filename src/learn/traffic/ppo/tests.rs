@@ -484,13 +484,9 @@ fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions(
         seed: 3,
     };
     let settings = |supervisor: Option<SupervisorConfig>, cost: f64| RealSettings {
-        world,
-        gamma: 0.99,
-        lambda: 0.95,
-        start_stride: 0,
         supervisor,
         intervention_cost_s: cost,
-        collision_penalty_s: COLLISION_PENALTY_S,
+        ..real_settings(world)
     };
     let run = |s: RealSettings| {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
@@ -536,5 +532,110 @@ fn virtual_settings(depth: u32) -> super::virtual_rollout::VirtualSettings {
         gamma: 0.99,
         lambda: 0.95,
         collision_penalty_s: COLLISION_PENALTY_S,
+    }
+}
+
+/// Shield imitation: a shadow supervisor watches a bare rollout without acting (the same
+/// commands, the same collisions) and records its replacements per row; the update with
+/// `shield_coef` (and no advantage to follow) moves the policy's means toward them.
+#[test]
+fn a_shadow_supervisor_records_its_replacements_and_the_update_imitates_them() {
+    use super::real_rollout::{run_real, RealEpisode, RealSettings};
+    use super::update::{update, Optimisers, UpdateSettings, UpdateWorkspace};
+    use crate::control::policy::set::MEAN_SCALE_MPS2;
+    use crate::learn::traffic::collect::Source;
+    use crate::nn::{SetBatch, SetCache};
+    let mut p = policy();
+    p.log_std = 1.0;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut critic = Critic::new(&mut rng).expect("critic");
+    let world = WorldParams::default();
+    let ep = RealEpisode {
+        source: Source::Traffic {
+            flow_vph: 3600.0,
+            duration_s: 40.0,
+        },
+        seed: 4,
+    };
+    let settings = |shield_targets: bool| RealSettings {
+        shield_targets,
+        ..real_settings(world)
+    };
+    let run = |p: &SetPolicy, critic: &Critic, shield: bool| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        run_real(&ep, &team_actor(p, critic), &settings(shield), &mut rng).expect("runs")
+    };
+    let plain = run(&p, &critic, false);
+    let watched = run(&p, &critic, true);
+    assert_eq!(watched.samples.action_mps2, plain.samples.action_mps2);
+    assert_eq!(watched.collided, plain.collided);
+    assert!(plain.samples.row_shield_mps2.is_empty());
+    let s = &watched.samples;
+    assert_eq!(s.row_shield_mps2.len(), s.rows());
+    let targeted: Vec<usize> = (0..s.rows())
+        .filter(|&r| s.row_shield_mps2[r].is_finite())
+        .collect();
+    assert!(
+        !targeted.is_empty() && targeted.len() < s.rows(),
+        "{} of {} rows replaced",
+        targeted.len(),
+        s.rows()
+    );
+    let distance = |p: &SetPolicy| {
+        let mut cache = SetCache::default();
+        let batch = SetBatch {
+            own: &s.own,
+            pairs: &s.pairs,
+            owner: &s.owner,
+        };
+        let y = p.net.forward(batch, &mut cache);
+        targeted
+            .iter()
+            .map(|&r| (MEAN_SCALE_MPS2 * y[(r, 0)] - s.row_shield_mps2[r]).powi(2))
+            .sum::<f32>()
+            / targeted.len() as f32
+    };
+    let mut samples = watched.samples.clone();
+    samples.advantage.iter_mut().for_each(|a| *a = 0.0);
+    let before = distance(&p);
+    let mut opt = Optimisers::new(&p, &critic);
+    let us = UpdateSettings {
+        epochs: 4,
+        minibatch_steps: 64,
+        clip_eps: 0.2,
+        lr_policy: 1e-3,
+        lr_critic: 0.0,
+        max_grad_norm: 0.5,
+        lr_log_std: 0.0,
+        target_kl: 0.0,
+        shield_coef: 1.0,
+    };
+    let stats = update(
+        &mut p,
+        &mut critic,
+        &mut opt,
+        None,
+        &samples,
+        &us,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
+        &mut UpdateWorkspace::default(),
+    );
+    assert!(stats.shield_loss > 0.0);
+    let after = distance(&p);
+    assert!(after < 0.8 * before, "{before} -> {after}");
+}
+
+/// Real rollouts' settings for tests: bare, the usual discounts and penalty, no virtual
+/// starts, no shield targets.
+fn real_settings(world: WorldParams) -> super::real_rollout::RealSettings {
+    super::real_rollout::RealSettings {
+        world,
+        gamma: 0.99,
+        lambda: 0.95,
+        start_stride: 0,
+        supervisor: None,
+        intervention_cost_s: 0.0,
+        collision_penalty_s: COLLISION_PENALTY_S,
+        shield_targets: false,
     }
 }

@@ -320,6 +320,7 @@ impl PpoTrainer {
                 .then(|| SupervisorConfig::for_world(&self.opts.world)),
             intervention_cost_s: p.ppo_intervention_cost_s,
             collision_penalty_s: p.ppo_collision_penalty_s,
+            shield_targets: p.ppo_shield_coef > 0.0,
         };
         let actor = Actor {
             policy: &self.ck.policy,
@@ -367,6 +368,7 @@ impl PpoTrainer {
                 0.0
             },
             target_kl: p.ppo_target_kl,
+            shield_coef: p.ppo_shield_coef,
         };
         samples.normalize_advantages();
         let mut rng = stream_rng(seed, SHUFFLE_STREAM, u64::from(it), 0);
@@ -563,7 +565,7 @@ impl PpoTrainer {
     pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
         let (it, policy) = self.shipped();
         let config = serde_json::json!({
-            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin),
+            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &shield_note(self.ck.ppo.ppo_shield_coef),
             "algo": self.ck.algo.name(),
             "credit": credit_name(self.ck.ppo.ppo_credit),
             "seed": self.ck.seed,
@@ -646,10 +648,22 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(p.ppo_collision_penalty_s.is_finite() && p.ppo_collision_penalty_s >= 0.0) {
         return bad("--ppo-collision-penalty-s must be >= 0");
     }
+    if !(p.ppo_shield_coef.is_finite() && p.ppo_shield_coef >= 0.0) {
+        return bad("--ppo-shield-coef must be >= 0");
+    }
     if p.ppo_intervention_cost_s > 0.0 && !p.ppo_supervised {
         return bad(
             "--ppo-intervention-cost-s needs --ppo-supervised (a bare run has no interventions)",
         );
     }
     Ok(())
+}
+
+/// What the provenance's method adds for shield imitation.
+fn shield_note(coef: f32) -> String {
+    if coef > 0.0 {
+        format!("; shield imitation, weight {coef}")
+    } else {
+        String::new()
+    }
 }

@@ -38,6 +38,8 @@ pub struct UpdateSettings {
     pub lr_log_std: f32,
     /// The update stops once a minibatch's approximate KL exceeds 1.5 x this (0: never).
     pub target_kl: f32,
+    /// Weight of the shield-imitation loss (`--ppo-shield-coef`; 0: off).
+    pub shield_coef: f32,
 }
 
 /// The optimisers' state.
@@ -82,6 +84,9 @@ pub struct UpdateStats {
     /// The update stopped early on the KL limit.
     #[serde(default)]
     pub stopped_on_kl: bool,
+    /// Shield-imitation loss (per row, weighted; 0 when off).
+    #[serde(default)]
+    pub shield_loss: f32,
 }
 
 /// Buffers of the update.
@@ -107,6 +112,7 @@ pub struct VehicleCriticMut<'a> {
 /// Policy loss and gradient of one minibatch (ADDED to `grads`; `d_log_std` set).
 struct PolicyLoss {
     loss: f32,
+    shield_loss: f32,
     kl: f32,
     clipped: f32,
     d_log_std: f32,
@@ -116,6 +122,7 @@ fn policy_loss_grad(
     policy: &SetPolicy,
     b: &PolicyBatch,
     clip_eps: f32,
+    shield_coef: f32,
     ws_cache: &mut SetCache,
     d_out: &mut DMatrix<f32>,
     grads: &mut SetGrads,
@@ -135,6 +142,7 @@ fn policy_loss_grad(
     let inv = 1.0 / n.max(1) as f32;
     let mut out = PolicyLoss {
         loss: 0.0,
+        shield_loss: 0.0,
         kl: 0.0,
         clipped: 0.0,
         d_log_std: 0.0,
@@ -155,6 +163,14 @@ fn policy_loss_grad(
         out.loss += s.loss * inv;
         out.kl += ((s.ratio - 1.0) - s.ratio.ln()) * inv;
         out.clipped += f32::from(u8::from(s.clipped)) * inv;
+        // Shield imitation: pull the mean toward the supervisor's replacement, in the
+        // network's own units (the mean is MEAN_SCALE_MPS2 times its output).
+        let target = b.shield_mps2.get(i).copied().unwrap_or(f32::NAN);
+        if shield_coef > 0.0 && target.is_finite() {
+            let diff = y[(i, 0)] - target / MEAN_SCALE_MPS2;
+            out.shield_loss += shield_coef * diff * diff * inv;
+            d_out[(i, 0)] += 2.0 * shield_coef * diff * inv;
+        }
     }
     if n > 0 {
         policy.net.backward(batch, ws_cache, d_out, grads);
@@ -215,6 +231,7 @@ pub fn update<R: Rng + ?Sized>(
                     policy,
                     &ws.policy,
                     s.clip_eps,
+                    s.shield_coef,
                     &mut ws.cache,
                     &mut ws.d_out,
                     &mut pg,
@@ -233,6 +250,7 @@ pub fn update<R: Rng + ?Sized>(
                     policy.log_std = ls[0].clamp(LOG_STD_RANGE[0], LOG_STD_RANGE[1]);
                 }
                 stats.policy_loss += l.loss;
+                stats.shield_loss += l.shield_loss;
                 stats.approx_kl += l.kl;
                 stats.clip_fraction += l.clipped;
                 stats.policy_grad_norm += norm;
@@ -247,6 +265,7 @@ pub fn update<R: Rng + ?Sized>(
     }
     let k = stats.steps.max(1) as f32;
     stats.policy_loss /= k;
+    stats.shield_loss /= k;
     stats.value_loss /= k;
     stats.approx_kl /= k;
     stats.clip_fraction /= k;
