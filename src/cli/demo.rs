@@ -26,6 +26,9 @@ pub const DEFAULT_EPISODES: u32 = 10;
 pub const DEFAULT_FIRST_SEED: u64 = 1_000_000;
 /// Policy file the coordinator loads by default (its fallback chain covers a missing file).
 pub const DEFAULT_POLICY: &str = "policies/traffic.json";
+/// Directory the recording goes to when `--record` is not given (the repository's
+/// `recordings/`, where the committed `demo.mcap` lives; timestamped files are ignored by git).
+pub const DEFAULT_RECORDINGS_DIR: &str = "recordings";
 /// How long the coordinator may take to finish its recording after SIGINT.
 const STOP_TIMEOUT: Duration = Duration::from_secs(20);
 /// Upper bound on one episode's wall time (600 steps of 0.1 s, plus discovery).
@@ -45,7 +48,8 @@ pub struct DemoArgs {
     /// Scenario seed of the first episode (episode k uses first + k).
     #[arg(long, default_value_t = DEFAULT_FIRST_SEED)]
     pub first_seed: u64,
-    /// Where the recording goes (default: crossway-demo-<UTC time>.mcap here).
+    /// Where the recording goes (default: recordings/crossway-demo-<UTC time>.mcap, the
+    /// directory made if missing).
     #[arg(long, value_name = "PATH.mcap")]
     pub record: Option<PathBuf>,
     /// Also write the latency report as JSON to this file.
@@ -128,7 +132,7 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     };
     let record = match args.record {
         Some(p) => p,
-        None => PathBuf::from(format!(
+        None => Path::new(DEFAULT_RECORDINGS_DIR).join(format!(
             "crossway-demo-{}.mcap",
             utc_stamp(SystemTime::now())
         )),
