@@ -194,8 +194,9 @@ pub struct TrafficTrainConfig {
     pub bc_wave_policy: Option<PathBuf>,
     /// Teacher of every episode: this set-policy file behind the supervisor, in place of
     /// `--bc-teacher` (and `--bc-wave-policy`). From the same file (`--bc-init`) the labels
-    /// are the learner's own commands except where the supervisor replaced them, so the
-    /// bare policy learns to avoid what the supervisor has to correct.
+    /// are the learner's own commands except where the supervisor replaced them, meant to
+    /// teach the bare policy what the supervisor corrects (from the shipped file it made the
+    /// policy worse: docs/set-policy.md).
     #[arg(long, value_name = "FILE")]
     #[serde(default)]
     pub bc_teacher_policy: Option<PathBuf>,

@@ -95,7 +95,8 @@ pub struct PpoConfig {
     /// replaced (the real one with `--ppo-supervised`, otherwise a shadow supervisor that
     /// watches the bare rollout without acting), the squared distance of the policy's mean
     /// to the supervisor's command (in units of the mean's scale) joins the policy loss with
-    /// this weight, so the bare policy learns the corrections it would have needed. 0: off.
+    /// this weight, meant to teach the bare policy the corrections it would have needed
+    /// (from the shipped file it did not help: docs/set-policy.md). 0: off.
     #[arg(long, value_name = "C", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_shield_coef: f32,
