@@ -100,6 +100,8 @@ struct Recorder {
     shield_targets: bool,
     /// The commands before the supervisor, for the shield targets.
     proposed: Vec<f64>,
+    /// The shadow supervisor's commands (reused buffer).
+    corrected: Vec<f64>,
 }
 
 impl Recorder {
@@ -113,23 +115,26 @@ impl Recorder {
     ) {
         let d = &mut self.decision;
         d.decide(actor, scene, step, queues, self.flow_vph, rng);
-        self.proposed.clone_from(&d.command_mps2);
+        if self.shield_targets {
+            self.proposed.clone_from(&d.command_mps2);
+        }
         self.replaced = match self.supervisor.as_mut() {
             Some(sup) => sup.supervise(scene, &mut d.command_mps2).replaced,
             None => 0,
         };
         if self.shield_targets {
+            // The real supervisor's commands, or the shadow's on a copy of the proposals.
             let corrected = match self.shadow.as_mut() {
                 Some(shadow) => {
-                    let mut c = self.proposed.clone();
-                    shadow.supervise(scene, &mut c);
-                    c
+                    self.corrected.clone_from(&self.proposed);
+                    shadow.supervise(scene, &mut self.corrected);
+                    &self.corrected
                 }
-                None => d.command_mps2.clone(),
+                None => &d.command_mps2,
             };
             self.shield.clear();
             self.shield
-                .extend(self.proposed.iter().zip(&corrected).map(|(&p, &c)| {
+                .extend(self.proposed.iter().zip(corrected).map(|(&p, &c)| {
                     if (p - c).abs() > 1e-9 {
                         c as f32
                     } else {
@@ -228,6 +233,7 @@ pub fn run_real<R: Rng + ?Sized>(
         shield: Vec::new(),
         shield_targets: s.shield_targets,
         proposed: Vec::new(),
+        corrected: Vec::new(),
     };
     let mut episode_end = EpisodeEnd::Truncated;
     let mut scene = Vec::new();
