@@ -14,9 +14,36 @@ fn policy() -> SetPolicy {
     SetPolicy::new(-0.7, &mut rng).expect("policy")
 }
 
+/// The set-policy training settings `crossway train --world traffic ARGS...` would give.
+fn config_from(args: &[&str]) -> super::TrafficTrainConfig {
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        traffic: super::TrafficTrainConfig,
+    }
+    let Cli { traffic } =
+        clap::Parser::parse_from(std::iter::once("t").chain(args.iter().copied()));
+    traffic
+}
+
+/// One episode from `source` (seed 11, every second step recorded) driven by the teacher
+/// of `spec`: checks that nothing collided, vehicles passed, rows were recorded and every
+/// label is within the scaled command range.
+fn teacher_episode(p: &SetPolicy, spec: &TeacherSpec, source: Source) -> super::collect::Collected {
+    let plan = EpisodePlan {
+        source,
+        driver: Driver::Teacher,
+        seed: 11,
+    };
+    let c = collect(&plan, p, &WorldParams::default(), 2, spec).expect("collects");
+    assert_eq!(c.collisions, 0, "{source:?}");
+    assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
+    assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
+    c
+}
+
 #[test]
 fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_recorded_vehicle() {
-    let world = WorldParams::default();
     let p = policy();
     for source in [
         Source::Wave,
@@ -25,15 +52,7 @@ fn the_teacher_drives_waves_and_traffic_without_collisions_and_labels_every_reco
             duration_s: 30.0,
         },
     ] {
-        let plan = EpisodePlan {
-            source,
-            driver: Driver::Teacher,
-            seed: 11,
-        };
-        let c = collect(&plan, &p, &world, 2, &TeacherSpec::FCFS).expect("collects");
-        assert_eq!(c.collisions, 0, "{source:?}");
-        assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
-        assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
+        let c = teacher_episode(&p, &TeacherSpec::FCFS, source);
         // Every second step recorded: about half the vehicle-steps.
         let rows = c.chunk.rows() as u64;
         assert!(rows * 2 >= c.vehicle_steps - 40 && rows * 2 <= c.vehicle_steps + 40);
@@ -157,16 +176,7 @@ fn the_wave_policy_teaches_the_waves_only() {
     let world = WorldParams::default();
     let p = policy();
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/ma-ppo.json");
-    let config = {
-        #[derive(clap::Parser)]
-        struct Cli {
-            #[command(flatten)]
-            traffic: super::TrafficTrainConfig,
-        }
-        let Cli { traffic } =
-            clap::Parser::parse_from(["t", "--bc-wave-policy", file.to_str().expect("utf-8 path")]);
-        traffic
-    };
+    let config = config_from(&["--bc-wave-policy", file.to_str().expect("utf-8 path")]);
     let spec = TeacherSpec::of(&config, &world).expect("loads the eight-slot file");
     assert!(spec.wave_policy.is_some() && spec.kind == BcTeacher::Fcfs);
     for (source, same_as_fcfs) in [
@@ -207,15 +217,9 @@ fn the_wave_policy_teaches_the_waves_only() {
 /// file records the teacher.
 #[test]
 fn a_round_with_the_vics_teacher_from_an_initial_policy_runs() {
-    use super::{TrafficTrainConfig, TrafficTrainOptions, TrafficTrainer};
-    #[derive(clap::Parser)]
-    struct Cli {
-        #[command(flatten)]
-        traffic: TrafficTrainConfig,
-    }
+    use super::{TrafficTrainOptions, TrafficTrainer};
     let init = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
-    let Cli { traffic } = clap::Parser::parse_from([
-        "t",
+    let traffic = config_from(&[
         "--bc-teacher",
         "vics",
         "--bc-init",
@@ -277,12 +281,7 @@ fn a_round_with_the_vics_teacher_from_an_initial_policy_runs() {
 #[test]
 fn the_sweep_validation_runs_every_flow_bare_and_supervised() {
     use super::trainer::{validate, VAL_SWEEP_FLOWS_VPH};
-    #[derive(clap::Parser)]
-    struct Cli {
-        #[command(flatten)]
-        traffic: super::TrafficTrainConfig,
-    }
-    let Cli { traffic } = clap::Parser::parse_from(["t", "--val-sweep", "--val-window-s", "5"]);
+    let traffic = config_from(&["--val-sweep", "--val-window-s", "5"]);
     let world = WorldParams::default();
     let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
     let policy = crate::control::policy::set::SetPolicyFile::load(&file, &world)
@@ -315,19 +314,9 @@ fn a_set_policy_file_teaches_every_episode_behind_the_supervisor() {
     let world = WorldParams::default();
     let p = policy();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let parse = |args: &[&str]| {
-        #[derive(clap::Parser)]
-        struct Cli {
-            #[command(flatten)]
-            traffic: super::TrafficTrainConfig,
-        }
-        let Cli { traffic } =
-            clap::Parser::parse_from(std::iter::once("t").chain(args.iter().copied()));
-        traffic
-    };
     let set_file = root.join("policies/traffic.json");
     let set_arg = set_file.to_str().expect("utf-8 path");
-    let config = parse(&["--bc-teacher-policy", set_arg]);
+    let config = config_from(&["--bc-teacher-policy", set_arg]);
     let spec = TeacherSpec::of(&config, &world).expect("loads the set-policy file");
     assert!(spec.set_policy.is_some());
     for source in [
@@ -337,24 +326,16 @@ fn a_set_policy_file_teaches_every_episode_behind_the_supervisor() {
             duration_s: 20.0,
         },
     ] {
-        let plan = EpisodePlan {
-            source,
-            driver: Driver::Teacher,
-            seed: 11,
-        };
-        let c = collect(&plan, &p, &world, 2, &spec).expect("collects");
-        assert_eq!(c.collisions, 0, "{source:?}");
-        assert!(c.passed > 0 && c.chunk.rows() > 0, "{source:?}");
-        assert!(c.chunk.data.target.iter().all(|t| (-1.0..=1.0).contains(t)));
-        let fcfs = collect(&plan, &p, &world, 2, &TeacherSpec::FCFS).expect("collects");
+        let c = teacher_episode(&p, &spec, source);
+        let fcfs = teacher_episode(&p, &TeacherSpec::FCFS, source);
         assert_ne!(c.chunk.data.target, fcfs.chunk.data.target, "{source:?}");
     }
     let eight_slot = root.join("policies/ma-ppo.json");
     let eight_arg = eight_slot.to_str().expect("utf-8 path");
-    let err = TeacherSpec::of(&parse(&["--bc-teacher-policy", eight_arg]), &world)
+    let err = TeacherSpec::of(&config_from(&["--bc-teacher-policy", eight_arg]), &world)
         .expect_err("an eight-slot file is refused");
     assert!(err.to_string().contains("set-policy file"), "{err}");
-    let both = parse(&[
+    let both = config_from(&[
         "--bc-teacher-policy",
         set_arg,
         "--bc-wave-policy",
