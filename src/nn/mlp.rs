@@ -14,6 +14,7 @@ use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 use rand::Rng;
 
 use super::activation::tanh_in_place;
+use super::columns::Dense;
 use super::error::NnError;
 use super::gemm::{gemm, Operand};
 use super::init::orthogonal;
@@ -195,6 +196,15 @@ impl Mlp {
     pub fn layer_bias(&self, l: usize) -> &[f32] {
         let (_, b) = self.layer_ranges(l);
         &self.params[b]
+    }
+
+    /// Layer `l` for the by-column kernels ([`super::columns`]). Panics if `l >= num_layers()`.
+    pub(crate) fn dense(&self, l: usize) -> Dense<'_> {
+        let (w, b) = self.layer_ranges(l);
+        Dense {
+            w: &self.params[w],
+            bias: &self.params[b],
+        }
     }
 
     /// Bias of layer `l`, mutable. Panics if `l >= num_layers()`.

@@ -11,6 +11,7 @@
 
 pub mod activation;
 pub mod adam;
+mod columns;
 pub mod error;
 pub mod gaussian;
 mod gemm;

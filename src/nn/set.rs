@@ -17,8 +17,9 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use super::columns::dense_columns;
 use super::error::NnError;
-use super::mlp::{ensure_shape, BatchScratch, ForwardCache, Mlp, MlpGrads};
+use super::mlp::{ensure_shape, ForwardCache, Mlp, MlpGrads};
 
 /// A batch of sets: `n` elements and `m` pairs, row-major.
 #[derive(Debug, Clone, Copy)]
@@ -94,15 +95,29 @@ pub struct SetCache {
     d_enc: DMatrix<f32>,
 }
 
-/// Buffers of [`SetNet::forward_inference`].
+/// Buffers of [`SetNet::forward_inference`] (each `width x samples`, column-major).
 #[derive(Debug, Clone, Default)]
 pub struct SetScratch {
-    enc_in: DMatrix<f32>,
-    enc_out: DMatrix<f32>,
-    head_in: DMatrix<f32>,
-    enc: BatchScratch,
-    head: BatchScratch,
-    pool: Pooling,
+    hidden: Vec<f32>,
+    embed: Vec<f32>,
+    head_in: Vec<f32>,
+    head_a: Vec<f32>,
+    head_b: Vec<f32>,
+    head_out: Vec<f32>,
+    runs: RunPool,
+}
+
+/// Sets `v`'s length to `len` (contents unspecified; every entry is written before use).
+fn resize(v: &mut Vec<f32>, len: usize) {
+    v.resize(len, 0.0);
+}
+
+/// Buffers of [`SetNet::pool_by_column`]: pairs per element, one run's sum and max.
+#[derive(Debug, Clone, Default)]
+struct RunPool {
+    count: Vec<u32>,
+    sum: Vec<f32>,
+    best: Vec<f32>,
 }
 
 /// Pair counts and the arg-max pair of every pooled embedding entry.
@@ -296,7 +311,10 @@ impl SetNet {
         }
     }
 
-    /// Inference: outputs (`n x out_dim`) into `out`; same numbers as [`SetNet::forward`].
+    /// Inference: outputs (`n x out_dim`) into `out`; the same bits as [`SetNet::forward`].
+    /// It works one sample per column ([`super::columns`]): the encoder reads each pair's
+    /// `[x_owner, r_pair]` straight from the two rows, the pooling runs over whole
+    /// embeddings, and no product packs its operands.
     pub fn forward_inference(
         &self,
         batch: SetBatch<'_>,
@@ -304,18 +322,71 @@ impl SetNet {
         out: &mut DMatrix<f32>,
     ) {
         let n = self.expect_batch(&batch);
-        self.fill_encoder_input(&batch, &mut scratch.enc_in);
-        self.encoder
-            .forward_batch(&scratch.enc_in, &mut scratch.enc, &mut scratch.enc_out);
-        self.pool(
-            &batch,
-            n,
-            &scratch.enc_out,
-            &mut scratch.head_in,
-            &mut scratch.pool,
+        let s = self.sizes;
+        let m = batch.owner.len();
+        let SetScratch {
+            hidden,
+            embed,
+            head_in,
+            head_a,
+            head_b,
+            head_out,
+            runs,
+        } = scratch;
+        let own_row = |i: usize| &batch.own[i * s.own_dim..(i + 1) * s.own_dim];
+        resize(hidden, s.encoder_hidden * m);
+        dense_columns(
+            self.encoder.dense(0),
+            m,
+            |p| {
+                let pair = &batch.pairs[p * s.pair_dim..(p + 1) * s.pair_dim];
+                (own_row(batch.owner[p] as usize), pair)
+            },
+            true,
+            hidden,
         );
-        self.head
-            .forward_batch(&scratch.head_in, &mut scratch.head, out);
+        resize(embed, s.embed * m);
+        let h = s.encoder_hidden;
+        dense_columns(
+            self.encoder.dense(1),
+            m,
+            |p| (&hidden[p * h..(p + 1) * h], &[]),
+            false,
+            embed,
+        );
+        self.pool_by_column(&batch, n, embed, head_in, runs);
+        let (w_in, w) = (s.own_dim + 2 * s.embed, s.head_hidden);
+        resize(head_a, w * n);
+        let head_in = &*head_in;
+        dense_columns(
+            self.head.dense(0),
+            n,
+            |i| (&head_in[i * w_in..(i + 1) * w_in], &[]),
+            true,
+            head_a,
+        );
+        resize(head_b, w * n);
+        dense_columns(
+            self.head.dense(1),
+            n,
+            |i| (&head_a[i * w..(i + 1) * w], &[]),
+            true,
+            head_b,
+        );
+        resize(head_out, s.out_dim * n);
+        dense_columns(
+            self.head.dense(2),
+            n,
+            |i| (&head_b[i * w..(i + 1) * w], &[]),
+            false,
+            head_out,
+        );
+        ensure_shape(out, n, s.out_dim);
+        for (i, y) in head_out.chunks_exact(s.out_dim).enumerate() {
+            for (j, &v) in y.iter().enumerate() {
+                out[(i, j)] = v;
+            }
+        }
     }
 
     fn expect_batch(&self, batch: &SetBatch<'_>) -> usize {
@@ -343,7 +414,79 @@ impl SetNet {
         }
     }
 
-    /// `[x_i, mean, max]` per element, column-major `n x (own + 2 embed)`.
+    /// `[x_i, mean, max]` per element as its column of `head_in` (`(own + 2 embed) x n`,
+    /// column-major), from the embeddings one per column (`embed x m`). The same arithmetic as [`SetNet::pool`]
+    /// in the same order (each run of an owner's pairs summed and maxed from its first pair,
+    /// then merged), so the same numbers.
+    fn pool_by_column(
+        &self,
+        batch: &SetBatch<'_>,
+        n: usize,
+        enc: &[f32],
+        head_in: &mut Vec<f32>,
+        runs: &mut RunPool,
+    ) {
+        let (own, embed) = (self.sizes.own_dim, self.sizes.embed);
+        let width = own + 2 * embed;
+        resize(head_in, width * n);
+        let data = head_in.as_mut_slice();
+        for (col, x) in data
+            .chunks_exact_mut(width)
+            .zip(batch.own.chunks_exact(own))
+        {
+            col[..own].copy_from_slice(x);
+            col[own..own + embed].fill(0.0);
+            col[own + embed..].fill(f32::NEG_INFINITY);
+        }
+        let RunPool { count, sum, best } = runs;
+        count.clear();
+        count.resize(n, 0);
+        sum.resize(embed, 0.0);
+        best.resize(embed, 0.0);
+        let mut start = 0;
+        let m = batch.owner.len();
+        while start < m {
+            let o = batch.owner[start] as usize;
+            let len = batch.owner[start..]
+                .iter()
+                .take_while(|&&x| x as usize == o)
+                .count();
+            sum.fill(0.0);
+            best.fill(f32::NEG_INFINITY);
+            for e in enc[start * embed..(start + len) * embed].chunks_exact(embed) {
+                for ((s, b), &v) in sum.iter_mut().zip(best.iter_mut()).zip(e) {
+                    *s += v;
+                    *b = if v > *b { v } else { *b };
+                }
+            }
+            count[o] += len as u32;
+            let col = &mut data[o * width..(o + 1) * width];
+            let (mean, max) = col[own..].split_at_mut(embed);
+            for ((mu, mx), (&s, &b)) in mean.iter_mut().zip(max).zip(sum.iter().zip(best.iter())) {
+                *mu += s;
+                if b > *mx {
+                    *mx = b;
+                }
+            }
+            start += len;
+        }
+        for (col, &c) in data.chunks_exact_mut(width).zip(count.iter()) {
+            let (mean, max) = col[own..].split_at_mut(embed);
+            for v in mean {
+                *v /= c.max(1) as f32;
+            }
+            // An element without pairs pools to zeros.
+            for v in max {
+                if *v == f32::NEG_INFINITY {
+                    *v = 0.0;
+                }
+            }
+        }
+    }
+
+    /// `[x_i, mean, max]` per element, column-major `n x (own + 2 embed)`, and the pair
+    /// holding each max (for the backward pass). Training's pooling; inference's is
+    /// [`SetNet::pool_by_column`].
     fn pool(
         &self,
         batch: &SetBatch<'_>,
@@ -372,7 +515,7 @@ impl SetNet {
         for h in 0..embed {
             let (mean_col, max_col) = ((own + h) * n, (own + embed + h) * n);
             data[mean_col..mean_col + n].fill(0.0);
-            data[max_col..max_col + n].fill(0.0);
+            data[max_col..max_col + n].fill(f32::NEG_INFINITY);
         }
         // Pairs come in runs of one owner (a scene's features list each vehicle's pairs
         // together): each run is pooled in registers, then merged into its owner's entries
@@ -386,28 +529,33 @@ impl SetNet {
                 .count();
             for h in 0..embed {
                 let run = &enc[h * m + start..h * m + start + len];
-                let (mut sum, mut best, mut arg) = (0.0f32, run[0], 0usize);
-                for (k, &e) in run.iter().enumerate() {
-                    sum += e;
-                    if e > best {
-                        best = e;
-                        arg = k;
-                    }
-                }
                 let (mean_col, max_col) = ((own + h) * n, (own + embed + h) * n);
-                data[mean_col + o] += sum;
+                data[mean_col + o] += run.iter().sum::<f32>();
+                let best = run
+                    .iter()
+                    .fold(f32::NEG_INFINITY, |b, &e| if e > b { e } else { b });
+                let merged = &mut data[max_col + o];
                 let slot = &mut pool.argmax[o * embed + h];
-                if *slot == u32::MAX || best > data[max_col + o] {
+                if *slot == u32::MAX || best > *merged {
+                    let arg = run.iter().position(|&e| e == best).unwrap_or(0);
                     *slot = (start + arg) as u32;
-                    data[max_col + o] = best;
+                }
+                if best > *merged {
+                    *merged = best;
                 }
             }
             start += len;
         }
         for h in 0..embed {
-            let mean_col = (own + h) * n;
+            let (mean_col, max_col) = ((own + h) * n, (own + embed + h) * n);
             for i in 0..n {
                 data[mean_col + i] /= pool.count[i].max(1) as f32;
+            }
+            // An element without pairs pools to zeros.
+            for v in &mut data[max_col..max_col + n] {
+                if *v == f32::NEG_INFINITY {
+                    *v = 0.0;
+                }
             }
         }
     }
@@ -498,6 +646,41 @@ mod tests {
         }
         assert!(worst < 3e-2, "worst relative gradient error {worst}");
         assert!(g.encoder.norm() > 0.0 && g.head.norm() > 0.0);
+    }
+
+    #[test]
+    fn inference_gives_the_training_forwards_bits() {
+        // Widths of the shipped network (whole and partial register blocks, a one-output
+        // layer), owners in runs and out of them, an element without pairs.
+        let sizes = SetSizes {
+            own_dim: 10,
+            pair_dim: 15,
+            encoder_hidden: 32,
+            embed: 24,
+            head_hidden: 48,
+            out_dim: 1,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let net = SetNet::new(sizes, 1.0, &mut rng).unwrap();
+        let u = Uniform::new(-1.5f32, 1.5).unwrap();
+        let owner: Vec<u32> = vec![0, 0, 0, 1, 3, 3, 0, 4, 4, 4, 4, 4, 4, 4, 4, 1, 5];
+        let own: Vec<f32> = (0..6 * 10).map(|_| u.sample(&mut rng)).collect();
+        let pairs: Vec<f32> = (0..owner.len() * 15).map(|_| u.sample(&mut rng)).collect();
+        let b = SetBatch {
+            own: &own,
+            pairs: &pairs,
+            owner: &owner,
+        };
+        let mut cache = SetCache::default();
+        let y = net.forward(b, &mut cache).clone();
+        let (mut scratch, mut y2) = (SetScratch::default(), DMatrix::zeros(0, 0));
+        for _ in 0..2 {
+            net.forward_inference(b, &mut scratch, &mut y2);
+            assert_eq!(y2.shape(), y.shape());
+            for (a, b) in y.iter().zip(y2.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "{a} against {b}");
+            }
+        }
     }
 
     #[test]
