@@ -6,7 +6,8 @@
 //! `b + (sum_k w_k x_k)`, the sum a chain of multiply-adds over the inputs in order from zero
 //! (fused when the CPU has FMA), the bias added last: exactly the arithmetic of the
 //! matrixmultiply kernels behind [`super::Mlp::forward`], so training and the real-time path
-//! give the same bits (tested). Blocks of up to 32 outputs for two samples at a time stay in
+//! give the same bits on x86-64 with AVX2 and FMA (tested; elsewhere the portable instance
+//! agrees to rounding). Blocks of up to 32 outputs for two samples at a time stay in
 //! registers; the weights (column-major, `out x in`) stream from L1.
 
 use super::activation::{madd, tanh_in_place};
@@ -253,22 +254,31 @@ pub(crate) fn dense_columns<'x>(
             (a, b)
         };
         #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
-            {
-                // SAFETY: the required CPU features were detected just above.
-                unsafe { avx2::dense(layer, batch, &checked, out) };
-                if hidden {
-                    tanh_in_place(out);
-                }
-                return;
-            }
+        if fused_instance() {
+            // SAFETY: `fused_instance` has just detected AVX2 and FMA.
+            unsafe { avx2::dense(layer, batch, &checked, out) };
+        } else {
+            dense_portable(layer, batch, &checked, out);
         }
+        #[cfg(not(target_arch = "x86_64"))]
         dense_portable(layer, batch, &checked, out);
     }
     if hidden {
         tanh_in_place(out);
+    }
+}
+
+/// Whether [`dense_columns`] runs its fused (AVX2 + FMA) instance on this CPU: then its
+/// outputs are the training forward's bits; elsewhere they agree to rounding (the portable
+/// instance does not fuse, matrixmultiply may).
+pub(crate) fn fused_instance() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -313,11 +323,16 @@ mod tests {
                 );
                 for i in 0..batch {
                     for o in 0..sizes[2] {
-                        assert_eq!(
-                            y[i * sizes[2] + o].to_bits(),
-                            expected[(i, o)].to_bits(),
-                            "{sizes:?} batch {batch} sample {i} output {o}"
-                        );
+                        let (got, want) = (y[i * sizes[2] + o], expected[(i, o)]);
+                        if fused_instance() {
+                            assert_eq!(
+                                got.to_bits(),
+                                want.to_bits(),
+                                "{sizes:?} batch {batch} sample {i} output {o}"
+                            );
+                        } else {
+                            assert!((got - want).abs() < 1e-5, "{got} against {want}");
+                        }
                     }
                 }
             }

@@ -311,7 +311,8 @@ impl SetNet {
         }
     }
 
-    /// Inference: outputs (`n x out_dim`) into `out`; the same bits as [`SetNet::forward`].
+    /// Inference: outputs (`n x out_dim`) into `out`; the same bits as [`SetNet::forward`]
+    /// on x86-64 with AVX2 and FMA, the same to rounding elsewhere.
     /// It works one sample per column ([`super::columns`]): the encoder reads each pair's
     /// `[x_owner, r_pair]` straight from the two rows, the pooling runs over whole
     /// embeddings, and no product packs its operands.
@@ -678,7 +679,11 @@ mod tests {
             net.forward_inference(b, &mut scratch, &mut y2);
             assert_eq!(y2.shape(), y.shape());
             for (a, b) in y.iter().zip(y2.iter()) {
-                assert_eq!(a.to_bits(), b.to_bits(), "{a} against {b}");
+                if super::super::columns::fused_instance() {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{a} against {b}");
+                } else {
+                    assert!((a - b).abs() < 1e-5, "{a} against {b}");
+                }
             }
         }
     }
