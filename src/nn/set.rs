@@ -416,9 +416,9 @@ impl SetNet {
     }
 
     /// `[x_i, mean, max]` per element as its column of `head_in` (`(own + 2 embed) x n`,
-    /// column-major), from the embeddings one per column (`embed x m`). The same arithmetic as [`SetNet::pool`]
-    /// in the same order (each run of an owner's pairs summed and maxed from its first pair,
-    /// then merged), so the same numbers.
+    /// column-major), from the embeddings one per column (`embed x m`). The same arithmetic
+    /// as [`SetNet::pool`] in the same order (each run of an owner's pairs summed and maxed
+    /// from its first pair, then merged), so the same numbers.
     fn pool_by_column(
         &self,
         batch: &SetBatch<'_>,
