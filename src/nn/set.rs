@@ -107,11 +107,6 @@ pub struct SetScratch {
     runs: RunPool,
 }
 
-/// Sets `v`'s length to `len` (contents unspecified; every entry is written before use).
-fn resize(v: &mut Vec<f32>, len: usize) {
-    v.resize(len, 0.0);
-}
-
 /// Buffers of [`SetNet::pool_by_column`]: pairs per element, one run's sum and max.
 #[derive(Debug, Clone, Default)]
 struct RunPool {
@@ -335,7 +330,7 @@ impl SetNet {
             runs,
         } = scratch;
         let own_row = |i: usize| &batch.own[i * s.own_dim..(i + 1) * s.own_dim];
-        resize(hidden, s.encoder_hidden * m);
+        hidden.resize(s.encoder_hidden * m, 0.0);
         dense_columns(
             self.encoder.dense(0),
             m,
@@ -346,7 +341,7 @@ impl SetNet {
             true,
             hidden,
         );
-        resize(embed, s.embed * m);
+        embed.resize(s.embed * m, 0.0);
         let h = s.encoder_hidden;
         dense_columns(
             self.encoder.dense(1),
@@ -357,7 +352,7 @@ impl SetNet {
         );
         self.pool_by_column(&batch, n, embed, head_in, runs);
         let (w_in, w) = (s.own_dim + 2 * s.embed, s.head_hidden);
-        resize(head_a, w * n);
+        head_a.resize(w * n, 0.0);
         let head_in = &*head_in;
         dense_columns(
             self.head.dense(0),
@@ -366,7 +361,7 @@ impl SetNet {
             true,
             head_a,
         );
-        resize(head_b, w * n);
+        head_b.resize(w * n, 0.0);
         dense_columns(
             self.head.dense(1),
             n,
@@ -374,7 +369,7 @@ impl SetNet {
             true,
             head_b,
         );
-        resize(head_out, s.out_dim * n);
+        head_out.resize(s.out_dim * n, 0.0);
         dense_columns(
             self.head.dense(2),
             n,
@@ -429,7 +424,7 @@ impl SetNet {
     ) {
         let (own, embed) = (self.sizes.own_dim, self.sizes.embed);
         let width = own + 2 * embed;
-        resize(head_in, width * n);
+        head_in.resize(width * n, 0.0);
         let data = head_in.as_mut_slice();
         for (col, x) in data
             .chunks_exact_mut(width)
@@ -540,8 +535,6 @@ impl SetNet {
                 if *slot == u32::MAX || best > *merged {
                     let arg = run.iter().position(|&e| e == best).unwrap_or(0);
                     *slot = (start + arg) as u32;
-                }
-                if best > *merged {
                     *merged = best;
                 }
             }

@@ -71,7 +71,8 @@ pub struct PolicyBatch {
     pub log_prob: Vec<f32>,
     /// Advantage per row (its step's, or its own under vehicle credit).
     pub advantage: Vec<f32>,
-    /// The supervisor's replacement per row (m/s^2), NaN for none.
+    /// The supervisor's replacement per row (m/s^2), NaN for none; empty when no step of
+    /// the samples recorded any (shield imitation off).
     pub shield_mps2: Vec<f32>,
 }
 
@@ -253,9 +254,11 @@ impl Samples {
                 .action_mps2
                 .extend_from_slice(&self.action_mps2[r0..r1]);
             policy.log_prob.extend_from_slice(&self.log_prob[r0..r1]);
-            policy
-                .shield_mps2
-                .extend((r0..r1).map(|r| self.row_shield_mps2.get(r).copied().unwrap_or(f32::NAN)));
+            if !self.row_shield_mps2.is_empty() {
+                policy.shield_mps2.extend(
+                    (r0..r1).map(|r| self.row_shield_mps2.get(r).copied().unwrap_or(f32::NAN)),
+                );
+            }
             if per_row {
                 policy
                     .advantage
