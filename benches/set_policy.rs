@@ -9,10 +9,13 @@
 //! initialised one of the same sizes (the cost does not depend on the weights).
 
 use crossway::control::fcfs::Fcfs;
-use crossway::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, SetPolicyFile};
+use crossway::control::policy::set::{
+    SetFeatures, SetPolicy, SetPolicyController, SetPolicyFile, POLICY_SET_SIZES,
+};
 use crossway::control::policy::PolicyController;
 use crossway::control::{initial_scene, Controller, Scene, SceneVehicle};
 use crossway::eval::traffic::scene_of;
+use crossway::nn::SetSizes;
 use crossway::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
 use crossway::scenario::{Arm, EpisodeSpec, Route, WorldParams};
 use rand::{Rng, SeedableRng};
@@ -122,10 +125,14 @@ fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Ve
     samples
 }
 
-fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let world = WorldParams::default();
-    let policy = match SetPolicyFile::load(&root.join("policies/traffic.json"), &world) {
+/// Environment variable: `ENCODER,EMBED,HEAD` hidden sizes of a freshly initialised set
+/// policy to time instead of the shipped file (the cost of wider networks before training
+/// one, e.g. `CROSSWAY_BENCH_SET_SIZES=64,32,64 cargo bench --bench set_policy`).
+const SIZES_VAR: &str = "CROSSWAY_BENCH_SET_SIZES";
+
+/// The shipped `policies/traffic.json`, else a fresh policy of its sizes.
+fn shipped_or_fresh(root: &Path, world: &WorldParams) -> SetPolicy {
+    match SetPolicyFile::load(&root.join("policies/traffic.json"), world) {
         Ok(f) => {
             println!("set policy: policies/traffic.json");
             f.policy
@@ -135,6 +142,39 @@ fn main() {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
             SetPolicy::new(-0.7, &mut rng).unwrap_or_else(|e| panic!("{e}"))
         }
+    }
+}
+
+/// A fresh set policy of the hidden sizes `ENCODER,EMBED,HEAD`.
+fn fresh_of_sizes(text: &str) -> SetPolicy {
+    let n: Vec<usize> = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse()
+                .unwrap_or_else(|e| panic!("{SIZES_VAR}={text}: {e}"))
+        })
+        .collect();
+    let [encoder_hidden, embed, head_hidden] = n[..] else {
+        panic!("{SIZES_VAR}={text}: give three sizes, ENCODER,EMBED,HEAD");
+    };
+    println!("set policy: freshly initialised, encoder {encoder_hidden} -> {embed}, head {head_hidden} x 2");
+    let sizes = SetSizes {
+        encoder_hidden,
+        embed,
+        head_hidden,
+        ..POLICY_SET_SIZES
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    SetPolicy::with_sizes(sizes, -0.7, &mut rng).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let world = WorldParams::default();
+    let policy = match std::env::var(SIZES_VAR) {
+        Ok(sizes) => fresh_of_sizes(&sizes),
+        Err(_) => shipped_or_fresh(root, &world),
     };
     let scenes = dense_scenes();
     let real = traffic_scenes();

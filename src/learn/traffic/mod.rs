@@ -29,9 +29,10 @@ mod tests;
 
 pub use trainer::{TrafficTrainOptions, TrafficTrainer};
 
-use crate::control::policy::set::SetPolicy;
 use crate::control::policy::set::SetPolicyFile;
+use crate::control::policy::set::{SetPolicy, POLICY_SET_SIZES};
 use crate::control::policy::PolicyFile;
+use crate::nn::SetSizes;
 use crate::scenario::WorldParams;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -211,6 +212,44 @@ pub struct TrafficTrainConfig {
     #[arg(long)]
     #[serde(default)]
     pub val_sweep: bool,
+    /// Hidden width of the pair encoder of a fresh network (ignored with an initial file,
+    /// whose network keeps its sizes). Wider layers cost inference time: `cargo bench
+    /// --bench set_policy` times the shipped file's sizes.
+    #[arg(long, value_name = "N", default_value_t = POLICY_SET_SIZES.encoder_hidden)]
+    #[serde(default = "default_encoder_hidden")]
+    pub set_encoder_hidden: usize,
+    /// Embedding width (the encoder's output, pooled) of a fresh network.
+    #[arg(long, value_name = "N", default_value_t = POLICY_SET_SIZES.embed)]
+    #[serde(default = "default_embed")]
+    pub set_embed: usize,
+    /// Width of the head's two hidden layers of a fresh network.
+    #[arg(long, value_name = "N", default_value_t = POLICY_SET_SIZES.head_hidden)]
+    #[serde(default = "default_head_hidden")]
+    pub set_head_hidden: usize,
+}
+
+fn default_encoder_hidden() -> usize {
+    POLICY_SET_SIZES.encoder_hidden
+}
+
+fn default_embed() -> usize {
+    POLICY_SET_SIZES.embed
+}
+
+fn default_head_hidden() -> usize {
+    POLICY_SET_SIZES.head_hidden
+}
+
+impl TrafficTrainConfig {
+    /// Network sizes of a fresh policy under these settings.
+    pub fn fresh_sizes(&self) -> SetSizes {
+        SetSizes {
+            encoder_hidden: self.set_encoder_hidden,
+            embed: self.set_embed,
+            head_hidden: self.set_head_hidden,
+            ..POLICY_SET_SIZES
+        }
+    }
 }
 
 /// Errors of set-policy training.

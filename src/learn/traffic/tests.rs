@@ -344,3 +344,32 @@ fn a_set_policy_file_teaches_every_episode_behind_the_supervisor() {
     let err = TeacherSpec::of(&both, &world).expect_err("both teachers are refused");
     assert!(err.to_string().contains("--bc-wave-policy"), "{err}");
 }
+
+#[test]
+fn fresh_networks_take_the_sizes_of_the_settings_and_refuse_zero() {
+    let c = config_from(&[
+        "--set-encoder-hidden",
+        "40",
+        "--set-embed",
+        "20",
+        "--set-head-hidden",
+        "56",
+    ]);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let p = SetPolicy::with_sizes(c.fresh_sizes(), -0.7, &mut rng).expect("policy");
+    let s = p.net.sizes();
+    assert_eq!((s.encoder_hidden, s.embed, s.head_hidden), (40, 20, 56));
+    assert_eq!(
+        (s.own_dim, s.pair_dim, s.out_dim),
+        (
+            crate::control::policy::set::OWN_DIM,
+            crate::control::policy::set::PAIR_DIM,
+            1
+        )
+    );
+    p.validate().expect("a valid policy");
+    let d = config_from(&[]).fresh_sizes();
+    assert_eq!(d, crate::control::policy::set::POLICY_SET_SIZES);
+    let zero = config_from(&["--set-embed", "0"]);
+    assert!(super::trainer::check_config(&zero).is_err());
+}

@@ -146,7 +146,7 @@ pub struct TrafficTrainer {
 impl TrafficTrainer {
     /// A fresh run.
     pub fn new(opts: TrafficTrainOptions) -> Result<Self, TrafficTrainError> {
-        check(&opts.config)?;
+        check_config(&opts.config)?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
         // From an initial file, its commands come first in the provenance (as the PPO
         // stage's do), so the file says how its whole network was made.
@@ -157,7 +157,10 @@ impl TrafficTrainer {
                 earlier.push(init.provenance.command);
                 (init.policy, earlier)
             }
-            None => (SetPolicy::new(LOG_STD_INIT, &mut rng)?, Vec::new()),
+            None => (
+                SetPolicy::with_sizes(opts.config.fresh_sizes(), LOG_STD_INIT, &mut rng)?,
+                Vec::new(),
+            ),
         };
         let ck = Checkpoint {
             seed: opts.seed,
@@ -540,8 +543,12 @@ fn traffic_jobs(
     Ok(all)
 }
 
-fn check(c: &TrafficTrainConfig) -> Result<(), TrafficTrainError> {
+/// Refuses settings out of range, before a run starts.
+pub(super) fn check_config(c: &TrafficTrainConfig) -> Result<(), TrafficTrainError> {
     let bad = |what: &str| Err(TrafficTrainError::Config(what.to_string()));
+    if c.set_encoder_hidden == 0 || c.set_embed == 0 || c.set_head_hidden == 0 {
+        return bad("--set-encoder-hidden, --set-embed and --set-head-hidden must be at least 1");
+    }
     if c.bc_episodes == 0 || c.bc_minibatch == 0 || c.bc_buffer_rows == 0 {
         return bad("--bc-episodes, --bc-minibatch and --bc-buffer-rows must be at least 1");
     }

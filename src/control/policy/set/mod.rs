@@ -53,8 +53,24 @@ pub struct SetPolicy {
 impl SetPolicy {
     /// A fresh policy: small initial means, log-std `log_std`.
     pub fn new<R: Rng + ?Sized>(log_std: f32, rng: &mut R) -> Result<Self, NnError> {
+        Self::with_sizes(POLICY_SET_SIZES, log_std, rng)
+    }
+
+    /// A fresh policy of other hidden sizes (the observation's and the output's are kept):
+    /// small initial means, log-std `log_std`.
+    pub fn with_sizes<R: Rng + ?Sized>(
+        sizes: SetSizes,
+        log_std: f32,
+        rng: &mut R,
+    ) -> Result<Self, NnError> {
+        let sizes = SetSizes {
+            own_dim: OWN_DIM,
+            pair_dim: PAIR_DIM,
+            out_dim: 1,
+            ..sizes
+        };
         Ok(Self {
-            net: SetNet::new(POLICY_SET_SIZES, 0.01, rng)?,
+            net: SetNet::new(sizes, 0.01, rng)?,
             log_std,
         })
     }
