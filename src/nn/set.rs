@@ -17,7 +17,7 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::columns::dense_columns;
+use super::columns::{dense_columns, dense_columns_from, partial_columns};
 use super::error::NnError;
 use super::mlp::{ensure_shape, ForwardCache, Mlp, MlpGrads};
 
@@ -98,6 +98,7 @@ pub struct SetCache {
 /// Buffers of [`SetNet::forward_inference`] (each `width x samples`, column-major).
 #[derive(Debug, Clone, Default)]
 pub struct SetScratch {
+    own_partial: Vec<f32>,
     hidden: Vec<f32>,
     embed: Vec<f32>,
     head_in: Vec<f32>,
@@ -308,9 +309,9 @@ impl SetNet {
 
     /// Inference: outputs (`n x out_dim`) into `out`; the same bits as [`SetNet::forward`]
     /// on x86-64 with AVX2 and FMA, the same to rounding elsewhere.
-    /// It works one sample per column ([`super::columns`]): the encoder reads each pair's
-    /// `[x_owner, r_pair]` straight from the two rows, the pooling runs over whole
-    /// embeddings, and no product packs its operands.
+    /// It works one sample per column ([`super::columns`]): the encoder's first layer takes
+    /// the owner's share once per element and goes on over each pair's row from there, the
+    /// pooling runs over whole embeddings, and no product packs its operands.
     pub fn forward_inference(
         &self,
         batch: SetBatch<'_>,
@@ -321,6 +322,7 @@ impl SetNet {
         let s = self.sizes;
         let m = batch.owner.len();
         let SetScratch {
+            own_partial,
             hidden,
             embed,
             head_in,
@@ -329,24 +331,36 @@ impl SetNet {
             head_out,
             runs,
         } = scratch;
-        let own_row = |i: usize| &batch.own[i * s.own_dim..(i + 1) * s.own_dim];
-        hidden.resize(s.encoder_hidden * m, 0.0);
-        dense_columns(
+        let h = s.encoder_hidden;
+        // The owner's share of the first layer once per element, then each pair's chain
+        // goes on from its owner's partial sums (the same bits as one chain per pair).
+        own_partial.resize(h * n, 0.0);
+        partial_columns(
             self.encoder.dense(0),
+            s.own_dim,
+            n,
+            |i| &batch.own[i * s.own_dim..(i + 1) * s.own_dim],
+            own_partial,
+        );
+        let own_partial = &*own_partial;
+        hidden.resize(h * m, 0.0);
+        dense_columns_from(
+            self.encoder.dense(0),
+            s.own_dim,
             m,
             |p| {
-                let pair = &batch.pairs[p * s.pair_dim..(p + 1) * s.pair_dim];
-                (own_row(batch.owner[p] as usize), pair)
+                let o = batch.owner[p] as usize;
+                &own_partial[o * h..(o + 1) * h]
             },
+            |p| &batch.pairs[p * s.pair_dim..(p + 1) * s.pair_dim],
             true,
             hidden,
         );
         embed.resize(s.embed * m, 0.0);
-        let h = s.encoder_hidden;
         dense_columns(
             self.encoder.dense(1),
             m,
-            |p| (&hidden[p * h..(p + 1) * h], &[]),
+            |p| &hidden[p * h..(p + 1) * h],
             false,
             embed,
         );
@@ -357,7 +371,7 @@ impl SetNet {
         dense_columns(
             self.head.dense(0),
             n,
-            |i| (&head_in[i * w_in..(i + 1) * w_in], &[]),
+            |i| &head_in[i * w_in..(i + 1) * w_in],
             true,
             head_a,
         );
@@ -365,7 +379,7 @@ impl SetNet {
         dense_columns(
             self.head.dense(1),
             n,
-            |i| (&head_a[i * w..(i + 1) * w], &[]),
+            |i| &head_a[i * w..(i + 1) * w],
             true,
             head_b,
         );
@@ -373,7 +387,7 @@ impl SetNet {
         dense_columns(
             self.head.dense(2),
             n,
-            |i| (&head_b[i * w..(i + 1) * w], &[]),
+            |i| &head_b[i * w..(i + 1) * w],
             false,
             head_out,
         );
