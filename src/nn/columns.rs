@@ -13,6 +13,7 @@
 //! (column-major, `out x in`) stream from L1.
 
 use super::activation::{madd, tanh_in_place};
+use std::ops::Range;
 
 /// One dense layer's parameters: `w` is `n_out x n_in` column-major, then `bias` (`n_out`).
 #[derive(Debug, Clone, Copy)]
@@ -30,6 +31,22 @@ impl Dense<'_> {
 
     fn n_in(&self) -> usize {
         self.w.len() / self.n_out().max(1)
+    }
+
+    /// The product over this layer's inputs `inputs`, with the bias added when `with_bias`.
+    /// Panics if the weights are not whole columns or `inputs` is not within them.
+    fn part(&self, inputs: Range<usize>, with_bias: bool) -> Part<'_> {
+        let (n_out, n_in) = (self.n_out(), self.n_in());
+        assert_eq!(self.w.len() % n_out.max(1), 0, "dense columns: weights");
+        assert!(
+            inputs.start <= inputs.end && inputs.end <= n_in,
+            "dense columns: inputs {inputs:?} of {n_in}"
+        );
+        Part {
+            w: &self.w[inputs.start * n_out..inputs.end * n_out],
+            n_out,
+            bias: with_bias.then_some(self.bias),
+        }
     }
 }
 
@@ -311,11 +328,7 @@ pub(crate) fn dense_columns<'x>(
     hidden: bool,
     out: &mut [f32],
 ) {
-    let part = Part {
-        w: layer.w,
-        n_out: layer.n_out(),
-        bias: Some(layer.bias),
-    };
+    let part = layer.part(0..layer.n_in(), true);
     run::<false>(part, batch, |_| &[], input, out);
     if hidden {
         tanh_in_place(out);
@@ -332,18 +345,7 @@ pub(crate) fn partial_columns<'x>(
     input: impl Fn(usize) -> &'x [f32],
     out: &mut [f32],
 ) {
-    let n_out = layer.n_out();
-    assert!(
-        first <= layer.n_in(),
-        "partial_columns: {first} inputs of {}",
-        layer.n_in()
-    );
-    let part = Part {
-        w: &layer.w[..first * n_out],
-        n_out,
-        bias: None,
-    };
-    run::<false>(part, batch, |_| &[], input, out);
+    run::<false>(layer.part(0..first, false), batch, |_| &[], input, out);
 }
 
 /// `out[:, j] = start(j) + W[:, first..] x_j + bias`, the chain of [`partial_columns`]
@@ -359,17 +361,7 @@ pub(crate) fn dense_columns_from<'x, 's>(
     hidden: bool,
     out: &mut [f32],
 ) {
-    let n_out = layer.n_out();
-    assert!(
-        first <= layer.n_in(),
-        "dense_columns_from: {first} inputs of {}",
-        layer.n_in()
-    );
-    let part = Part {
-        w: &layer.w[first * n_out..],
-        n_out,
-        bias: Some(layer.bias),
-    };
+    let part = layer.part(first..layer.n_in(), true);
     run::<true>(part, batch, start, input, out);
     if hidden {
         tanh_in_place(out);
