@@ -41,6 +41,18 @@ pub struct ControllerOptions {
     /// supervisor moves it (nobody yields to it, so it can always go; 0: never move it).
     #[arg(long, value_name = "S", default_value_t = crossway::control::supervisor::PROGRESS_AFTER_CYCLES_DEFAULT as f64 * crossway::scenario::params::DT_S)]
     pub supervisor_progress_s: f64,
+    /// `rollout` only: how far each candidate command is rolled forward (s).
+    #[arg(long, value_name = "S", default_value_t = 6.0)]
+    pub rollout_horizon_s: f64,
+    /// `rollout` only: how long a candidate command is held before the policy takes over (s).
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    pub rollout_hold_s: f64,
+    /// `rollout` only: the commands each vehicle tries besides the policy's (m/s^2).
+    #[arg(long, value_name = "A,..", value_delimiter = ',', allow_hyphen_values = true, default_values_t = [5.0, -5.0])]
+    pub rollout_candidates: Vec<f64>,
+    /// `rollout` only: rounds over the vehicles per cycle (stops early once a round changes nothing).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub rollout_passes: u32,
 }
 
 impl ControllerOptions {
@@ -151,6 +163,39 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
             let policy = crossway::control::policy::PolicyController::load(path, &world)?;
             let shield = Shield::new(policy, &world, ShieldConfig::default());
             Ok(Box::new(Fallback::new("policy-shielded", shield, Fcfs::default())))
+        },
+        open_traffic: OpenTrafficNeeds::STANDARD,
+    },
+    ControllerEntry {
+        name: "rollout",
+        help: "set policy (--policy FILE) behind the supervisor, improved every cycle by rollouts on the prior model (--rollout-horizon-s, --rollout-hold-s); offline, hundreds of decisions per cycle",
+        build: |i| {
+            let o = i.options;
+            let path = o
+                .policy
+                .as_ref()
+                .ok_or_else(|| anyhow::anyhow!("--controller rollout needs --policy FILE (a set policy)"))?;
+            let world = crossway::scenario::WorldParams::default();
+            let file = crossway::control::policy::set::SetPolicyFile::load(path, &world)?;
+            let steps = |s: f64, what: &str| -> anyhow::Result<u32> {
+                anyhow::ensure!(s.is_finite() && s >= 0.0, "{what} must be a non-negative number of seconds, got {s}");
+                Ok((s / crossway::scenario::params::DT_S).round().min(1e6) as u32)
+            };
+            let settings = crossway::control::rollout::RolloutSettings {
+                horizon_steps: steps(o.rollout_horizon_s, "--rollout-horizon-s")?,
+                hold_steps: steps(o.rollout_hold_s, "--rollout-hold-s")?,
+                candidates_mps2: o.rollout_candidates.clone(),
+                passes: o.rollout_passes,
+            };
+            anyhow::ensure!(
+                settings.candidates_mps2.iter().all(|a| a.is_finite()),
+                "--rollout-candidates must be finite accelerations (m/s^2)"
+            );
+            Ok(Box::new(crossway::control::rollout::RolloutController::new(
+                crossway::control::policy::set::SetPolicyController::new(file.policy),
+                crossway::control::supervisor::Supervisor::new(o.supervisor_config())?,
+                settings,
+            )))
         },
         open_traffic: OpenTrafficNeeds::STANDARD,
     },

@@ -11,6 +11,7 @@ pub mod link;
 pub mod open_traffic;
 pub mod overpass;
 pub mod policy;
+pub mod rollout;
 pub mod shield;
 pub mod signal;
 pub mod stop;

@@ -9,7 +9,8 @@ use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
 use crate::control::policy::PolicyController;
-use crate::control::supervisor::{Supervised, SupervisorConfig};
+use crate::control::rollout::RolloutController;
+use crate::control::supervisor::{Supervised, Supervisor, SupervisorConfig};
 use crate::control::vics::{Vics, VicsConfig};
 use crate::control::{simulator_scene, Controller, Scene, SceneVehicle};
 use crate::eval::traffic::scene_of;
@@ -70,7 +71,7 @@ pub struct Collected {
 
 /// The teacher of an episode from `source`: `fcfs` or `vics` behind the supervisor, or on
 /// the paper's waves the eight-slot policy `spec.wave_policy` if given, or in every episode
-/// the set policy `spec.set_policy` if given. VICS runs on a
+/// the set policy `spec.set_policy` if given (improved by rollouts if `spec.rollout`). VICS runs on a
 /// [`ManualClock`] that is never advanced, so its wall-clock budget never cuts a solve: the
 /// fixed iteration cap `spec.vics_max_iterations` bounds the work, and the labels are the
 /// same on any machine and under any load.
@@ -78,13 +79,21 @@ pub fn teacher(
     world: &WorldParams,
     spec: &TeacherSpec,
     source: Source,
-) -> Result<Supervised, TrafficTrainError> {
+) -> Result<Box<dyn Controller>, TrafficTrainError> {
     if let Some(policy) = &spec.set_policy {
         let inner = SetPolicyController::new((**policy).clone());
-        return Ok(Supervised::new(
+        if let Some(settings) = &spec.rollout {
+            let supervisor = Supervisor::new(SupervisorConfig::for_world(world))?;
+            return Ok(Box::new(RolloutController::new(
+                inner,
+                supervisor,
+                settings.clone(),
+            )));
+        }
+        return Ok(Box::new(Supervised::new(
             Box::new(inner),
             SupervisorConfig::for_world(world),
-        )?);
+        )?));
     }
     let inner: Box<dyn Controller> = match (spec.kind, &spec.wave_policy, source) {
         (_, Some(file), Source::Wave) => Box::new(PolicyController::from_file((**file).clone())),
@@ -97,11 +106,14 @@ pub fn teacher(
             Box::new(vics)
         }
     };
-    Ok(Supervised::new(inner, SupervisorConfig::for_world(world))?)
+    Ok(Box::new(Supervised::new(
+        inner,
+        SupervisorConfig::for_world(world),
+    )?))
 }
 
 struct Runner {
-    teacher: Supervised,
+    teacher: Box<dyn Controller>,
     driver: Option<Box<dyn Controller>>,
     features: SetFeatures,
     label: Vec<f64>,

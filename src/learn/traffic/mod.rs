@@ -32,6 +32,7 @@ pub use trainer::{TrafficTrainOptions, TrafficTrainer};
 use crate::control::policy::set::SetPolicyFile;
 use crate::control::policy::set::{SetPolicy, POLICY_SET_SIZES};
 use crate::control::policy::PolicyFile;
+use crate::control::rollout::RolloutSettings;
 use crate::nn::SetSizes;
 use crate::scenario::WorldParams;
 use serde::{Deserialize, Serialize};
@@ -64,6 +65,9 @@ pub struct TeacherSpec {
     /// A set policy (behind the supervisor) that teaches every episode in place of `kind`
     /// and `wave_policy`: the supervisor's replacements of its commands become labels.
     pub set_policy: Option<Arc<SetPolicy>>,
+    /// With `set_policy`: improve its commands by rollouts (`control::rollout`) with these
+    /// settings, in place of taking them as they are.
+    pub rollout: Option<RolloutSettings>,
 }
 
 impl TeacherSpec {
@@ -73,6 +77,7 @@ impl TeacherSpec {
         vics_max_iterations: 0,
         wave_policy: None,
         set_policy: None,
+        rollout: None,
     };
 
     /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
@@ -103,11 +108,35 @@ impl TeacherSpec {
                 "--bc-teacher-policy teaches the waves too: drop --bc-wave-policy".into(),
             ));
         }
+        let rollout = match (config.bc_teacher_rollout, &set_policy) {
+            (false, _) => None,
+            (true, None) => return Err(TrafficTrainError::Config(
+                "--bc-teacher-rollout improves a set policy: give it with --bc-teacher-policy FILE"
+                    .into(),
+            )),
+            (true, Some(_)) => {
+                let steps = |s: f64, what: &str| {
+                    if s.is_finite() && s >= 0.0 {
+                        Ok((s / crate::scenario::params::DT_S).round().min(1e6) as u32)
+                    } else {
+                        Err(TrafficTrainError::Config(format!(
+                            "{what} must be a non-negative number of seconds, got {s}"
+                        )))
+                    }
+                };
+                Some(RolloutSettings {
+                    horizon_steps: steps(config.bc_rollout_horizon_s, "--bc-rollout-horizon-s")?,
+                    hold_steps: steps(config.bc_rollout_hold_s, "--bc-rollout-hold-s")?,
+                    ..RolloutSettings::default()
+                })
+            }
+        };
         Ok(Self {
             kind: config.bc_teacher,
             vics_max_iterations: config.bc_vics_iterations,
             wave_policy,
             set_policy,
+            rollout,
         })
     }
 }
@@ -124,6 +153,14 @@ impl BcTeacher {
 
 /// Default iteration cap of the VICS teacher's solves.
 pub const DEFAULT_VICS_TEACHER_ITERATIONS: u32 = 100;
+
+fn default_rollout_horizon_s() -> f64 {
+    6.0
+}
+
+fn default_rollout_hold_s() -> f64 {
+    2.0
+}
 
 fn default_vics_teacher_iterations() -> u32 {
     DEFAULT_VICS_TEACHER_ITERATIONS
@@ -201,6 +238,20 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "FILE")]
     #[serde(default)]
     pub bc_teacher_policy: Option<PathBuf>,
+    /// With `--bc-teacher-policy FILE`: the teacher is that policy improved every cycle by
+    /// rollouts on the prior model (`--controller rollout`, behind the supervisor), one step
+    /// of policy iteration; slow (milliseconds per labelled scene).
+    #[arg(long)]
+    #[serde(default)]
+    pub bc_teacher_rollout: bool,
+    /// `--bc-teacher-rollout`: how far each candidate command is rolled forward (s).
+    #[arg(long, value_name = "S", default_value_t = 6.0)]
+    #[serde(default = "default_rollout_horizon_s")]
+    pub bc_rollout_horizon_s: f64,
+    /// `--bc-teacher-rollout`: how long a candidate command is held (s).
+    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    #[serde(default = "default_rollout_hold_s")]
+    pub bc_rollout_hold_s: f64,
     /// Weight of the validation waves' mean length in the validation score (s of delay per
     /// step of mean length; 0: the score ignores the length).
     #[arg(long, value_name = "S", default_value_t = 0.0)]

@@ -157,6 +157,7 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             vics_max_iterations: DEFAULT_VICS_TEACHER_ITERATIONS,
             wave_policy: None,
             set_policy: None,
+            rollout: None,
         };
         let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");

@@ -366,6 +366,12 @@ impl TrafficTrainer {
             let teacher = self.ck.config.bc_teacher.label();
             let config = &self.ck.config;
             let method = match (&config.bc_teacher_policy, &config.bc_wave_policy) {
+                (Some(p), _) if config.bc_teacher_rollout => format!(
+                    "dagger-bc of rollout {} (horizon {} s, hold {} s)",
+                    p.display(),
+                    config.bc_rollout_horizon_s,
+                    config.bc_rollout_hold_s
+                ),
                 (Some(p), _) => format!("dagger-bc of supervised:policy {}", p.display()),
                 (None, None) => format!("dagger-bc of {teacher}"),
                 (None, Some(p)) => format!(

@@ -1,0 +1,215 @@
+//! One step of policy iteration on the supervised set policy (`--controller rollout`): every
+//! cycle, each vehicle in turn tries a few held commands, each scored by rolling the whole
+//! scene forward on the prior model under the supervised policy; it keeps the one with the
+//! least total time in the scene. The rollout algorithm of dynamic programming (Bertsekas),
+//! one agent at a time: on the noise-free prior model it can only lower the rollout cost of
+//! the base policy. Offline only (a teacher and a measure of what the policy leaves on the
+//! table): it costs hundreds of policy decisions per cycle.
+//!
+//! - **Rollout**: the vehicles now in the scene, no arrivals, the base policy and a copy of
+//!   the supervisor deciding (so every scored future is one the supervisor allows).
+//! - **Cost**: 0.1 s per vehicle and step in the scene over the horizon, then each vehicle
+//!   still in the scene its free-flow time to pass; both continuous in position (a vehicle
+//!   that passes is charged only the part of its last step it needed).
+//! - **Sent**: the chosen commands of this cycle, behind the real supervisor: the
+//!   controller is always supervised.
+
+use super::policy::set::SetPolicyController;
+use super::supervisor::Supervisor;
+use super::{ControlError, Controller, DecisionInfo, Scene, SceneVehicle};
+use crate::scenario::dynamics::step_prior;
+use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
+use crate::scenario::sim::has_passed;
+
+/// How far and over what the rollouts look.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutSettings {
+    /// Steps rolled forward per scored candidate.
+    pub horizon_steps: u32,
+    /// Steps a candidate command is held before the base policy takes over.
+    pub hold_steps: u32,
+    /// Commands each vehicle tries besides the base policy's (m/s^2).
+    pub candidates_mps2: Vec<f64>,
+    /// Rounds over the vehicles (each round starts from the choices of the one before).
+    pub passes: u32,
+}
+
+impl Default for RolloutSettings {
+    fn default() -> Self {
+        Self {
+            horizon_steps: 60,
+            hold_steps: 5,
+            candidates_mps2: vec![ACCEL_MAX_MPS2, -ACCEL_MAX_MPS2],
+            passes: 1,
+        }
+    }
+}
+
+/// The supervised set policy improved by rollouts.
+#[derive(Debug, Clone)]
+pub struct RolloutController {
+    policy: SetPolicyController,
+    supervisor: Supervisor,
+    settings: RolloutSettings,
+    /// Rollouts scored since the last reset (for the cost of the method).
+    rollouts: u64,
+}
+
+impl RolloutController {
+    /// `policy` behind `supervisor`, improved with `settings`.
+    pub fn new(
+        policy: SetPolicyController,
+        supervisor: Supervisor,
+        settings: RolloutSettings,
+    ) -> Self {
+        Self {
+            policy,
+            supervisor,
+            settings,
+            rollouts: 0,
+        }
+    }
+
+    /// Rollouts scored since the last reset.
+    pub fn rollouts(&self) -> u64 {
+        self.rollouts
+    }
+
+    /// Total time in the scene (s) of the vehicles of `scene` over the horizon and after,
+    /// when the vehicles of `held` (key, command) hold their command for the hold steps and
+    /// everything else follows the supervised base policy. Infinite if the policy fails.
+    fn rollout_cost_s(&mut self, scene: &Scene<'_>, held: &[(usize, f64)]) -> f64 {
+        self.rollouts += 1;
+        let mut policy = self.policy.clone();
+        let mut supervisor = self.supervisor.clone();
+        let mut vehicles: Vec<SceneVehicle> = scene.vehicles.to_vec();
+        let mut commands = Vec::with_capacity(vehicles.len());
+        let mut cost_s = 0.0;
+        for step in 0..self.settings.horizon_steps {
+            if vehicles.is_empty() {
+                break;
+            }
+            commands.clear();
+            commands.resize(vehicles.len(), 0.0);
+            let now = Scene {
+                vehicles: &vehicles,
+                cycle: scene.cycle + u64::from(step),
+            };
+            if policy.decide(&now, &mut commands).is_err() {
+                return f64::INFINITY;
+            }
+            if step < self.settings.hold_steps {
+                for (v, a) in vehicles.iter().zip(commands.iter_mut()) {
+                    if let Some(&(_, c)) = held.iter().find(|(k, _)| *k == v.key) {
+                        *a = c;
+                    }
+                }
+            }
+            supervisor.supervise(&vehicles, &mut commands);
+            cost_s += DT_S * vehicles.len() as f64;
+            for (v, &a) in vehicles.iter_mut().zip(&commands) {
+                (v.s_m, v.speed_mps) = step_prior(v.s_m, v.speed_mps, a);
+                if has_passed(v.route, v.s_m) {
+                    cost_s -= overshoot_s(v);
+                }
+            }
+            vehicles.retain(|v| !has_passed(v.route, v.s_m));
+        }
+        cost_s + vehicles.iter().map(free_flow_time_s).sum::<f64>()
+    }
+}
+
+/// The part of the last step a vehicle that just passed did not need (s): its distance
+/// beyond the pass point over its speed, at most one step. Makes the cost continuous in
+/// position, as the expected delay under noise is, so a few centimetres gained count.
+fn overshoot_s(v: &SceneVehicle) -> f64 {
+    let beyond_m = v.s_m - v.route.passed_s_m();
+    if v.speed_mps > 0.0 {
+        (beyond_m / v.speed_mps).clamp(0.0, DT_S)
+    } else {
+        0.0
+    }
+}
+
+/// Time (s) a vehicle alone needs to pass from its state at full acceleration, continuous
+/// in its position (`scenario::free_flow_steps`, less the last step's overshoot).
+fn free_flow_time_s(v: &SceneVehicle) -> f64 {
+    let mut alone = *v;
+    let mut time_s = 0.0;
+    for _ in 0..100_000 {
+        if has_passed(alone.route, alone.s_m) {
+            return time_s - overshoot_s(&alone);
+        }
+        (alone.s_m, alone.speed_mps) = step_prior(alone.s_m, alone.speed_mps, ACCEL_MAX_MPS2);
+        time_s += DT_S;
+    }
+    time_s
+}
+
+impl Controller for RolloutController {
+    fn name(&self) -> &str {
+        "rollout"
+    }
+
+    fn reset(&mut self) {
+        self.policy.reset();
+        self.supervisor.reset();
+        self.rollouts = 0;
+    }
+
+    fn decide(
+        &mut self,
+        scene: &Scene<'_>,
+        accel_mps2: &mut [f64],
+    ) -> Result<DecisionInfo, ControlError> {
+        let mut base = self.policy.clone();
+        base.decide(scene, accel_mps2)?;
+        if !scene.vehicles.is_empty() {
+            let proposed: Vec<f64> = accel_mps2.to_vec();
+            let mut held: Vec<(usize, f64)> = Vec::new();
+            let mut best_s = self.rollout_cost_s(scene, &held);
+            let candidates = self.settings.candidates_mps2.clone();
+            for _ in 0..self.settings.passes {
+                let mut changed = false;
+                for v in scene.vehicles {
+                    let current = held.iter().position(|(k, _)| *k == v.key);
+                    let mut choice = None;
+                    for &c in &candidates {
+                        if current.is_some_and(|p| held[p].1 == c) {
+                            continue;
+                        }
+                        let mut trial = held.clone();
+                        match current {
+                            Some(p) => trial[p].1 = c,
+                            None => trial.push((v.key, c)),
+                        }
+                        let cost_s = self.rollout_cost_s(scene, &trial);
+                        if cost_s < best_s - 1e-9 {
+                            best_s = cost_s;
+                            choice = Some(trial);
+                        }
+                    }
+                    if let Some(trial) = choice {
+                        held = trial;
+                        changed = true;
+                    }
+                }
+                if !changed {
+                    break;
+                }
+            }
+            for (a, (v, &p)) in accel_mps2
+                .iter_mut()
+                .zip(scene.vehicles.iter().zip(&proposed))
+            {
+                *a = held
+                    .iter()
+                    .find(|(k, _)| *k == v.key)
+                    .map_or(p, |&(_, c)| c);
+            }
+        }
+        self.policy = base;
+        self.supervisor.supervise(scene.vehicles, accel_mps2);
+        Ok(DecisionInfo::default())
+    }
+}
