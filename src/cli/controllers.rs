@@ -45,14 +45,21 @@ pub struct ControllerOptions {
     #[arg(long, value_name = "S", default_value_t = 6.0)]
     pub rollout_horizon_s: f64,
     /// `rollout` only: how long a candidate command is held before the policy takes over (s).
-    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    #[arg(long, value_name = "S", default_value_t = 2.0)]
     pub rollout_hold_s: f64,
     /// `rollout` only: the commands each vehicle tries besides the policy's (m/s^2).
-    #[arg(long, value_name = "A,..", value_delimiter = ',', allow_hyphen_values = true, default_values_t = [5.0, -5.0])]
+    #[arg(long, value_name = "A,..", value_delimiter = ',', allow_hyphen_values = true, default_values_t = [5.0])]
     pub rollout_candidates: Vec<f64>,
     /// `rollout` only: rounds over the vehicles per cycle (stops early once a round changes nothing).
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub rollout_passes: u32,
+    /// `rollout` only: the candidates are offsets from the policy's command, not commands.
+    #[arg(long)]
+    pub rollout_relative: bool,
+    /// `rollout` only: least gain in the rollout cost (s of time in the scene) for which a
+    /// vehicle leaves the policy's command.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    pub rollout_min_gain_s: f64,
 }
 
 impl ControllerOptions {
@@ -186,6 +193,8 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
                 hold_steps: steps(o.rollout_hold_s, "--rollout-hold-s")?,
                 candidates_mps2: o.rollout_candidates.clone(),
                 passes: o.rollout_passes,
+                relative: o.rollout_relative,
+                min_gain_s: o.rollout_min_gain_s,
             };
             anyhow::ensure!(
                 settings.candidates_mps2.iter().all(|a| a.is_finite()),

@@ -1,5 +1,6 @@
 //! One step of policy iteration on the supervised set policy (`--controller rollout`): every
-//! cycle, each vehicle in turn tries a few held commands, each scored by rolling the whole
+//! cycle, each vehicle in turn tries a few held commands (by default: full acceleration for
+//! 2 s), each scored by rolling the whole
 //! scene forward on the prior model under the supervised policy; it keeps the one with the
 //! least total time in the scene. The rollout algorithm of dynamic programming (Bertsekas),
 //! one agent at a time: on the noise-free prior model it can only lower the rollout cost of
@@ -32,15 +33,22 @@ pub struct RolloutSettings {
     pub candidates_mps2: Vec<f64>,
     /// Rounds over the vehicles (each round starts from the choices of the one before).
     pub passes: u32,
+    /// The candidates are offsets from the base policy's command (then clamped to the
+    /// limits), not commands.
+    pub relative: bool,
+    /// Least improvement of the rollout cost (s) that a changed command must bring.
+    pub min_gain_s: f64,
 }
 
 impl Default for RolloutSettings {
     fn default() -> Self {
         Self {
             horizon_steps: 60,
-            hold_steps: 5,
-            candidates_mps2: vec![ACCEL_MAX_MPS2, -ACCEL_MAX_MPS2],
+            hold_steps: 20,
+            candidates_mps2: vec![ACCEL_MAX_MPS2],
             passes: 1,
+            relative: false,
+            min_gain_s: 0.0,
         }
     }
 }
@@ -171,10 +179,15 @@ impl Controller for RolloutController {
             let candidates = self.settings.candidates_mps2.clone();
             for _ in 0..self.settings.passes {
                 let mut changed = false;
-                for v in scene.vehicles {
+                for (v, &p) in scene.vehicles.iter().zip(&proposed) {
                     let current = held.iter().position(|(k, _)| *k == v.key);
                     let mut choice = None;
                     for &c in &candidates {
+                        let c = if self.settings.relative {
+                            (p + c).clamp(-ACCEL_MAX_MPS2, ACCEL_MAX_MPS2)
+                        } else {
+                            c
+                        };
                         if current.is_some_and(|p| held[p].1 == c) {
                             continue;
                         }
@@ -184,7 +197,7 @@ impl Controller for RolloutController {
                             None => trial.push((v.key, c)),
                         }
                         let cost_s = self.rollout_cost_s(scene, &trial);
-                        if cost_s < best_s - 1e-9 {
+                        if cost_s < best_s - self.settings.min_gain_s.max(1e-9) {
                             best_s = cost_s;
                             choice = Some(trial);
                         }

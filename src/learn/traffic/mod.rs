@@ -114,6 +114,11 @@ impl TeacherSpec {
                 "--bc-teacher-rollout improves a set policy: give it with --bc-teacher-policy FILE"
                     .into(),
             )),
+            (true, Some(_)) if !config.bc_rollout_candidates.iter().all(|a| a.is_finite()) => {
+                return Err(TrafficTrainError::Config(
+                    "--bc-rollout-candidates must be finite accelerations (m/s^2)".into(),
+                ))
+            }
             (true, Some(_)) => {
                 let steps = |s: f64, what: &str| {
                     if s.is_finite() && s >= 0.0 {
@@ -127,6 +132,7 @@ impl TeacherSpec {
                 Some(RolloutSettings {
                     horizon_steps: steps(config.bc_rollout_horizon_s, "--bc-rollout-horizon-s")?,
                     hold_steps: steps(config.bc_rollout_hold_s, "--bc-rollout-hold-s")?,
+                    candidates_mps2: config.bc_rollout_candidates.clone(),
                     ..RolloutSettings::default()
                 })
             }
@@ -156,6 +162,10 @@ pub const DEFAULT_VICS_TEACHER_ITERATIONS: u32 = 100;
 
 fn default_rollout_horizon_s() -> f64 {
     6.0
+}
+
+fn default_rollout_candidates() -> Vec<f64> {
+    vec![crate::scenario::params::ACCEL_MAX_MPS2]
 }
 
 fn default_rollout_hold_s() -> f64 {
@@ -252,6 +262,10 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "S", default_value_t = 2.0)]
     #[serde(default = "default_rollout_hold_s")]
     pub bc_rollout_hold_s: f64,
+    /// `--bc-teacher-rollout`: the commands each vehicle tries besides the policy's (m/s^2).
+    #[arg(long, value_name = "A,..", value_delimiter = ',', allow_hyphen_values = true, default_values_t = [5.0])]
+    #[serde(default = "default_rollout_candidates")]
+    pub bc_rollout_candidates: Vec<f64>,
     /// Weight of the validation waves' mean length in the validation score (s of delay per
     /// step of mean length; 0: the score ignores the length).
     #[arg(long, value_name = "S", default_value_t = 0.0)]

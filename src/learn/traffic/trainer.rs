@@ -367,10 +367,11 @@ impl TrafficTrainer {
             let config = &self.ck.config;
             let method = match (&config.bc_teacher_policy, &config.bc_wave_policy) {
                 (Some(p), _) if config.bc_teacher_rollout => format!(
-                    "dagger-bc of rollout {} (horizon {} s, hold {} s)",
+                    "dagger-bc of rollout {} (horizon {} s, hold {} s, candidates {:?} m/s^2)",
                     p.display(),
                     config.bc_rollout_horizon_s,
-                    config.bc_rollout_hold_s
+                    config.bc_rollout_hold_s,
+                    config.bc_rollout_candidates
                 ),
                 (Some(p), _) => format!("dagger-bc of supervised:policy {}", p.display()),
                 (None, None) => format!("dagger-bc of {teacher}"),
