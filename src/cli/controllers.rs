@@ -60,6 +60,10 @@ pub struct ControllerOptions {
     /// vehicle leaves the policy's command.
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub rollout_min_gain_s: f64,
+    /// `rollout` only: compute budget per cycle (ms); vehicles not yet tried when it runs
+    /// out keep the policy's commands (0: no budget, every vehicle is tried).
+    #[arg(long, value_name = "MS", default_value_t = 50.0)]
+    pub rollout_budget_ms: f64,
 }
 
 impl ControllerOptions {
@@ -195,7 +199,12 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
                 passes: o.rollout_passes,
                 relative: o.rollout_relative,
                 min_gain_s: o.rollout_min_gain_s,
+                budget_ms: (o.rollout_budget_ms > 0.0).then_some(o.rollout_budget_ms),
             };
+            anyhow::ensure!(
+                o.rollout_budget_ms.is_finite() && o.rollout_budget_ms >= 0.0,
+                "--rollout-budget-ms must be a non-negative number of milliseconds"
+            );
             anyhow::ensure!(
                 settings.candidates_mps2.iter().all(|a| a.is_finite()),
                 "--rollout-candidates must be finite accelerations (m/s^2)"

@@ -14,13 +14,18 @@
 //!   that passes is charged only the part of its last step it needed).
 //! - **Sent**: the chosen commands of this cycle, behind the real supervisor: the
 //!   controller is always supervised.
+//! - **Budget**: with a compute budget per cycle (measured on the controller's [`Clock`]),
+//!   vehicles not yet tried when it runs out keep the policy's commands, so a cycle costs at
+//!   most the budget and one rollout more.
 
+use super::clock::{Clock, Deadline, WallClock};
 use super::policy::set::SetPolicyController;
 use super::supervisor::Supervisor;
 use super::{ControlError, Controller, DecisionInfo, Scene, SceneVehicle};
 use crate::scenario::dynamics::step_prior;
 use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
 use crate::scenario::sim::has_passed;
+use std::sync::Arc;
 
 /// How far and over what the rollouts look.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,6 +43,8 @@ pub struct RolloutSettings {
     pub relative: bool,
     /// Least improvement of the rollout cost (s) that a changed command must bring.
     pub min_gain_s: f64,
+    /// Compute budget per cycle (ms; `None`: every vehicle is tried).
+    pub budget_ms: Option<f64>,
 }
 
 impl Default for RolloutSettings {
@@ -49,6 +56,7 @@ impl Default for RolloutSettings {
             passes: 1,
             relative: false,
             min_gain_s: 0.0,
+            budget_ms: None,
         }
     }
 }
@@ -56,11 +64,16 @@ impl Default for RolloutSettings {
 /// The supervised set policy improved by rollouts.
 #[derive(Debug, Clone)]
 pub struct RolloutController {
+    clock: Arc<dyn Clock>,
+    /// Cycles in which the budget ran out before every vehicle was tried.
+    cut_cycles: u64,
     policy: SetPolicyController,
     supervisor: Supervisor,
     settings: RolloutSettings,
     /// Rollouts scored since the last reset (for the cost of the method).
     rollouts: u64,
+    /// Rollout cost of the policy's commands less that of the chosen ones, last cycle (s).
+    last_gain_s: f64,
 }
 
 impl RolloutController {
@@ -71,16 +84,37 @@ impl RolloutController {
         settings: RolloutSettings,
     ) -> Self {
         Self {
+            clock: WallClock::shared(),
+            cut_cycles: 0,
             policy,
             supervisor,
             settings,
             rollouts: 0,
+            last_gain_s: 0.0,
         }
+    }
+
+    /// How much the last cycle's choice lowered the rollout cost from the policy's commands
+    /// (s of time in the scene; never negative: a command changes only for a lower cost).
+    pub fn last_gain_s(&self) -> f64 {
+        self.last_gain_s
     }
 
     /// Rollouts scored since the last reset.
     pub fn rollouts(&self) -> u64 {
         self.rollouts
+    }
+
+    /// Cycles since the last reset in which the budget ran out before every vehicle was
+    /// tried.
+    pub fn cut_cycles(&self) -> u64 {
+        self.cut_cycles
+    }
+
+    /// Measures the budget on `clock` instead of the wall clock (a replay's recorded clock;
+    /// a clock that stands still never cuts a cycle short).
+    pub fn set_clock(&mut self, clock: Arc<dyn Clock>) {
+        self.clock = clock;
     }
 
     /// Total time in the scene (s) of the vehicles of `scene` over the horizon and after,
@@ -163,6 +197,8 @@ impl Controller for RolloutController {
         self.policy.reset();
         self.supervisor.reset();
         self.rollouts = 0;
+        self.last_gain_s = 0.0;
+        self.cut_cycles = 0;
     }
 
     fn decide(
@@ -170,16 +206,27 @@ impl Controller for RolloutController {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
+        let clock = Arc::clone(&self.clock);
+        let deadline = self
+            .settings
+            .budget_ms
+            .map(|ms| Deadline::after_ms(clock.as_ref(), ms));
         let mut base = self.policy.clone();
         base.decide(scene, accel_mps2)?;
+        self.last_gain_s = 0.0;
         if !scene.vehicles.is_empty() {
             let proposed: Vec<f64> = accel_mps2.to_vec();
             let mut held: Vec<(usize, f64)> = Vec::new();
-            let mut best_s = self.rollout_cost_s(scene, &held);
+            let base_s = self.rollout_cost_s(scene, &held);
+            let mut best_s = base_s;
             let candidates = self.settings.candidates_mps2.clone();
-            for _ in 0..self.settings.passes {
+            'passes: for _ in 0..self.settings.passes {
                 let mut changed = false;
                 for (v, &p) in scene.vehicles.iter().zip(&proposed) {
+                    if deadline.is_some_and(|d| d.expired()) {
+                        self.cut_cycles += 1;
+                        break 'passes;
+                    }
                     let current = held.iter().position(|(k, _)| *k == v.key);
                     let mut choice = None;
                     for &c in &candidates {
@@ -211,6 +258,7 @@ impl Controller for RolloutController {
                     break;
                 }
             }
+            self.last_gain_s = base_s - best_s;
             for (a, (v, &p)) in accel_mps2
                 .iter_mut()
                 .zip(scene.vehicles.iter().zip(&proposed))

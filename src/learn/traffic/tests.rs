@@ -374,3 +374,36 @@ fn fresh_networks_take_the_sizes_of_the_settings_and_refuse_zero() {
     let zero = config_from(&["--set-embed", "0"]);
     assert!(super::trainer::check_config(&zero).is_err());
 }
+
+/// `--bc-teacher-rollout` improves the `--bc-teacher-policy` file by rollouts (full
+/// acceleration held 2 s by default) and is refused, with what to give, without one.
+#[test]
+fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
+    let world = WorldParams::default();
+    let err = TeacherSpec::of(&config_from(&["--bc-teacher-rollout"]), &world)
+        .expect_err("no policy to improve");
+    assert!(err.to_string().contains("--bc-teacher-policy"), "{err}");
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    let path = file.to_str().expect("utf-8 path");
+    let spec = TeacherSpec::of(
+        &config_from(&[
+            "--bc-teacher-policy",
+            path,
+            "--bc-teacher-rollout",
+            "--bc-rollout-hold-s",
+            "1.5",
+        ]),
+        &world,
+    )
+    .expect("loads the set policy");
+    let rollout = spec.rollout.expect("a rollout teacher");
+    assert_eq!((rollout.hold_steps, rollout.horizon_steps), (15, 60));
+    assert_eq!(rollout.candidates_mps2, vec![5.0]);
+    let bad = config_from(&[
+        "--bc-teacher-policy",
+        path,
+        "--bc-teacher-rollout",
+        "--bc-rollout-hold-s=-1",
+    ]);
+    assert!(TeacherSpec::of(&bad, &world).is_err());
+}
