@@ -72,6 +72,10 @@ pub struct DemoArgs {
     /// --no-supervisor`), only to measure what the supervisor costs or prevents.
     #[arg(long)]
     pub no_supervisor: bool,
+    /// The coordinator's fallback chain (`crossway serve --chain`), e.g.
+    /// `rollout,vics,fcfs,brake` to decide with the policy's lookahead [default: serve's].
+    #[arg(long, value_name = "NAME,..")]
+    pub chain: Option<String>,
     /// Faults of the vehicles' state messages, passed on to `crossway vehicles`.
     #[command(flatten, next_help_heading = "Link faults (docs/faults.md)")]
     pub faults: super::faults::LinkFaultArgs,
@@ -185,6 +189,10 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     ];
     if args.no_supervisor {
         serve_args.push("--no-supervisor".as_ref());
+    }
+    if let Some(chain) = &args.chain {
+        serve_args.push("--chain".as_ref());
+        serve_args.push(chain.as_ref());
     }
     let mut serve = spawn(&exe, &serve_args, Stdio::null())
         .context("cannot start the coordinator (crossway serve)")?;

@@ -159,6 +159,14 @@ pub fn build_chain(
         .policy
         .get_or_insert_with(|| PathBuf::from(DEFAULT_POLICY));
     options.vics_budget_ms = options.vics_budget_ms.min(link_budget_ms);
+    // The rollout stops trying vehicles at its budget, then finishes the vehicle it is on
+    // and supervises: a quarter of the link's budget is left for that.
+    let rollout_cap_ms = 0.75 * link_budget_ms;
+    options.rollout_budget_ms = if options.rollout_budget_ms > 0.0 {
+        options.rollout_budget_ms.min(rollout_cap_ms)
+    } else {
+        rollout_cap_ms
+    };
     let mut links: Vec<ChainLink> = Vec::new();
     for name in &chain[..chain.len() - 1] {
         let built = build_controller(name, &options);

@@ -214,6 +214,7 @@ impl Controller for RolloutController {
         let mut base = self.policy.clone();
         base.decide(scene, accel_mps2)?;
         self.last_gain_s = 0.0;
+        let (rollouts_before, cut_before) = (self.rollouts, self.cut_cycles);
         if !scene.vehicles.is_empty() {
             let proposed: Vec<f64> = accel_mps2.to_vec();
             let mut held: Vec<(usize, f64)> = Vec::new();
@@ -271,6 +272,9 @@ impl Controller for RolloutController {
         }
         self.policy = base;
         self.supervisor.supervise(scene.vehicles, accel_mps2);
-        Ok(DecisionInfo::default())
+        Ok(DecisionInfo {
+            budget_exhausted: self.cut_cycles > cut_before,
+            iterations: u32::try_from(self.rollouts - rollouts_before).unwrap_or(u32::MAX),
+        })
     }
 }
