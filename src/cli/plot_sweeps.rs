@@ -30,7 +30,9 @@ fn read_sweep(path: &Path) -> anyhow::Result<SweepFile> {
 }
 
 /// The runs of every file, and the controllers to draw: `wanted` in its order, or every
-/// controller in file order. A controller present in several files is taken from the first.
+/// controller in file order. A controller's flows may come from several files (a sweep
+/// carried on to higher flows in a second run); a flow present in several files is taken
+/// from the first.
 /// Refuses files of different seed, warm-up, window or noise (their curves would not compare)
 /// and a wanted controller no file has.
 pub fn merge_sweeps(
@@ -58,17 +60,18 @@ pub fn merge_sweeps(
             ),
             Some(_) => {}
         }
-        let mut fresh: Vec<String> = Vec::new();
         for run in sweep.runs {
-            if names.contains(&run.controller) {
+            let taken = figures
+                .iter()
+                .any(|f| f.controller == run.controller && f.flow_vph == run.flow_vph);
+            if taken {
                 continue;
             }
-            if !fresh.contains(&run.controller) {
-                fresh.push(run.controller.clone());
+            if !names.contains(&run.controller) {
+                names.push(run.controller.clone());
             }
             figures.push(run);
         }
-        names.extend(fresh);
     }
     if wanted.is_empty() {
         return Ok((figures, names));
@@ -114,6 +117,17 @@ mod tests {
         let vics_in_a = in_a.iter().filter(|f| f.controller == "vics").count();
         assert!(vics_in_a > 0);
         assert_eq!(vics_runs, vics_in_a, "vics taken once, from the first file");
+        // A file carrying vics on to other flows adds those flows.
+        let c = write(&dir, "c.json", 1, &["vics"]);
+        let mut doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&c).expect("read")).expect("json");
+        for r in doc["runs"].as_array_mut().expect("runs") {
+            r["flow_vph"] = serde_json::json!(r["flow_vph"].as_f64().expect("flow") + 10_000.0);
+        }
+        std::fs::write(&c, doc.to_string()).expect("write");
+        let (carried, _) = merge_sweeps(&[a.clone(), c], &["vics".into()]).expect("carried on");
+        let vics_carried = carried.iter().filter(|f| f.controller == "vics").count();
+        assert_eq!(vics_carried, 2 * vics_in_a, "the other file's flows are added");
         let (_, picked) =
             merge_sweeps(&[a.clone(), b.clone()], &["overpass".into()]).expect("pick");
         assert_eq!(picked, ["overpass"]);
