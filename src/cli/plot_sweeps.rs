@@ -127,7 +127,11 @@ mod tests {
         std::fs::write(&c, doc.to_string()).expect("write");
         let (carried, _) = merge_sweeps(&[a.clone(), c], &["vics".into()]).expect("carried on");
         let vics_carried = carried.iter().filter(|f| f.controller == "vics").count();
-        assert_eq!(vics_carried, 2 * vics_in_a, "the other file's flows are added");
+        assert_eq!(
+            vics_carried,
+            2 * vics_in_a,
+            "the other file's flows are added"
+        );
         let (_, picked) =
             merge_sweeps(&[a.clone(), b.clone()], &["overpass".into()]).expect("pick");
         assert_eq!(picked, ["overpass"]);

@@ -1,11 +1,11 @@
 //! One step of policy iteration on the supervised set policy (`--controller rollout`): every
 //! cycle, each vehicle in turn tries a few held commands (by default: full acceleration for
-//! 2 s), each scored by rolling the whole
-//! scene forward on the prior model under the supervised policy; it keeps the one with the
-//! least total time in the scene. The rollout algorithm of dynamic programming (Bertsekas),
-//! one agent at a time: on the noise-free prior model it can only lower the rollout cost of
-//! the base policy. Offline only (a teacher and a measure of what the policy leaves on the
-//! table): it costs hundreds of policy decisions per cycle.
+//! 2 s), each scored by rolling the whole scene forward on the prior model under the
+//! supervised policy; it keeps the one with the least total time in the scene. The rollout
+//! algorithm of dynamic programming (Bertsekas), one agent at a time: on the noise-free
+//! prior model it can only lower the rollout cost of the base policy. It costs hundreds of
+//! policy decisions per cycle (milliseconds, as VICS does), so it runs under a budget in the
+//! coordinator; docs/rollout.md has its figures.
 //!
 //! - **Rollout**: the vehicles now in the scene, no arrivals, the base policy and a copy of
 //!   the supervisor deciding (so every scored future is one the supervisor allows).
@@ -15,8 +15,8 @@
 //! - **Sent**: the chosen commands of this cycle, behind the real supervisor: the
 //!   controller is always supervised.
 //! - **Budget**: with a compute budget per cycle (measured on the controller's [`Clock`]),
-//!   vehicles not yet tried when it runs out keep the policy's commands, so a cycle costs at
-//!   most the budget and one rollout more.
+//!   a vehicle is tried only if its tries, timed by the cycle's first rollout, fit in what
+//!   is left; the others keep the policy's commands.
 
 use super::clock::{Clock, Deadline, WallClock};
 use super::policy::set::SetPolicyController;
@@ -218,13 +218,18 @@ impl Controller for RolloutController {
         if !scene.vehicles.is_empty() {
             let proposed: Vec<f64> = accel_mps2.to_vec();
             let mut held: Vec<(usize, f64)> = Vec::new();
+            let started_s = deadline.map_or(0.0, |d| d.elapsed_s());
             let base_s = self.rollout_cost_s(scene, &held);
             let mut best_s = base_s;
+            // One rollout's time, from the first one (they all roll the same scene forward):
+            // a vehicle is tried only if its tries fit in what is left of the budget.
+            let rollout_s = deadline.map_or(0.0, |d| d.elapsed_s() - started_s);
             let candidates = self.settings.candidates_mps2.clone();
             'passes: for _ in 0..self.settings.passes {
                 let mut changed = false;
                 for (v, &p) in scene.vehicles.iter().zip(&proposed) {
-                    if deadline.is_some_and(|d| d.expired()) {
+                    let tries_s = rollout_s * candidates.len() as f64;
+                    if deadline.is_some_and(|d| d.expired() || d.remaining_s() < tries_s) {
                         self.cut_cycles += 1;
                         break 'passes;
                     }
