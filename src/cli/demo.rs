@@ -76,6 +76,10 @@ pub struct DemoArgs {
     /// `rollout,vics,fcfs,brake` to decide with the policy's lookahead [default: serve's].
     #[arg(long, value_name = "NAME,..")]
     pub chain: Option<String>,
+    /// Largest compute time accepted from a chain link (`crossway serve --link-budget-ms`)
+    /// [default: serve's].
+    #[arg(long, value_name = "MS")]
+    pub link_budget_ms: Option<f64>,
     /// Faults of the vehicles' state messages, passed on to `crossway vehicles`.
     #[command(flatten, next_help_heading = "Link faults (docs/faults.md)")]
     pub faults: super::faults::LinkFaultArgs,
@@ -193,6 +197,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     if let Some(chain) = &args.chain {
         serve_args.push("--chain".as_ref());
         serve_args.push(chain.as_ref());
+    }
+    let link_budget = args.link_budget_ms.map(|ms| ms.to_string());
+    if let Some(ms) = &link_budget {
+        serve_args.push("--link-budget-ms".as_ref());
+        serve_args.push(ms.as_ref());
     }
     let mut serve = spawn(&exe, &serve_args, Stdio::null())
         .context("cannot start the coordinator (crossway serve)")?;
