@@ -2,6 +2,7 @@
 //! To add a controller, add one entry to [`CONTROLLERS`] (name, help, builder); every
 //! subcommand that takes `--controller` (eval, the ROS 2 coordinator, ...) then knows it.
 
+use anyhow::Context;
 use crossway::control::brake::Brake;
 use crossway::control::cruise::Cruise;
 use crossway::control::fcfs::Fcfs;
@@ -42,10 +43,10 @@ pub struct ControllerOptions {
     #[arg(long, value_name = "S", default_value_t = crossway::control::supervisor::PROGRESS_AFTER_CYCLES_DEFAULT as f64 * crossway::scenario::params::DT_S)]
     pub supervisor_progress_s: f64,
     /// `rollout` only: how far each candidate command is rolled forward (s).
-    #[arg(long, value_name = "S", default_value_t = 6.0)]
+    #[arg(long, value_name = "S", default_value_t = crossway::control::rollout::HORIZON_S_DEFAULT)]
     pub rollout_horizon_s: f64,
     /// `rollout` only: how long a candidate command is held before the policy takes over (s).
-    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    #[arg(long, value_name = "S", default_value_t = crossway::control::rollout::HOLD_S_DEFAULT)]
     pub rollout_hold_s: f64,
     /// `rollout` only: the commands each vehicle tries besides the policy's (m/s^2).
     #[arg(long, value_name = "A,..", value_delimiter = ',', allow_hyphen_values = true, default_values_t = [5.0])]
@@ -60,8 +61,9 @@ pub struct ControllerOptions {
     /// vehicle leaves the policy's command.
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     pub rollout_min_gain_s: f64,
-    /// `rollout` only: compute budget per cycle (ms); vehicles not yet tried when it runs
-    /// out keep the policy's commands (0: no budget, every vehicle is tried).
+    /// `rollout` only: compute budget per cycle (ms); a vehicle is tried only if its tries
+    /// fit in what is left, the others keep the policy's commands (0: no budget, every
+    /// vehicle is tried; `serve` caps it at three quarters of --link-budget-ms).
     #[arg(long, value_name = "MS", default_value_t = 50.0)]
     pub rollout_budget_ms: f64,
 }
@@ -152,10 +154,7 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         help: "trained policy (--policy FILE), mean action: the paper's eight-slot MA-PPO/PPO network, or the set policy for any scene (the file's kind decides)",
         build: |i| {
             let o = i.options;
-            let path = o
-                .policy
-                .as_ref()
-                .ok_or_else(|| anyhow::anyhow!("--controller policy needs --policy FILE"))?;
+            let path = policy_path(o, "policy")?;
             let world = crossway::scenario::WorldParams::default();
             Ok(crossway::control::policy::set::load_policy_controller(path, &world)?)
         },
@@ -166,10 +165,7 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         help: "policy (--policy FILE) behind a predictive safety shield; fcfs takes over an episode the policy would crash",
         build: |i| {
             let o = i.options;
-            let path = o
-                .policy
-                .as_ref()
-                .ok_or_else(|| anyhow::anyhow!("--controller policy-shielded needs --policy FILE"))?;
+            let path = policy_path(o, "policy-shielded")?;
             let world = crossway::scenario::WorldParams::default();
             let policy = crossway::control::policy::PolicyController::load(path, &world)?;
             let shield = Shield::new(policy, &world, ShieldConfig::default());
@@ -179,36 +175,29 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
     },
     ControllerEntry {
         name: "rollout",
-        help: "set policy (--policy FILE) behind the supervisor, improved every cycle by rollouts on the prior model (--rollout-horizon-s, --rollout-hold-s); offline, hundreds of decisions per cycle",
+        help: "set policy (--policy FILE) behind the supervisor, improved every cycle by rollouts on the prior model (--rollout-*): milliseconds per cycle, within --rollout-budget-ms",
         build: |i| {
             let o = i.options;
-            let path = o
-                .policy
-                .as_ref()
-                .ok_or_else(|| anyhow::anyhow!("--controller rollout needs --policy FILE (a set policy)"))?;
+            let path = policy_path(o, "rollout")?;
             let world = crossway::scenario::WorldParams::default();
             let file = crossway::control::policy::set::SetPolicyFile::load(path, &world)?;
-            let steps = |s: f64, what: &str| -> anyhow::Result<u32> {
-                anyhow::ensure!(s.is_finite() && s >= 0.0, "{what} must be a non-negative number of seconds, got {s}");
-                Ok((s / crossway::scenario::params::DT_S).round().min(1e6) as u32)
-            };
-            let settings = crossway::control::rollout::RolloutSettings {
-                horizon_steps: steps(o.rollout_horizon_s, "--rollout-horizon-s")?,
-                hold_steps: steps(o.rollout_hold_s, "--rollout-hold-s")?,
-                candidates_mps2: o.rollout_candidates.clone(),
-                passes: o.rollout_passes,
-                relative: o.rollout_relative,
-                min_gain_s: o.rollout_min_gain_s,
-                budget_ms: (o.rollout_budget_ms > 0.0).then_some(o.rollout_budget_ms),
-            };
             anyhow::ensure!(
                 o.rollout_budget_ms.is_finite() && o.rollout_budget_ms >= 0.0,
                 "--rollout-budget-ms must be a non-negative number of milliseconds"
             );
-            anyhow::ensure!(
-                settings.candidates_mps2.iter().all(|a| a.is_finite()),
-                "--rollout-candidates must be finite accelerations (m/s^2)"
-            );
+            let base = crossway::control::rollout::RolloutSettings::from_seconds(
+                o.rollout_horizon_s,
+                o.rollout_hold_s,
+                o.rollout_candidates.clone(),
+            )
+            .context("--rollout-horizon-s, --rollout-hold-s, --rollout-candidates")?;
+            let settings = crossway::control::rollout::RolloutSettings {
+                passes: o.rollout_passes,
+                relative: o.rollout_relative,
+                min_gain_s: o.rollout_min_gain_s,
+                budget_ms: (o.rollout_budget_ms > 0.0).then_some(o.rollout_budget_ms),
+                ..base
+            };
             Ok(Box::new(crossway::control::rollout::RolloutController::new(
                 crossway::control::policy::set::SetPolicyController::new(file.policy),
                 crossway::control::supervisor::Supervisor::new(o.supervisor_config())?,
@@ -277,6 +266,17 @@ pub const CONTROLLERS: &[ControllerEntry] = &[
         open_traffic: OpenTrafficNeeds::STANDARD,
     },
 ];
+
+/// The `--policy` file a controller that runs a policy needs, or an error saying so.
+fn policy_path<'a>(
+    options: &'a ControllerOptions,
+    controller: &str,
+) -> anyhow::Result<&'a PathBuf> {
+    options
+        .policy
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("--controller {controller} needs --policy FILE"))
+}
 
 /// The signal's timing for a run's inputs: Webster's from its per-entrance flows, or every
 /// green at the minimum when there is no demand (the paper's episodes, the coordinator).

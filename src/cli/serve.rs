@@ -159,8 +159,8 @@ pub fn build_chain(
         .policy
         .get_or_insert_with(|| PathBuf::from(DEFAULT_POLICY));
     options.vics_budget_ms = options.vics_budget_ms.min(link_budget_ms);
-    // The rollout stops trying vehicles at its budget, then finishes the vehicle it is on
-    // and supervises: a quarter of the link's budget is left for that.
+    // The rollout tries a vehicle only if its tries fit in its budget; a quarter of the
+    // link's budget is left for what its estimate misses and for supervising.
     let rollout_cap_ms = 0.75 * link_budget_ms;
     options.rollout_budget_ms = if options.rollout_budget_ms > 0.0 {
         options.rollout_budget_ms.min(rollout_cap_ms)

@@ -27,6 +27,36 @@ use crate::scenario::params::{ACCEL_MAX_MPS2, DT_S};
 use crate::scenario::sim::has_passed;
 use std::sync::Arc;
 
+/// Default horizon of a rollout (s).
+pub const HORIZON_S_DEFAULT: f64 = 6.0;
+/// Default time a candidate command is held (s).
+pub const HOLD_S_DEFAULT: f64 = 2.0;
+
+/// Settings given in seconds that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RolloutSettingsError {
+    /// A horizon or hold time that is negative or not a number.
+    #[error("the {what} must be a non-negative number of seconds, got {seconds}")]
+    Seconds {
+        /// Which setting (`horizon`, `hold`).
+        what: &'static str,
+        /// The value given.
+        seconds: f64,
+    },
+    /// A candidate command that is not a number.
+    #[error("the candidates must be finite accelerations (m/s^2), got {0:?}")]
+    Candidates(Vec<f64>),
+}
+
+/// Steps of `seconds` (rounded; at most a million), refused if negative or not a number.
+fn steps_of(seconds: f64, what: &'static str) -> Result<u32, RolloutSettingsError> {
+    if seconds.is_finite() && seconds >= 0.0 {
+        Ok((seconds / DT_S).round().min(1e6) as u32)
+    } else {
+        Err(RolloutSettingsError::Seconds { what, seconds })
+    }
+}
+
 /// How far and over what the rollouts look.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RolloutSettings {
@@ -47,17 +77,33 @@ pub struct RolloutSettings {
     pub budget_ms: Option<f64>,
 }
 
-impl Default for RolloutSettings {
-    fn default() -> Self {
-        Self {
-            horizon_steps: 60,
-            hold_steps: 20,
-            candidates_mps2: vec![ACCEL_MAX_MPS2],
+impl RolloutSettings {
+    /// The settings of a horizon and a hold time in seconds and the candidate commands, the
+    /// rest at their defaults; refuses negative or non-number times and candidates.
+    pub fn from_seconds(
+        horizon_s: f64,
+        hold_s: f64,
+        candidates_mps2: Vec<f64>,
+    ) -> Result<Self, RolloutSettingsError> {
+        if !candidates_mps2.iter().all(|a| a.is_finite()) {
+            return Err(RolloutSettingsError::Candidates(candidates_mps2));
+        }
+        Ok(Self {
+            horizon_steps: steps_of(horizon_s, "horizon")?,
+            hold_steps: steps_of(hold_s, "hold")?,
+            candidates_mps2,
             passes: 1,
             relative: false,
             min_gain_s: 0.0,
             budget_ms: None,
-        }
+        })
+    }
+}
+
+impl Default for RolloutSettings {
+    fn default() -> Self {
+        Self::from_seconds(HORIZON_S_DEFAULT, HOLD_S_DEFAULT, vec![ACCEL_MAX_MPS2])
+            .unwrap_or_else(|e| unreachable!("the defaults are valid: {e}"))
     }
 }
 
@@ -225,10 +271,10 @@ impl Controller for RolloutController {
             // a vehicle is tried only if its tries fit in what is left of the budget.
             let rollout_s = deadline.map_or(0.0, |d| d.elapsed_s() - started_s);
             let candidates = self.settings.candidates_mps2.clone();
+            let tries_s = rollout_s * candidates.len() as f64;
             'passes: for _ in 0..self.settings.passes {
                 let mut changed = false;
                 for (v, &p) in scene.vehicles.iter().zip(&proposed) {
-                    let tries_s = rollout_s * candidates.len() as f64;
                     if deadline.is_some_and(|d| d.expired() || d.remaining_s() < tries_s) {
                         self.cut_cycles += 1;
                         break 'passes;

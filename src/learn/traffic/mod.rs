@@ -114,28 +114,18 @@ impl TeacherSpec {
                 "--bc-teacher-rollout improves a set policy: give it with --bc-teacher-policy FILE"
                     .into(),
             )),
-            (true, Some(_)) if !config.bc_rollout_candidates.iter().all(|a| a.is_finite()) => {
-                return Err(TrafficTrainError::Config(
-                    "--bc-rollout-candidates must be finite accelerations (m/s^2)".into(),
-                ))
-            }
-            (true, Some(_)) => {
-                let steps = |s: f64, what: &str| {
-                    if s.is_finite() && s >= 0.0 {
-                        Ok((s / crate::scenario::params::DT_S).round().min(1e6) as u32)
-                    } else {
-                        Err(TrafficTrainError::Config(format!(
-                            "{what} must be a non-negative number of seconds, got {s}"
-                        )))
-                    }
-                };
-                Some(RolloutSettings {
-                    horizon_steps: steps(config.bc_rollout_horizon_s, "--bc-rollout-horizon-s")?,
-                    hold_steps: steps(config.bc_rollout_hold_s, "--bc-rollout-hold-s")?,
-                    candidates_mps2: config.bc_rollout_candidates.clone(),
-                    ..RolloutSettings::default()
-                })
-            }
+            (true, Some(_)) => Some(
+                RolloutSettings::from_seconds(
+                    config.bc_rollout_horizon_s,
+                    config.bc_rollout_hold_s,
+                    config.bc_rollout_candidates.clone(),
+                )
+                .map_err(|e| {
+                    TrafficTrainError::Config(format!(
+                        "--bc-rollout-horizon-s, --bc-rollout-hold-s, --bc-rollout-candidates: {e}"
+                    ))
+                })?,
+            ),
         };
         Ok(Self {
             kind: config.bc_teacher,
@@ -161,7 +151,7 @@ impl BcTeacher {
 pub const DEFAULT_VICS_TEACHER_ITERATIONS: u32 = 100;
 
 fn default_rollout_horizon_s() -> f64 {
-    6.0
+    crate::control::rollout::HORIZON_S_DEFAULT
 }
 
 fn default_rollout_candidates() -> Vec<f64> {
@@ -169,7 +159,7 @@ fn default_rollout_candidates() -> Vec<f64> {
 }
 
 fn default_rollout_hold_s() -> f64 {
-    2.0
+    crate::control::rollout::HOLD_S_DEFAULT
 }
 
 fn default_vics_teacher_iterations() -> u32 {
@@ -255,11 +245,11 @@ pub struct TrafficTrainConfig {
     #[serde(default)]
     pub bc_teacher_rollout: bool,
     /// `--bc-teacher-rollout`: how far each candidate command is rolled forward (s).
-    #[arg(long, value_name = "S", default_value_t = 6.0)]
+    #[arg(long, value_name = "S", default_value_t = crate::control::rollout::HORIZON_S_DEFAULT)]
     #[serde(default = "default_rollout_horizon_s")]
     pub bc_rollout_horizon_s: f64,
     /// `--bc-teacher-rollout`: how long a candidate command is held (s).
-    #[arg(long, value_name = "S", default_value_t = 2.0)]
+    #[arg(long, value_name = "S", default_value_t = crate::control::rollout::HOLD_S_DEFAULT)]
     #[serde(default = "default_rollout_hold_s")]
     pub bc_rollout_hold_s: f64,
     /// `--bc-teacher-rollout`: the commands each vehicle tries besides the policy's (m/s^2).
