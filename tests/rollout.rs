@@ -30,12 +30,16 @@ fn config(flow_vph: f64, seed: u64) -> TrafficConfig {
     c
 }
 
+/// Also: its "changed" labels (for cloning) are the policy's own command wherever the
+/// rollout kept it, even where the supervisor replaced it, and the sent command elsewhere.
 #[test]
 fn every_choice_scores_no_worse_than_the_policys_commands() {
     let mut controller = rollout();
+    let mut own = shipped();
     let mut sim = TrafficSim::new(config(3000.0, 5));
-    let (mut scene, mut accel) = (Vec::new(), Vec::new());
+    let (mut scene, mut accel, mut own_accel) = (Vec::new(), Vec::new(), Vec::new());
     let (mut cycles, mut improved) = (0, 0);
+    let (mut kept_over_supervisor, mut changed) = (0, 0);
     while !sim.finished() && sim.step_index() < 900 {
         scene_of(sim.vehicles(), &mut scene);
         accel.clear();
@@ -45,6 +49,20 @@ fn every_choice_scores_no_worse_than_the_policys_commands() {
             cycle: sim.step_index(),
         };
         controller.decide(&view, &mut accel).expect("decides");
+        own_accel.clear();
+        own_accel.resize(scene.len(), 0.0);
+        own.decide(&view, &mut own_accel)
+            .expect("the policy decides");
+        let labels = controller.last_changed_labels();
+        assert_eq!(labels.len(), scene.len());
+        for ((&label, &sent), &mine) in labels.iter().zip(&accel).zip(&own_accel) {
+            assert!(
+                label == mine || label == sent,
+                "label {label} is neither the policy's {mine} nor the sent {sent}"
+            );
+            kept_over_supervisor += usize::from(label == mine && sent != mine);
+            changed += usize::from(label == sent && sent != mine && sent > mine);
+        }
         let gain = controller.last_gain_s();
         assert!(
             gain >= 0.0 && gain.is_finite(),
@@ -64,6 +82,10 @@ fn every_choice_scores_no_worse_than_the_policys_commands() {
     }
     assert!(cycles > 500, "only {cycles} cycles with vehicles");
     assert!(improved > 0, "no cycle of {cycles} improved on the policy");
+    assert!(
+        kept_over_supervisor > 0 && changed > 0,
+        "{kept_over_supervisor} labels kept over the supervisor, {changed} changed"
+    );
     assert!(
         controller.rollouts() > cycles as u64,
         "{} rollouts",

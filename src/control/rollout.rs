@@ -120,6 +120,9 @@ pub struct RolloutController {
     rollouts: u64,
     /// Rollout cost of the policy's commands less that of the chosen ones, last cycle (s).
     last_gain_s: f64,
+    /// Last cycle, per vehicle: the policy's own command where the rollout kept it, the sent
+    /// command where the rollout changed it (see [`RolloutController::last_changed_labels`]).
+    last_changed_labels: Vec<f64>,
 }
 
 impl RolloutController {
@@ -137,6 +140,7 @@ impl RolloutController {
             settings,
             rollouts: 0,
             last_gain_s: 0.0,
+            last_changed_labels: Vec::new(),
         }
     }
 
@@ -144,6 +148,15 @@ impl RolloutController {
     /// (s of time in the scene; never negative: a command changes only for a lower cost).
     pub fn last_gain_s(&self) -> f64 {
         self.last_gain_s
+    }
+
+    /// Per vehicle of the last cycle's scene, in its order: the policy's own command (before
+    /// the supervisor) where the rollout kept it, the sent command (after the supervisor)
+    /// where the rollout changed it. Labels that teach only the rollout's changes: a network
+    /// cloned on them keeps its own commands everywhere else, and behind the supervisor
+    /// sends what the rollout sent.
+    pub fn last_changed_labels(&self) -> &[f64] {
+        &self.last_changed_labels
     }
 
     /// Rollouts scored since the last reset.
@@ -245,6 +258,7 @@ impl Controller for RolloutController {
         self.rollouts = 0;
         self.last_gain_s = 0.0;
         self.cut_cycles = 0;
+        self.last_changed_labels.clear();
     }
 
     fn decide(
@@ -261,9 +275,9 @@ impl Controller for RolloutController {
         base.decide(scene, accel_mps2)?;
         self.last_gain_s = 0.0;
         let (rollouts_before, cut_before) = (self.rollouts, self.cut_cycles);
+        let proposed: Vec<f64> = accel_mps2.to_vec();
+        let mut held: Vec<(usize, f64)> = Vec::new();
         if !scene.vehicles.is_empty() {
-            let proposed: Vec<f64> = accel_mps2.to_vec();
-            let mut held: Vec<(usize, f64)> = Vec::new();
             let started_s = deadline.map_or(0.0, |d| d.elapsed_s());
             let base_s = self.rollout_cost_s(scene, &held);
             let mut best_s = base_s;
@@ -323,6 +337,20 @@ impl Controller for RolloutController {
         }
         self.policy = base;
         self.supervisor.supervise(scene.vehicles, accel_mps2);
+        self.last_changed_labels.clear();
+        self.last_changed_labels.extend(
+            scene
+                .vehicles
+                .iter()
+                .zip(accel_mps2.iter().zip(&proposed))
+                .map(|(v, (&sent, &own))| {
+                    if held.iter().any(|(k, _)| *k == v.key) {
+                        sent
+                    } else {
+                        own
+                    }
+                }),
+        );
         Ok(DecisionInfo {
             budget_exhausted: self.cut_cycles > cut_before,
             iterations: u32::try_from(self.rollouts - rollouts_before).unwrap_or(u32::MAX),

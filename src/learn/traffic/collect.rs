@@ -4,7 +4,7 @@
 //! states it reaches, labelled with what the teacher would do there).
 
 use super::dataset::Chunk;
-use super::{BcTeacher, TeacherSpec, TrafficTrainError};
+use super::{BcTeacher, RolloutLabels, TeacherSpec, TrafficTrainError};
 use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
@@ -79,21 +79,20 @@ pub fn teacher(
     world: &WorldParams,
     spec: &TeacherSpec,
     source: Source,
-) -> Result<Box<dyn Controller>, TrafficTrainError> {
+) -> Result<Teacher, TrafficTrainError> {
     if let Some(policy) = &spec.set_policy {
         let inner = SetPolicyController::new((**policy).clone());
         if let Some(settings) = &spec.rollout {
             let supervisor = Supervisor::new(SupervisorConfig::for_world(world))?;
-            return Ok(Box::new(RolloutController::new(
-                inner,
-                supervisor,
-                settings.clone(),
-            )));
+            return Ok(Teacher::Rollout(
+                Box::new(RolloutController::new(inner, supervisor, settings.clone())),
+                spec.rollout_labels,
+            ));
         }
-        return Ok(Box::new(Supervised::new(
+        return Ok(Teacher::Sends(Box::new(Supervised::new(
             Box::new(inner),
             SupervisorConfig::for_world(world),
-        )?));
+        )?)));
     }
     let inner: Box<dyn Controller> = match (spec.kind, &spec.wave_policy, source) {
         (_, Some(file), Source::Wave) => Box::new(PolicyController::from_file((**file).clone())),
@@ -106,14 +105,45 @@ pub fn teacher(
             Box::new(vics)
         }
     };
-    Ok(Box::new(Supervised::new(
+    Ok(Teacher::Sends(Box::new(Supervised::new(
         inner,
         SupervisorConfig::for_world(world),
-    )?))
+    )?)))
+}
+
+/// A teacher: a controller whose commands are its labels, or a rollout teacher with a
+/// choice of labels.
+pub enum Teacher {
+    /// Labels are the commands it sends.
+    Sends(Box<dyn Controller>),
+    /// Labels are `RolloutLabels` of what it decides.
+    Rollout(Box<RolloutController>, RolloutLabels),
+}
+
+impl Teacher {
+    /// Decides `scene`: the commands to send into `sent`, the labels into `label`.
+    fn decide(&mut self, scene: &Scene<'_>, sent: &mut [f64], label: &mut [f64]) {
+        let controller: &mut dyn Controller = match self {
+            Teacher::Sends(c) => c.as_mut(),
+            Teacher::Rollout(c, _) => c.as_mut(),
+        };
+        if controller.decide(scene, sent).is_err() {
+            sent.fill(-ACCEL_MAX_MPS2);
+        }
+        match self {
+            Teacher::Rollout(c, RolloutLabels::Changed)
+                if c.last_changed_labels().len() == label.len() =>
+            {
+                label.copy_from_slice(c.last_changed_labels());
+            }
+            _ => label.copy_from_slice(sent),
+        }
+    }
 }
 
 struct Runner {
-    teacher: Box<dyn Controller>,
+    teacher: Teacher,
+    sent: Vec<f64>,
     driver: Option<Box<dyn Controller>>,
     features: SetFeatures,
     label: Vec<f64>,
@@ -132,6 +162,8 @@ impl Runner {
         self.label.resize(n, 0.0);
         self.accel.clear();
         self.accel.resize(n, 0.0);
+        self.sent.clear();
+        self.sent.resize(n, 0.0);
         if n == 0 {
             return;
         }
@@ -139,9 +171,7 @@ impl Runner {
             vehicles: scene,
             cycle: step,
         };
-        if self.teacher.decide(&view, &mut self.label).is_err() {
-            self.label.fill(-ACCEL_MAX_MPS2);
-        }
+        self.teacher.decide(&view, &mut self.sent, &mut self.label);
         // Built every step so the priority times see each vehicle when it first appears.
         self.features.build(scene, step);
         if step.is_multiple_of(self.stride) {
@@ -154,7 +184,7 @@ impl Runner {
             self.out.chunk.push_scene(&self.features, &self.target);
         }
         match self.driver.as_mut() {
-            None => self.accel.copy_from_slice(&self.label),
+            None => self.accel.copy_from_slice(&self.sent),
             Some(d) => {
                 if d.decide(&view, &mut self.accel).is_err() {
                     self.accel.fill(-ACCEL_MAX_MPS2);
@@ -186,6 +216,7 @@ pub fn collect(
     };
     let mut r = Runner {
         teacher: teacher(world, spec, plan.source)?,
+        sent: Vec::new(),
         driver,
         features: SetFeatures::default(),
         label: Vec::new(),

@@ -52,6 +52,20 @@ pub enum BcTeacher {
     Vics,
 }
 
+/// What a rollout teacher's labels are (`--bc-rollout-labels`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutLabels {
+    /// What the teacher sends: every command after the supervisor (a network cloned on them
+    /// must learn the supervisor's replacements too; from the shipped file it got worse).
+    #[default]
+    Sent,
+    /// Only the rollout's changes: the policy's own command (before the supervisor) where
+    /// the rollout kept it, the sent command where it changed it, so the clone keeps its own
+    /// commands everywhere else.
+    Changed,
+}
+
 /// The teacher of a run: which controller, VICS's iteration cap per solve, and the
 /// eight-slot policy that teaches the paper's waves instead, if any.
 #[derive(Debug, Clone)]
@@ -68,6 +82,8 @@ pub struct TeacherSpec {
     /// With `set_policy`: improve its commands by rollouts (`control::rollout`) with these
     /// settings, in place of taking them as they are.
     pub rollout: Option<RolloutSettings>,
+    /// With `rollout`: which commands label the scenes.
+    pub rollout_labels: RolloutLabels,
 }
 
 impl TeacherSpec {
@@ -78,6 +94,7 @@ impl TeacherSpec {
         wave_policy: None,
         set_policy: None,
         rollout: None,
+        rollout_labels: RolloutLabels::Sent,
     };
 
     /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
@@ -133,6 +150,7 @@ impl TeacherSpec {
             wave_policy,
             set_policy,
             rollout,
+            rollout_labels: config.bc_rollout_labels,
         })
     }
 }
@@ -256,6 +274,11 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "A,..", value_delimiter = ',', allow_hyphen_values = true, default_values_t = [5.0])]
     #[serde(default = "default_rollout_candidates")]
     pub bc_rollout_candidates: Vec<f64>,
+    /// `--bc-teacher-rollout`: the labels, `sent` (every command after the supervisor) or
+    /// `changed` (the policy's own command except where the rollout changed it).
+    #[arg(long, value_enum, value_name = "LABELS", default_value_t = RolloutLabels::Sent)]
+    #[serde(default)]
+    pub bc_rollout_labels: RolloutLabels,
     /// Weight of the validation waves' mean length in the validation score (s of delay per
     /// step of mean length; 0: the score ignores the length).
     #[arg(long, value_name = "S", default_value_t = 0.0)]

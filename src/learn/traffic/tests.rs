@@ -158,6 +158,7 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             wave_policy: None,
             set_policy: None,
             rollout: None,
+            rollout_labels: Default::default(),
         };
         let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
@@ -399,6 +400,19 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
     let rollout = spec.rollout.expect("a rollout teacher");
     assert_eq!((rollout.hold_steps, rollout.horizon_steps), (15, 60));
     assert_eq!(rollout.candidates_mps2, vec![5.0]);
+    assert_eq!(spec.rollout_labels, super::RolloutLabels::Sent);
+    let changed = TeacherSpec::of(
+        &config_from(&[
+            "--bc-teacher-policy",
+            path,
+            "--bc-teacher-rollout",
+            "--bc-rollout-labels",
+            "changed",
+        ]),
+        &world,
+    )
+    .expect("takes the labels");
+    assert_eq!(changed.rollout_labels, super::RolloutLabels::Changed);
     let bad = config_from(&[
         "--bc-teacher-policy",
         path,
