@@ -75,22 +75,59 @@ pub struct BcWorkspace {
     d_out: DMatrix<f32>,
 }
 
-/// `updates` minibatch steps of `size` rows; returns the mean squared error (in mean-scale
-/// units) over them.
+/// The regression's loss on the mean command (in mean-scale units, where the command sent
+/// is the output clamped to [-1, 1]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BcLoss {
+    /// Squared error of the output against the target.
+    #[default]
+    Mse,
+    /// Squared error, but none when the target is a limit (-1 or 1) and the output is at or
+    /// beyond it: both send the same command. Plain squared error pulls every output beyond
+    /// a limit back to it, and so moves a network trained by PPO (whose outputs go past the
+    /// limits) even on scenes where it already sends the target.
+    Saturating,
+}
+
+impl BcLoss {
+    /// The error whose square is the loss of `output` against `target`.
+    pub fn error(self, output: f32, target: f32) -> f32 {
+        let e = output - target;
+        match self {
+            BcLoss::Saturating if (target >= 1.0 && e > 0.0) || (target <= -1.0 && e < 0.0) => 0.0,
+            _ => e,
+        }
+    }
+}
+
+/// How much one regression call trains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegressSettings {
+    /// Minibatch updates.
+    pub updates: usize,
+    /// Vehicle rows per minibatch.
+    pub minibatch: usize,
+    /// Learning rate.
+    pub lr: f32,
+    /// The loss.
+    pub loss: BcLoss,
+}
+
+/// `settings.updates` minibatch steps of `settings.minibatch` rows; returns the mean loss
+/// (in mean-scale units) over them.
 pub fn regress<R: Rng + ?Sized>(
     policy: &mut SetPolicy,
     adam: &mut SetAdam,
     data: &Dataset,
-    updates: usize,
-    size: usize,
-    lr: f32,
+    settings: RegressSettings,
     rng: &mut R,
     ws: &mut BcWorkspace,
 ) -> f64 {
     let mut loss_sum = 0.0;
     let mut grads = policy.net.grads();
-    for _ in 0..updates {
-        data.sample(size, rng, &mut ws.batch);
+    for _ in 0..settings.updates {
+        data.sample(settings.minibatch, rng, &mut ws.batch);
         let n = ws.batch.target.len();
         if n == 0 {
             return 0.0;
@@ -104,7 +141,7 @@ pub fn regress<R: Rng + ?Sized>(
         ws.d_out = DMatrix::zeros(n, 1);
         let mut loss = 0.0f64;
         for (i, &t) in ws.batch.target.iter().enumerate() {
-            let e = y[(i, 0)] - t;
+            let e = settings.loss.error(y[(i, 0)], t);
             loss += f64::from(e * e);
             ws.d_out[(i, 0)] = 2.0 * e / n as f32;
         }
@@ -114,7 +151,7 @@ pub fn regress<R: Rng + ?Sized>(
         policy
             .net
             .backward(batch, &mut ws.cache, &ws.d_out, &mut grads);
-        adam.step(policy, &mut grads, lr);
+        adam.step(policy, &mut grads, settings.lr);
     }
-    loss_sum / updates.max(1) as f64
+    loss_sum / settings.updates.max(1) as f64
 }

@@ -89,6 +89,12 @@ pub fn teacher(
                 spec.rollout_labels,
             ));
         }
+        if let Some(threshold_mps2) = spec.full_above_mps2 {
+            return Ok(Teacher::Own(
+                Box::new(inner.with_full_acceleration_above(threshold_mps2)),
+                Box::new(Supervisor::new(SupervisorConfig::for_world(world))?),
+            ));
+        }
         return Ok(Teacher::Sends(Box::new(Supervised::new(
             Box::new(inner),
             SupervisorConfig::for_world(world),
@@ -118,6 +124,8 @@ pub enum Teacher {
     Sends(Box<dyn Controller>),
     /// Labels are `RolloutLabels` of what it decides.
     Rollout(Box<RolloutController>, RolloutLabels),
+    /// Labels are the controller's own commands; it sends them behind the supervisor.
+    Own(Box<dyn Controller>, Box<Supervisor>),
 }
 
 impl Teacher {
@@ -126,6 +134,14 @@ impl Teacher {
         let controller: &mut dyn Controller = match self {
             Teacher::Sends(c) => c.as_mut(),
             Teacher::Rollout(c, _) => c.as_mut(),
+            Teacher::Own(c, supervisor) => {
+                if c.decide(scene, label).is_err() {
+                    label.fill(-ACCEL_MAX_MPS2);
+                }
+                sent.copy_from_slice(label);
+                supervisor.supervise(scene.vehicles, sent);
+                return;
+            }
         };
         if controller.decide(scene, sent).is_err() {
             sent.fill(-ACCEL_MAX_MPS2);

@@ -35,6 +35,7 @@ use crate::control::policy::PolicyFile;
 use crate::control::rollout::RolloutSettings;
 use crate::nn::SetSizes;
 use crate::scenario::WorldParams;
+use bc::BcLoss;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -84,6 +85,9 @@ pub struct TeacherSpec {
     pub rollout: Option<RolloutSettings>,
     /// With `rollout`: which commands label the scenes.
     pub rollout_labels: RolloutLabels,
+    /// With `set_policy` and no `rollout`: raise its commands above this (m/s^2) to full
+    /// acceleration, and label with its own commands (before the supervisor that drives).
+    pub full_above_mps2: Option<f64>,
 }
 
 impl TeacherSpec {
@@ -95,6 +99,7 @@ impl TeacherSpec {
         set_policy: None,
         rollout: None,
         rollout_labels: RolloutLabels::Sent,
+        full_above_mps2: None,
     };
 
     /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
@@ -125,6 +130,14 @@ impl TeacherSpec {
                 "--bc-teacher-policy teaches the waves too: drop --bc-wave-policy".into(),
             ));
         }
+        if let Some(t) = config.bc_teacher_full_above {
+            if set_policy.is_none() || config.bc_teacher_rollout || !t.is_finite() {
+                return Err(TrafficTrainError::Config(format!(
+                    "--bc-teacher-full-above {t} raises a set policy's commands: give a finite \
+                     threshold with --bc-teacher-policy FILE, without --bc-teacher-rollout"
+                )));
+            }
+        }
         let rollout = match (config.bc_teacher_rollout, &set_policy) {
             (false, _) => None,
             (true, None) => return Err(TrafficTrainError::Config(
@@ -151,6 +164,7 @@ impl TeacherSpec {
             set_policy,
             rollout,
             rollout_labels: config.bc_rollout_labels,
+            full_above_mps2: config.bc_teacher_full_above,
         })
     }
 }
@@ -210,6 +224,12 @@ pub struct TrafficTrainConfig {
     /// Learning rate at the first round (falls linearly to a tenth at the last).
     #[arg(long, value_name = "LR", default_value_t = 1e-3)]
     pub bc_lr: f32,
+    /// Loss of the regression: `mse`, or `saturating` (no loss where the target is a
+    /// command limit and the output is at or past it, as both send the same command; for
+    /// fine-tuning a PPO-trained file, whose outputs go past the limits).
+    #[arg(long, value_enum, value_name = "LOSS", default_value_t = BcLoss::Mse)]
+    #[serde(default)]
+    pub bc_loss: BcLoss,
     /// Most vehicle rows kept (the oldest episodes go first).
     #[arg(long, value_name = "N", default_value_t = 400_000)]
     pub bc_buffer_rows: usize,
@@ -279,6 +299,12 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_enum, value_name = "LABELS", default_value_t = RolloutLabels::Sent)]
     #[serde(default)]
     pub bc_rollout_labels: RolloutLabels,
+    /// With `--bc-teacher-policy FILE`: the teacher is that policy with every command above
+    /// this (m/s^2) raised to full acceleration, driving behind the supervisor; the labels
+    /// are its own commands, before the supervisor (use with `--bc-loss saturating`).
+    #[arg(long, value_name = "MPS2", allow_hyphen_values = true)]
+    #[serde(default)]
+    pub bc_teacher_full_above: Option<f64>,
     /// Weight of the validation waves' mean length in the validation score (s of delay per
     /// step of mean length; 0: the score ignores the length).
     #[arg(long, value_name = "S", default_value_t = 0.0)]

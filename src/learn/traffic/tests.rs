@@ -1,7 +1,7 @@
 //! Tests of set-policy training: collection labels what the teacher does, and the
 //! regression fits the labels.
 
-use super::bc::{regress, BcWorkspace, SetAdam};
+use super::bc::{regress, BcLoss, BcWorkspace, RegressSettings, SetAdam};
 use super::collect::{collect, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
 use super::{BcTeacher, TeacherSpec, DEFAULT_VICS_TEACHER_ITERATIONS};
@@ -82,10 +82,37 @@ fn regression_fits_the_teachers_commands() {
     let mut adam = SetAdam::new(&p);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut ws = BcWorkspace::default();
-    let first = regress(&mut p, &mut adam, &data, 20, 256, 1e-3, &mut rng, &mut ws);
-    regress(&mut p, &mut adam, &data, 400, 256, 1e-3, &mut rng, &mut ws);
-    let last = regress(&mut p, &mut adam, &data, 20, 256, 1e-3, &mut rng, &mut ws);
+    let settings = |updates| RegressSettings {
+        updates,
+        minibatch: 256,
+        lr: 1e-3,
+        loss: BcLoss::Mse,
+    };
+    let first = regress(&mut p, &mut adam, &data, settings(20), &mut rng, &mut ws);
+    regress(&mut p, &mut adam, &data, settings(400), &mut rng, &mut ws);
+    let last = regress(&mut p, &mut adam, &data, settings(20), &mut rng, &mut ws);
     assert!(last < 0.7 * first, "loss {first} -> {last}");
+}
+
+/// The saturating loss charges nothing where target and output both sit at or past the
+/// same command limit, and is the squared error everywhere else.
+#[test]
+fn the_saturating_loss_ignores_outputs_past_a_limit_the_target_is_at() {
+    let (mse, sat) = (BcLoss::Mse, BcLoss::Saturating);
+    assert_eq!(sat.error(-3.0, -1.0), 0.0);
+    assert_eq!(sat.error(1.5, 1.0), 0.0);
+    assert_eq!(mse.error(-3.0, -1.0), -2.0);
+    // Inside the limits, or past the other limit, or on the wrong side: the plain error.
+    for (y, t) in [
+        (0.2, 0.5),
+        (-3.0, 1.0),
+        (0.5, -1.0),
+        (0.9, 1.0),
+        (-0.5, -1.0),
+    ] {
+        assert_eq!(sat.error(y, t), mse.error(y, t), "{y} {t}");
+        assert_ne!(sat.error(y, t), 0.0);
+    }
 }
 
 /// The shipped set policy loads, and its recorded test-set figures come out again: the
@@ -159,6 +186,7 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             set_policy: None,
             rollout: None,
             rollout_labels: Default::default(),
+            full_above_mps2: None,
         };
         let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
@@ -413,6 +441,25 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
     )
     .expect("takes the labels");
     assert_eq!(changed.rollout_labels, super::RolloutLabels::Changed);
+    let raised = TeacherSpec::of(
+        &config_from(&["--bc-teacher-policy", path, "--bc-teacher-full-above", "0"]),
+        &world,
+    )
+    .expect("a raised teacher");
+    assert_eq!(raised.full_above_mps2, Some(0.0));
+    for bad in [
+        &["--bc-teacher-full-above", "0"][..],
+        &[
+            "--bc-teacher-policy",
+            path,
+            "--bc-teacher-rollout",
+            "--bc-teacher-full-above",
+            "0",
+        ],
+    ] {
+        let err = TeacherSpec::of(&config_from(bad), &world).expect_err("refused");
+        assert!(err.to_string().contains("--bc-teacher-full-above"), "{err}");
+    }
     let bad = config_from(&[
         "--bc-teacher-policy",
         path,

@@ -3,7 +3,7 @@
 //! (`--resume` continues from it; the data set starts empty again), and at the end the
 //! policy file with test-set figures.
 
-use super::bc::{regress, BcWorkspace, SetAdam};
+use super::bc::{regress, BcWorkspace, RegressSettings, SetAdam};
 use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
 use super::evaluate::{episodes, traffic_run};
@@ -286,13 +286,17 @@ impl TrafficTrainer {
         let c = &self.ck.config;
         let progress = f64::from(round) / f64::from(c.bc_rounds.max(1));
         let lr = c.bc_lr * (1.0 - 0.9 * progress as f32);
+        let settings = RegressSettings {
+            updates: c.bc_updates,
+            minibatch: c.bc_minibatch,
+            lr,
+            loss: c.bc_loss,
+        };
         let loss = regress(
             &mut self.ck.policy,
             &mut self.ck.adam,
             &self.data,
-            c.bc_updates,
-            c.bc_minibatch,
-            lr,
+            settings,
             &mut rng,
             &mut self.ws,
         );

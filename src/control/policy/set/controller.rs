@@ -4,6 +4,7 @@
 use super::{SetFeatures, SetPolicy};
 use crate::control::{ControlError, Controller, DecisionInfo, Scene};
 use crate::nn::SetScratch;
+use crate::scenario::params::ACCEL_MAX_MPS2;
 use nalgebra::DMatrix;
 
 /// The real-time set-policy controller (`--controller policy` with a set policy file).
@@ -11,6 +12,8 @@ use nalgebra::DMatrix;
 pub struct SetPolicyController {
     policy: SetPolicy,
     buffers: Buffers,
+    /// Commands above this (m/s^2) are raised to full acceleration (`None`: as they are).
+    full_above_mps2: Option<f64>,
 }
 
 /// What a decision reuses from one cycle to the next.
@@ -26,7 +29,19 @@ impl SetPolicyController {
     /// The controller of a (validated) policy.
     pub fn new(policy: SetPolicy) -> Self {
         let buffers = Buffers::default();
-        Self { policy, buffers }
+        Self {
+            policy,
+            buffers,
+            full_above_mps2: None,
+        }
+    }
+
+    /// The same controller, but every command above `threshold_mps2` becomes full
+    /// acceleration: a teacher for cloning (`train --bc-teacher-full-above`), since the
+    /// network's mean commands accelerate more gently than would pass vehicles soonest.
+    pub fn with_full_acceleration_above(mut self, threshold_mps2: f64) -> Self {
+        self.full_above_mps2 = Some(threshold_mps2);
+        self
     }
 
     /// The policy it runs.
@@ -74,7 +89,15 @@ impl Controller for SetPolicyController {
         let raw = b.raw.get_or_insert_with(|| DMatrix::zeros(0, 0));
         self.policy
             .mean_commands(&b.features, &mut b.scratch, raw, &mut b.commands);
-        let commands = b.commands.iter().map(|&c| f64::from(c));
+        let full_above = self.full_above_mps2.unwrap_or(f64::INFINITY);
+        let commands = b.commands.iter().map(|&c| {
+            let c = f64::from(c);
+            if c > full_above {
+                ACCEL_MAX_MPS2
+            } else {
+                c
+            }
+        });
         accel_mps2
             .iter_mut()
             .zip(commands)
@@ -110,6 +133,27 @@ mod tests {
                 speed_mps: rand::Rng::random_range(&mut rng, 0.0..10.0),
             })
             .collect()
+    }
+
+    /// Raised above the threshold to full acceleration, every other command as it was.
+    #[test]
+    fn commands_above_the_threshold_become_full_acceleration() {
+        let vehicles = scene(9, 20);
+        let view = Scene {
+            vehicles: &vehicles,
+            cycle: 0,
+        };
+        let (mut plain, mut raised) = (vec![0.0; 20], vec![0.0; 20]);
+        controller().decide(&view, &mut plain).expect("decides");
+        controller()
+            .with_full_acceleration_above(0.5)
+            .decide(&view, &mut raised)
+            .expect("decides");
+        assert!(plain.iter().any(|&a| a > 0.5 && a < ACCEL_MAX_MPS2));
+        assert!(plain.iter().any(|&a| a <= 0.5));
+        for (&p, &r) in plain.iter().zip(&raised) {
+            assert_eq!(r, if p > 0.5 { ACCEL_MAX_MPS2 } else { p });
+        }
     }
 
     #[test]
