@@ -4,7 +4,7 @@
 //! states it reaches, labelled with what the teacher would do there).
 
 use super::dataset::Chunk;
-use super::{BcTeacher, RolloutLabels, TeacherSpec, TrafficTrainError};
+use super::{BcTeacher, RaisedLabels, RolloutLabels, TeacherSpec, TrafficTrainError};
 use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
@@ -93,6 +93,7 @@ pub fn teacher(
             return Ok(Teacher::Own(
                 Box::new(inner.with_full_acceleration_above(threshold_mps2)),
                 Box::new(Supervisor::new(SupervisorConfig::for_world(world))?),
+                spec.raised_labels,
             ));
         }
         return Ok(Teacher::Sends(Box::new(Supervised::new(
@@ -124,8 +125,9 @@ pub enum Teacher {
     Sends(Box<dyn Controller>),
     /// Labels are `RolloutLabels` of what it decides.
     Rollout(Box<RolloutController>, RolloutLabels),
-    /// Labels are the controller's own commands; it sends them behind the supervisor.
-    Own(Box<dyn Controller>, Box<Supervisor>),
+    /// Labels are the controller's own commands (those at full acceleration as
+    /// `RaisedLabels` says); it sends them behind the supervisor.
+    Own(Box<dyn Controller>, Box<Supervisor>, RaisedLabels),
 }
 
 impl Teacher {
@@ -134,12 +136,19 @@ impl Teacher {
         let controller: &mut dyn Controller = match self {
             Teacher::Sends(c) => c.as_mut(),
             Teacher::Rollout(c, _) => c.as_mut(),
-            Teacher::Own(c, supervisor) => {
+            Teacher::Own(c, supervisor, raised) => {
                 if c.decide(scene, label).is_err() {
                     label.fill(-ACCEL_MAX_MPS2);
                 }
                 sent.copy_from_slice(label);
                 supervisor.supervise(scene.vehicles, sent);
+                if *raised == RaisedLabels::Bound {
+                    for (l, &s) in label.iter_mut().zip(sent.iter()) {
+                        if *l == ACCEL_MAX_MPS2 {
+                            *l = s;
+                        }
+                    }
+                }
                 return;
             }
         };

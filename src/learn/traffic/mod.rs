@@ -88,6 +88,22 @@ pub struct TeacherSpec {
     /// With `set_policy` and no `rollout`: raise its commands above this (m/s^2) to full
     /// acceleration, and label with its own commands (before the supervisor that drives).
     pub full_above_mps2: Option<f64>,
+    /// With `full_above_mps2`: the label of a raised command.
+    pub raised_labels: RaisedLabels,
+}
+
+/// The label of a command the raised teacher (`--bc-teacher-full-above`) raised to full
+/// acceleration (`--bc-raised-labels`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum RaisedLabels {
+    /// Full acceleration itself: behind the supervisor the clone does what the raised
+    /// policy does, bare it also accelerates where the supervisor would not let it.
+    #[default]
+    Full,
+    /// What the supervisor sends for it (its largest safe command up to full acceleration):
+    /// the same behind the supervisor, and bare it is not taught to go past that bound.
+    Bound,
 }
 
 impl TeacherSpec {
@@ -100,6 +116,7 @@ impl TeacherSpec {
         rollout: None,
         rollout_labels: RolloutLabels::Sent,
         full_above_mps2: None,
+        raised_labels: RaisedLabels::Full,
     };
 
     /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
@@ -165,6 +182,7 @@ impl TeacherSpec {
             rollout,
             rollout_labels: config.bc_rollout_labels,
             full_above_mps2: config.bc_teacher_full_above,
+            raised_labels: config.bc_raised_labels,
         })
     }
 }
@@ -305,6 +323,11 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "MPS2", allow_hyphen_values = true)]
     #[serde(default)]
     pub bc_teacher_full_above: Option<f64>,
+    /// `--bc-teacher-full-above`: the label of a raised command, `full` (full acceleration)
+    /// or `bound` (what the supervisor sends for it).
+    #[arg(long, value_enum, value_name = "LABELS", default_value_t = RaisedLabels::Full)]
+    #[serde(default)]
+    pub bc_raised_labels: RaisedLabels,
     /// Weight of the validation waves' mean length in the validation score (s of delay per
     /// step of mean length; 0: the score ignores the length).
     #[arg(long, value_name = "S", default_value_t = 0.0)]

@@ -187,6 +187,7 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             rollout: None,
             rollout_labels: Default::default(),
             full_above_mps2: None,
+            raised_labels: Default::default(),
         };
         let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
@@ -447,6 +448,20 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
     )
     .expect("a raised teacher");
     assert_eq!(raised.full_above_mps2, Some(0.0));
+    assert_eq!(raised.raised_labels, super::RaisedLabels::Full);
+    let bound = TeacherSpec::of(
+        &config_from(&[
+            "--bc-teacher-policy",
+            path,
+            "--bc-teacher-full-above",
+            "0",
+            "--bc-raised-labels",
+            "bound",
+        ]),
+        &world,
+    )
+    .expect("a raised teacher with bound labels");
+    assert_eq!(bound.raised_labels, super::RaisedLabels::Bound);
     for bad in [
         &["--bc-teacher-full-above", "0"][..],
         &[
@@ -467,4 +482,57 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
         "--bc-rollout-hold-s=-1",
     ]);
     assert!(TeacherSpec::of(&bad, &world).is_err());
+}
+
+/// The raised teacher's labels: full acceleration above the threshold, or (`bound`) what
+/// the supervisor sends there; the same drive either way, the same labels elsewhere.
+#[test]
+fn raised_labels_are_full_acceleration_or_the_supervisors_bound() {
+    let world = WorldParams::default();
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    let shipped = crate::control::policy::set::SetPolicyFile::load(&file, &world)
+        .expect("shipped set policy")
+        .policy;
+    let spec = |raised_labels| TeacherSpec {
+        set_policy: Some(std::sync::Arc::new(shipped.clone())),
+        full_above_mps2: Some(0.0),
+        raised_labels,
+        ..TeacherSpec::FCFS
+    };
+    let plan = EpisodePlan {
+        source: Source::Traffic {
+            flow_vph: 3000.0,
+            duration_s: 60.0,
+        },
+        driver: Driver::Teacher,
+        seed: 4,
+    };
+    let full =
+        collect(&plan, &shipped, &world, 1, &spec(super::RaisedLabels::Full)).expect("collects");
+    let bound = collect(
+        &plan,
+        &shipped,
+        &world,
+        1,
+        &spec(super::RaisedLabels::Bound),
+    )
+    .expect("collects");
+    assert_eq!(full.vehicle_steps, bound.vehicle_steps, "the same drive");
+    assert_eq!(full.collisions, 0);
+    let (f, b) = (&full.chunk.data.target, &bound.chunk.data.target);
+    assert_eq!(f.len(), b.len());
+    let (mut raised, mut lowered) = (0, 0);
+    for (&f, &b) in f.iter().zip(b) {
+        if f < 1.0 {
+            assert_eq!(f, b, "an unraised label changed");
+        } else {
+            raised += 1;
+            assert!(b <= 1.0);
+            lowered += usize::from(b < 1.0);
+        }
+    }
+    assert!(
+        raised > 0 && lowered > 0,
+        "{raised} raised, {lowered} lowered"
+    );
 }
