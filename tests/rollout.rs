@@ -11,9 +11,13 @@ use crossway::eval::traffic::{run_traffic, scene_of, TrafficFigures};
 use crossway::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
 use crossway::scenario::WorldParams;
 
+/// The stage-5 set policy (shipped until 2026-12-24), whose rollout docs/rollout.md measures.
+/// The later stages clone the rollout's commonest move into the network, so over them the
+/// rollout finds less to improve (at 1200 veh/h in this file's short runs, nothing).
 fn shipped() -> SetPolicyController {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
-    let file = SetPolicyFile::load(&path, &WorldParams::default()).expect("shipped set policy");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic-stage5.json");
+    let file = SetPolicyFile::load(&path, &WorldParams::default()).expect("stage-5 set policy");
     SetPolicyController::new(file.policy)
 }
 
