@@ -4,7 +4,10 @@
 //! states it reaches, labelled with what the teacher would do there).
 
 use super::dataset::Chunk;
-use super::{BcTeacher, RaisedLabels, RolloutLabels, TeacherSpec, TrafficTrainError};
+use super::{
+    BcTeacher, RaisedLabels, RolloutLabels, SetTeacher, SetTeacherMode, TeacherSpec,
+    TrafficTrainError,
+};
 use crate::control::clock::ManualClock;
 use crate::control::fcfs::Fcfs;
 use crate::control::policy::set::{SetFeatures, SetPolicy, SetPolicyController, MEAN_SCALE_MPS2};
@@ -71,7 +74,7 @@ pub struct Collected {
 
 /// The teacher of an episode from `source`: `fcfs` or `vics` behind the supervisor, or on
 /// the paper's waves the eight-slot policy `spec.wave_policy` if given, or in every episode
-/// the set policy `spec.set_policy` if given (improved by rollouts if `spec.rollout`). VICS runs on a
+/// the set policy `spec.set_policy` if given, as its mode says. VICS runs on a
 /// [`ManualClock`] that is never advanced, so its wall-clock budget never cuts a solve: the
 /// fixed iteration cap `spec.vics_max_iterations` bounds the work, and the labels are the
 /// same on any machine and under any load.
@@ -80,26 +83,28 @@ pub fn teacher(
     spec: &TeacherSpec,
     source: Source,
 ) -> Result<Teacher, TrafficTrainError> {
-    if let Some(policy) = &spec.set_policy {
+    if let Some(SetTeacher { policy, mode }) = &spec.set_policy {
         let inner = SetPolicyController::new((**policy).clone());
-        if let Some(settings) = &spec.rollout {
-            let supervisor = Supervisor::new(SupervisorConfig::for_world(world))?;
-            return Ok(Teacher::Rollout(
-                Box::new(RolloutController::new(inner, supervisor, settings.clone())),
-                spec.rollout_labels,
-            ));
-        }
-        if let Some(threshold_mps2) = spec.full_above_mps2 {
-            return Ok(Teacher::Own(
-                Box::new(inner.with_full_acceleration_above(threshold_mps2)),
-                Box::new(Supervisor::new(SupervisorConfig::for_world(world))?),
-                spec.raised_labels,
-            ));
-        }
-        return Ok(Teacher::Sends(Box::new(Supervised::new(
-            Box::new(inner),
-            SupervisorConfig::for_world(world),
-        )?)));
+        let supervisor = || Supervisor::new(SupervisorConfig::for_world(world));
+        return Ok(match mode {
+            SetTeacherMode::Supervised => Teacher::Sends(Box::new(Supervised::new(
+                Box::new(inner),
+                SupervisorConfig::for_world(world),
+            )?)),
+            SetTeacherMode::Rollout(settings, labels) => Teacher::Rollout(
+                Box::new(RolloutController::new(
+                    inner,
+                    supervisor()?,
+                    settings.clone(),
+                )),
+                *labels,
+            ),
+            SetTeacherMode::Raised { above_mps2, labels } => Teacher::Own(
+                Box::new(inner.with_full_acceleration_above(*above_mps2)),
+                Box::new(supervisor()?),
+                *labels,
+            ),
+        });
     }
     let inner: Box<dyn Controller> = match (spec.kind, &spec.wave_policy, source) {
         (_, Some(file), Source::Wave) => Box::new(PolicyController::from_file((**file).clone())),
@@ -133,13 +138,22 @@ pub enum Teacher {
 impl Teacher {
     /// Decides `scene`: the commands to send into `sent`, the labels into `label`.
     fn decide(&mut self, scene: &Scene<'_>, sent: &mut [f64], label: &mut [f64]) {
-        let controller: &mut dyn Controller = match self {
-            Teacher::Sends(c) => c.as_mut(),
-            Teacher::Rollout(c, _) => c.as_mut(),
-            Teacher::Own(c, supervisor, raised) => {
-                if c.decide(scene, label).is_err() {
-                    label.fill(-ACCEL_MAX_MPS2);
+        match self {
+            Teacher::Sends(c) => {
+                decide_or_brake(c.as_mut(), scene, sent);
+                label.copy_from_slice(sent);
+            }
+            Teacher::Rollout(c, labels) => {
+                decide_or_brake(c.as_mut(), scene, sent);
+                let changed = c.last_changed_labels();
+                if *labels == RolloutLabels::Changed && changed.len() == label.len() {
+                    label.copy_from_slice(changed);
+                } else {
+                    label.copy_from_slice(sent);
                 }
+            }
+            Teacher::Own(c, supervisor, raised) => {
+                decide_or_brake(c.as_mut(), scene, label);
                 sent.copy_from_slice(label);
                 supervisor.supervise(scene.vehicles, sent);
                 if *raised == RaisedLabels::Bound {
@@ -149,20 +163,15 @@ impl Teacher {
                         }
                     }
                 }
-                return;
             }
-        };
-        if controller.decide(scene, sent).is_err() {
-            sent.fill(-ACCEL_MAX_MPS2);
         }
-        match self {
-            Teacher::Rollout(c, RolloutLabels::Changed)
-                if c.last_changed_labels().len() == label.len() =>
-            {
-                label.copy_from_slice(c.last_changed_labels());
-            }
-            _ => label.copy_from_slice(sent),
-        }
+    }
+}
+
+/// `controller`'s commands for `scene` into `out`, or full braking if it fails.
+fn decide_or_brake(controller: &mut dyn Controller, scene: &Scene<'_>, out: &mut [f64]) {
+    if controller.decide(scene, out).is_err() {
+        out.fill(-ACCEL_MAX_MPS2);
     }
 }
 
@@ -210,11 +219,7 @@ impl Runner {
         }
         match self.driver.as_mut() {
             None => self.accel.copy_from_slice(&self.sent),
-            Some(d) => {
-                if d.decide(&view, &mut self.accel).is_err() {
-                    self.accel.fill(-ACCEL_MAX_MPS2);
-                }
-            }
+            Some(d) => decide_or_brake(d.as_mut(), &view, &mut self.accel),
         }
         self.out.steps += 1;
         self.out.vehicle_steps += n as u64;

@@ -77,19 +77,37 @@ pub struct TeacherSpec {
     pub vics_max_iterations: u32,
     /// Teacher of the paper's waves (behind the supervisor) in place of `kind`.
     pub wave_policy: Option<Arc<PolicyFile>>,
-    /// A set policy (behind the supervisor) that teaches every episode in place of `kind`
-    /// and `wave_policy`: the supervisor's replacements of its commands become labels.
-    pub set_policy: Option<Arc<SetPolicy>>,
-    /// With `set_policy`: improve its commands by rollouts (`control::rollout`) with these
-    /// settings, in place of taking them as they are.
-    pub rollout: Option<RolloutSettings>,
-    /// With `rollout`: which commands label the scenes.
-    pub rollout_labels: RolloutLabels,
-    /// With `set_policy` and no `rollout`: raise its commands above this (m/s^2) to full
-    /// acceleration, and label with its own commands (before the supervisor that drives).
-    pub full_above_mps2: Option<f64>,
-    /// With `full_above_mps2`: the label of a raised command.
-    pub raised_labels: RaisedLabels,
+    /// A set policy that teaches every episode in place of `kind` and `wave_policy`, and how.
+    pub set_policy: Option<SetTeacher>,
+}
+
+/// A set policy teaching every episode (`--bc-teacher-policy`), and how it labels them.
+#[derive(Debug, Clone)]
+pub struct SetTeacher {
+    /// The policy.
+    pub policy: Arc<SetPolicy>,
+    /// How its commands become labels.
+    pub mode: SetTeacherMode,
+}
+
+/// How a set-policy teacher decides and labels.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SetTeacherMode {
+    /// Behind the supervisor; the labels are what it sends (the supervisor's replacements of
+    /// its commands among them).
+    Supervised,
+    /// Improved by rollouts (`control::rollout`, `--bc-teacher-rollout`) with these
+    /// settings; the labels as the `RolloutLabels` say.
+    Rollout(RolloutSettings, RolloutLabels),
+    /// Commands above `above_mps2` raised to full acceleration (`--bc-teacher-full-above`),
+    /// driving behind the supervisor; the labels are its own commands, the raised ones as
+    /// `labels` says.
+    Raised {
+        /// The threshold (m/s^2).
+        above_mps2: f64,
+        /// The label of a raised command.
+        labels: RaisedLabels,
+    },
 }
 
 /// The label of a command the raised teacher (`--bc-teacher-full-above`) raised to full
@@ -113,10 +131,6 @@ impl TeacherSpec {
         vics_max_iterations: 0,
         wave_policy: None,
         set_policy: None,
-        rollout: None,
-        rollout_labels: RolloutLabels::Sent,
-        full_above_mps2: None,
-        raised_labels: RaisedLabels::Full,
     };
 
     /// The teacher `config` asks for; loads `--bc-wave-policy` (an eight-slot file for
@@ -155,13 +169,14 @@ impl TeacherSpec {
                 )));
             }
         }
-        let rollout = match (config.bc_teacher_rollout, &set_policy) {
-            (false, _) => None,
-            (true, None) => return Err(TrafficTrainError::Config(
+        if config.bc_teacher_rollout && set_policy.is_none() {
+            return Err(TrafficTrainError::Config(
                 "--bc-teacher-rollout improves a set policy: give it with --bc-teacher-policy FILE"
                     .into(),
-            )),
-            (true, Some(_)) => Some(
+            ));
+        }
+        let mode = match (config.bc_teacher_rollout, config.bc_teacher_full_above) {
+            (true, _) => SetTeacherMode::Rollout(
                 RolloutSettings::from_seconds(
                     config.bc_rollout_horizon_s,
                     config.bc_rollout_hold_s,
@@ -172,17 +187,19 @@ impl TeacherSpec {
                         "--bc-rollout-horizon-s, --bc-rollout-hold-s, --bc-rollout-candidates: {e}"
                     ))
                 })?,
+                config.bc_rollout_labels,
             ),
+            (false, Some(above_mps2)) => SetTeacherMode::Raised {
+                above_mps2,
+                labels: config.bc_raised_labels,
+            },
+            (false, None) => SetTeacherMode::Supervised,
         };
         Ok(Self {
             kind: config.bc_teacher,
             vics_max_iterations: config.bc_vics_iterations,
             wave_policy,
-            set_policy,
-            rollout,
-            rollout_labels: config.bc_rollout_labels,
-            full_above_mps2: config.bc_teacher_full_above,
-            raised_labels: config.bc_raised_labels,
+            set_policy: set_policy.map(|policy| SetTeacher { policy, mode }),
         })
     }
 }

@@ -4,7 +4,7 @@
 use super::bc::{regress, BcLoss, BcWorkspace, RegressSettings, SetAdam};
 use super::collect::{collect, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
-use super::{BcTeacher, TeacherSpec, DEFAULT_VICS_TEACHER_ITERATIONS};
+use super::{BcTeacher, SetTeacher, SetTeacherMode, TeacherSpec, DEFAULT_VICS_TEACHER_ITERATIONS};
 use crate::control::policy::set::SetPolicy;
 use crate::scenario::WorldParams;
 use rand::SeedableRng;
@@ -184,10 +184,6 @@ fn the_vics_teacher_labels_reproducibly_and_differs_from_fcfs() {
             vics_max_iterations: DEFAULT_VICS_TEACHER_ITERATIONS,
             wave_policy: None,
             set_policy: None,
-            rollout: None,
-            rollout_labels: Default::default(),
-            full_above_mps2: None,
-            raised_labels: Default::default(),
         };
         let c = collect(&plan, &p, &world, 2, &vics).expect("collects");
         assert_eq!(c.collisions, 0, "{source:?}");
@@ -405,6 +401,11 @@ fn fresh_networks_take_the_sizes_of_the_settings_and_refuse_zero() {
     assert!(super::trainer::check_config(&zero).is_err());
 }
 
+/// The mode of a spec's set-policy teacher.
+fn mode_of(spec: TeacherSpec) -> SetTeacherMode {
+    spec.set_policy.expect("a set-policy teacher").mode
+}
+
 /// `--bc-teacher-rollout` improves the `--bc-teacher-policy` file by rollouts (full
 /// acceleration held 2 s by default) and is refused, with what to give, without one.
 #[test]
@@ -426,10 +427,12 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
         &world,
     )
     .expect("loads the set policy");
-    let rollout = spec.rollout.expect("a rollout teacher");
+    let SetTeacherMode::Rollout(rollout, labels) = mode_of(spec) else {
+        panic!("a rollout teacher");
+    };
     assert_eq!((rollout.hold_steps, rollout.horizon_steps), (15, 60));
     assert_eq!(rollout.candidates_mps2, vec![5.0]);
-    assert_eq!(spec.rollout_labels, super::RolloutLabels::Sent);
+    assert_eq!(labels, super::RolloutLabels::Sent);
     let changed = TeacherSpec::of(
         &config_from(&[
             "--bc-teacher-policy",
@@ -441,14 +444,22 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
         &world,
     )
     .expect("takes the labels");
-    assert_eq!(changed.rollout_labels, super::RolloutLabels::Changed);
+    assert!(matches!(
+        mode_of(changed),
+        SetTeacherMode::Rollout(_, super::RolloutLabels::Changed)
+    ));
     let raised = TeacherSpec::of(
         &config_from(&["--bc-teacher-policy", path, "--bc-teacher-full-above", "0"]),
         &world,
     )
     .expect("a raised teacher");
-    assert_eq!(raised.full_above_mps2, Some(0.0));
-    assert_eq!(raised.raised_labels, super::RaisedLabels::Full);
+    assert_eq!(
+        mode_of(raised),
+        SetTeacherMode::Raised {
+            above_mps2: 0.0,
+            labels: super::RaisedLabels::Full
+        }
+    );
     let bound = TeacherSpec::of(
         &config_from(&[
             "--bc-teacher-policy",
@@ -461,7 +472,13 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
         &world,
     )
     .expect("a raised teacher with bound labels");
-    assert_eq!(bound.raised_labels, super::RaisedLabels::Bound);
+    assert!(matches!(
+        mode_of(bound),
+        SetTeacherMode::Raised {
+            labels: super::RaisedLabels::Bound,
+            ..
+        }
+    ));
     for bad in [
         &["--bc-teacher-full-above", "0"][..],
         &[
@@ -493,10 +510,14 @@ fn raised_labels_are_full_acceleration_or_the_supervisors_bound() {
     let shipped = crate::control::policy::set::SetPolicyFile::load(&file, &world)
         .expect("shipped set policy")
         .policy;
-    let spec = |raised_labels| TeacherSpec {
-        set_policy: Some(std::sync::Arc::new(shipped.clone())),
-        full_above_mps2: Some(0.0),
-        raised_labels,
+    let spec = |labels| TeacherSpec {
+        set_policy: Some(SetTeacher {
+            policy: std::sync::Arc::new(shipped.clone()),
+            mode: SetTeacherMode::Raised {
+                above_mps2: 0.0,
+                labels,
+            },
+        }),
         ..TeacherSpec::FCFS
     };
     let plan = EpisodePlan {
