@@ -94,7 +94,8 @@ pub struct SetFeatures {
     pub owner: Vec<u32>,
     leaders: LaneLeaders,
     places: Vec<LanePlace>,
-    candidates: Vec<(f64, usize, usize)>,
+    /// Relevant neighbours of each vehicle of the scene being appended, before the cut.
+    candidates: Vec<Vec<Candidate>>,
     /// Priority time (s) and last cycle seen, per key.
     priority: HashMap<usize, (f64, u64)>,
     scene_priority: Vec<f64>,
@@ -151,23 +152,56 @@ impl SetFeatures {
             s_m: v.s_m,
         }));
         self.leaders.build(&self.places);
+        self.find_candidates(scene);
         for (i, v) in scene.iter().enumerate() {
-            self.candidates.clear();
-            for (j, w) in scene.iter().enumerate() {
-                if let Some(urgency) = relevance(v, w).filter(|_| i != j) {
-                    self.candidates.push((urgency, w.key, j));
-                }
-            }
-            self.candidates
-                .sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            self.candidates.truncate(NEIGHBOURS_MAX);
+            let candidates = &self.candidates[i];
             let leader = self.leaders.leader(i).map(|l| (l.gap_m, scene[l.index]));
-            push_own(&mut self.own, v, leader, self.candidates.len());
-            for &(_, _, j) in &self.candidates {
+            push_own(&mut self.own, v, leader, candidates.len());
+            for &(_, _, j) in candidates {
                 let gap_s = self.scene_priority[j] - self.scene_priority[i];
                 push_pair(&mut self.pairs, v, &scene[j], gap_s);
                 self.owner.push((base + i) as u32);
             }
+        }
+    }
+}
+
+/// A possible neighbour: (urgency s, its key, its index in the scene).
+type Candidate = (f64, usize, usize);
+
+/// The neighbour order: soonest first, ties by key, then by place in the scene (which only
+/// repeated keys reach; it is the order a stable sort by urgency and key leaves).
+fn by_urgency(a: &Candidate, b: &Candidate) -> std::cmp::Ordering {
+    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2))
+}
+
+impl SetFeatures {
+    /// The kept neighbours of every vehicle of `scene`, in neighbour order, into
+    /// `self.candidates[i]`. Relevance is symmetric (the later of the two arrival times,
+    /// the same conflict seen from either side), so each pair is looked at once; only the
+    /// [`NEIGHBOURS_MAX`] soonest are sorted.
+    fn find_candidates(&mut self, scene: &[SceneVehicle]) {
+        let n = scene.len();
+        if self.candidates.len() < n {
+            self.candidates.resize_with(n, Vec::new);
+        }
+        for list in &mut self.candidates[..n] {
+            list.clear();
+        }
+        for (i, v) in scene.iter().enumerate() {
+            for (j, w) in scene.iter().enumerate().skip(i + 1) {
+                if let Some(urgency) = relevance(v, w) {
+                    self.candidates[i].push((urgency, w.key, j));
+                    self.candidates[j].push((urgency, v.key, i));
+                }
+            }
+        }
+        for list in &mut self.candidates[..n] {
+            if list.len() > NEIGHBOURS_MAX {
+                list.select_nth_unstable_by(NEIGHBOURS_MAX - 1, by_urgency);
+                list.truncate(NEIGHBOURS_MAX);
+            }
+            list.sort_unstable_by(by_urgency);
         }
     }
 }
@@ -325,6 +359,41 @@ mod tests {
         f.reset();
         f.build(&[early, late], 40);
         assert!((gap_of(&f, 0)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn each_pair_once_gives_the_neighbours_of_a_sort_per_vehicle() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut f = SetFeatures::default();
+        for round in 0..300 {
+            let n = rng.random_range(0..40);
+            let scene: Vec<SceneVehicle> = (0..n)
+                .map(|k| {
+                    // Every tenth round repeats keys: ties then go by place in the scene.
+                    let key = if round % 10 == 0 { k / 2 } else { 1000 - k };
+                    let route = Route::ALL[rng.random_range(0..12)];
+                    // Whole metres and a few speeds make equal urgencies common.
+                    let s_m = f64::from(rng.random_range(0..60u32));
+                    let speed_mps = [0.0, 2.0, 5.0, 10.0][rng.random_range(0..4)];
+                    veh(key, route, s_m, speed_mps)
+                })
+                .collect();
+            f.find_candidates(&scene);
+            for (i, v) in scene.iter().enumerate() {
+                // The definition: every other relevant vehicle, stably sorted by urgency
+                // then key, the first K.
+                let mut want: Vec<Candidate> = scene
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .filter_map(|(j, w)| relevance(v, w).map(|u| (u, w.key, j)))
+                    .collect();
+                want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                want.truncate(NEIGHBOURS_MAX);
+                assert_eq!(f.candidates[i], want, "round {round}, vehicle {i}");
+            }
+        }
     }
 
     #[test]
