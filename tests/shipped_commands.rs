@@ -28,8 +28,9 @@ const EXACT_TOLERANCE_MPS2: f64 = 5e-5;
 /// The recorded commands.
 const RECORDED: &str = "tests/data/shipped_commands.json";
 /// The policies checked.
-const SET_POLICIES: [&str; 11] = [
+const SET_POLICIES: [&str; 12] = [
     "policies/traffic.json",
+    "policies/traffic-stage9.json",
     "policies/traffic-stage8.json",
     "policies/traffic-stage7.json",
     "policies/traffic-stage6.json",

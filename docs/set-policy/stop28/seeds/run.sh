@@ -15,3 +15,7 @@ echo done
 for s in 2 3 4 5; do
   $B traffic --controller supervised:policy --controller policy --controller overpass --policy policies/traffic.json --seed $s --flow $F,3600,3900,4200,4500,4800 --threads 1 --json $O/stage9-s$s.json > $O/stage9-s$s.txt 2>&1
 done
+# Stage 10 (policies/traffic.json from the fourth step on), the same as stage 9's lines.
+for s in 2 3 4 5; do
+  $B traffic --controller supervised:policy --controller policy --controller overpass --policy policies/traffic.json --seed $s --flow $F,3600,3900,4200,4500,4800 --threads 1 --json $O/stage10-s$s.json > $O/stage10-s$s.txt 2>&1
+done
