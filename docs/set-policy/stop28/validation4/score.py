@@ -4,7 +4,7 @@ import json
 
 O = "docs/set-policy/stop28/validation4"
 SEEDS = [1000001, 1000002, 1000003, 1000004]
-NAMES = ["stage9", "ma-ppo-w0.8-s34", "ma-ppo-w0.8-s35", "ppo-w0.95-s36", "ma-ppo-w0.95-s37"]
+NAMES = ["stage9", "stage10", "ma-ppo-w0.8-s34", "ma-ppo-w0.8-s35", "ppo-w0.95-s36", "ma-ppo-w0.95-s37"]
 
 
 def runs(path):
