@@ -164,18 +164,7 @@ impl SetFeatures {
             }
         }
     }
-}
 
-/// A possible neighbour: (urgency s, its key, its index in the scene).
-type Candidate = (f64, usize, usize);
-
-/// The neighbour order: soonest first, ties by key, then by place in the scene (which only
-/// repeated keys reach; it is the order a stable sort by urgency and key leaves).
-fn by_urgency(a: &Candidate, b: &Candidate) -> std::cmp::Ordering {
-    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2))
-}
-
-impl SetFeatures {
     /// The kept neighbours of every vehicle of `scene`, in neighbour order, into
     /// `self.candidates[i]`. Relevance is symmetric (the later of the two arrival times,
     /// the same conflict seen from either side), so each pair is looked at once; only the
@@ -204,6 +193,15 @@ impl SetFeatures {
             list.sort_unstable_by(by_urgency);
         }
     }
+}
+
+/// A possible neighbour: (urgency s, its key, its index in the scene).
+type Candidate = (f64, usize, usize);
+
+/// The neighbour order: soonest first, ties by key, then by place in the scene (which only
+/// repeated keys reach; it is the order a stable sort by urgency and key leaves).
+fn by_urgency(a: &Candidate, b: &Candidate) -> std::cmp::Ordering {
+    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2))
 }
 
 /// Whether `j` matters to `i` and how soon: the later of the two arrival times at their
