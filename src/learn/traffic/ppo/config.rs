@@ -100,6 +100,13 @@ pub struct PpoConfig {
     #[arg(long, value_name = "C", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_shield_coef: f32,
+    /// Share of the paper's waves that replay one on which the policy collided in an earlier
+    /// iteration's real samples (a training seed, fresh noise; `ppo::replay`): a wave leaves
+    /// the list the first time it runs without a collision, and the list keeps the 256 most
+    /// recent. Puts more of each batch where the bare policy is unsafe. 0: off.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_replay_failed_waves: f64,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

@@ -9,6 +9,7 @@
 //! - [`samples`]: samples grouped by scene step, GAE, minibatches;
 //! - [`real_rollout`]: episodes on the noisy simulators (open traffic, the paper's waves);
 //! - [`virtual_rollout`]: MA-PPO's rollouts on the prior model from real states;
+//! - [`replay`]: the waves that failed, run again (`--ppo-replay-failed-waves`);
 //! - [`update`]: the clipped-surrogate / value update;
 //! - [`config`] and [`trainer`]: settings, iterations, validation, log, checkpoint, file.
 
@@ -17,6 +18,7 @@ pub mod config;
 pub mod credit;
 pub mod critic;
 pub mod real_rollout;
+pub mod replay;
 pub mod reward;
 pub mod samples;
 pub mod trainer;

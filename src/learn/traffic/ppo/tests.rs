@@ -124,8 +124,15 @@ fn tiny_options_with(algo: Algo, extra: &[&str]) -> PpoOptions {
         "--train-flow-max-vph",
         "1800",
     ];
-    let Cli { traffic, ppo } =
-        clap::Parser::parse_from(base.iter().chain(extra).copied().collect::<Vec<_>>());
+    // A key given in `extra` replaces the base's pair.
+    let mut args = vec![base[0]];
+    for pair in base[1..].chunks(2) {
+        if !extra.contains(&pair[0]) {
+            args.extend_from_slice(pair);
+        }
+    }
+    args.extend_from_slice(extra);
+    let Cli { traffic, ppo } = clap::Parser::parse_from(args);
     PpoOptions {
         seed: 4,
         algo,
@@ -638,4 +645,28 @@ fn real_settings(world: WorldParams) -> super::real_rollout::RealSettings {
         collision_penalty_s: COLLISION_PENALTY_S,
         shield_targets: false,
     }
+}
+
+#[test]
+fn failed_waves_are_replayed_and_an_unused_replay_leaves_the_plans_as_they_were() {
+    let waves = ["--wave-share", "1", "--ppo-episodes", "8"];
+    let with = |extra: &[&str]| {
+        let args: Vec<&str> = waves.iter().chain(extra).copied().collect();
+        PpoTrainer::new(tiny_options_with(Algo::Ppo, &args), initial()).expect("trainer")
+    };
+    let plain = with(&[]);
+    let off = with(&["--ppo-replay-failed-waves", "0"]);
+    assert_eq!(plain.plans(2), off.plans(2));
+
+    let mut t = with(&["--ppo-replay-failed-waves", "1"]);
+    let first = t.plans(1);
+    let r1 = t.train_step().expect("iteration 1");
+    assert!(
+        r1.failed_waves > 0 && r1.replayed_waves == 0,
+        "the untrained network collides in some wave: {r1:?}"
+    );
+    let second = t.plans(2);
+    assert!(second.iter().all(|e| first.contains(e)), "{second:?}");
+    let r2 = t.train_step().expect("iteration 2");
+    assert_eq!(r2.replayed_waves, 8);
 }

@@ -12,6 +12,7 @@ use super::config::PpoConfig;
 use super::credit::{Credit, VehicleCritic};
 use super::critic::Critic;
 use super::real_rollout::{run_real, RealEpisode, RealSettings};
+use super::replay::FailedWaves;
 use super::samples::Samples;
 use super::update::{
     update, Optimisers, UpdateSettings, UpdateStats, UpdateWorkspace, VehicleCriticMut,
@@ -108,6 +109,12 @@ pub struct IterationRecord {
     pub passed: u64,
     /// Vehicles removed in collisions in this iteration's episodes.
     pub collided: u64,
+    /// Waves of this iteration that were replays of failed ones (`--ppo-replay-failed-waves`).
+    #[serde(default)]
+    pub replayed_waves: u64,
+    /// Waves on the failed list after this iteration.
+    #[serde(default)]
+    pub failed_waves: u64,
     /// Mean reward per scene step (s).
     pub reward_per_step: f64,
     /// Shared log-std after the update.
@@ -143,6 +150,9 @@ struct Checkpoint {
     #[serde(default)]
     vehicle_critic: Option<(VehicleCritic, SetAdam)>,
     best: run::Best,
+    /// The waves that collided at their last run (`--ppo-replay-failed-waves`).
+    #[serde(default)]
+    failed_waves: FailedWaves,
     wall_s: f64,
     real_samples: u64,
     virtual_samples: u64,
@@ -203,6 +213,7 @@ impl PpoTrainer {
             critic,
             vehicle_critic,
             best: None,
+            failed_waves: FailedWaves::default(),
             wall_s: 0.0,
             real_samples: 0,
             virtual_samples: 0,
@@ -290,10 +301,16 @@ impl PpoTrainer {
                         duration_s: p.ppo_episode_s,
                     }
                 };
-                RealEpisode {
-                    source,
-                    seed: rng.random_range(0..TRAIN_SEED_LIMIT),
+                let mut seed = rng.random_range(0..TRAIN_SEED_LIMIT);
+                let replay = p.ppo_replay_failed_waves;
+                if source == Source::Wave
+                    && replay > 0.0
+                    && !self.ck.failed_waves.is_empty()
+                    && rng.random_bool(replay.clamp(0.0, 1.0))
+                {
+                    seed = self.ck.failed_waves.draw(&mut rng).unwrap_or(seed);
                 }
+                RealEpisode { source, seed }
             })
             .collect()
     }
@@ -327,7 +344,11 @@ impl PpoTrainer {
             critic: &self.ck.critic,
             vehicle_critic: self.ck.vehicle_critic.as_ref().map(|(vc, _)| vc),
         };
-        let indexed: Vec<(usize, RealEpisode)> = plans.into_iter().enumerate().collect();
+        let replayed_waves = plans
+            .iter()
+            .filter(|e| e.source == Source::Wave && self.ck.failed_waves.contains(e.seed))
+            .count() as u64;
+        let indexed: Vec<(usize, RealEpisode)> = plans.iter().copied().enumerate().collect();
         let share = crate::parallel::share_len(indexed.len(), threads);
         let parts = crate::parallel::run_parts(indexed.chunks(share), |_, part| {
             part.iter()
@@ -340,8 +361,12 @@ impl PpoTrainer {
         let mut samples = Samples::default();
         let mut starts: Vec<VirtualStart> = Vec::new();
         let (mut vehicle_steps, mut passed, mut collided, mut reward) = (0u64, 0, 0, 0.0);
+        let mut episode = plans.iter();
         for part in parts {
             for out in part? {
+                if let Some(e) = episode.next().filter(|e| e.source == Source::Wave) {
+                    self.ck.failed_waves.record(e.seed, out.collided > 0);
+                }
                 samples.append(&out.samples);
                 starts.extend(out.starts);
                 vehicle_steps += out.vehicle_steps;
@@ -395,6 +420,8 @@ impl PpoTrainer {
             virtual_starts,
             passed,
             collided,
+            replayed_waves,
+            failed_waves: self.ck.failed_waves.len() as u64,
             reward_per_step: reward / real_steps.max(1) as f64,
             log_std: self.ck.policy.log_std,
             policy_updated,
@@ -499,6 +526,8 @@ impl PpoTrainer {
             virtual_starts: 0,
             passed: 0,
             collided: 0,
+            replayed_waves: 0,
+            failed_waves: 0,
             reward_per_step: 0.0,
             log_std: self.ck.policy.log_std,
             policy_updated: false,
@@ -565,7 +594,7 @@ impl PpoTrainer {
     pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
         let (it, policy) = self.shipped();
         let config = serde_json::json!({
-            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &shield_note(self.ck.ppo.ppo_shield_coef),
+            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &shield_note(self.ck.ppo.ppo_shield_coef) + &replay_note(self.ck.ppo.ppo_replay_failed_waves),
             "algo": self.ck.algo.name(),
             "credit": credit_name(self.ck.ppo.ppo_credit),
             "seed": self.ck.seed,
@@ -651,6 +680,9 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(p.ppo_shield_coef.is_finite() && p.ppo_shield_coef >= 0.0) {
         return bad("--ppo-shield-coef must be >= 0");
     }
+    if !(0.0..=1.0).contains(&p.ppo_replay_failed_waves) {
+        return bad("--ppo-replay-failed-waves must be in [0, 1]");
+    }
     if p.ppo_intervention_cost_s > 0.0 && !p.ppo_supervised {
         return bad(
             "--ppo-intervention-cost-s needs --ppo-supervised (a bare run has no interventions)",
@@ -663,6 +695,15 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
 fn shield_note(coef: f32) -> String {
     if coef > 0.0 {
         format!("; shield imitation, weight {coef}")
+    } else {
+        String::new()
+    }
+}
+
+/// What the provenance's method adds for the replay of failed waves.
+fn replay_note(share: f64) -> String {
+    if share > 0.0 {
+        format!("; failed waves replayed in {share} of the waves")
     } else {
         String::new()
     }
