@@ -20,6 +20,7 @@ pub mod bc;
 pub mod collect;
 pub mod dataset;
 pub mod evaluate;
+pub mod low_flows;
 pub mod ppo;
 pub mod run;
 pub mod trainer;

@@ -7,6 +7,7 @@ use super::bc::{regress, BcWorkspace, RegressSettings, SetAdam};
 use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
 use super::evaluate::{episodes, traffic_run};
+use super::low_flows::LowFlowFigures;
 use super::run::{self, RunClock};
 use super::{TeacherSpec, TrafficTrainConfig, TrafficTrainError};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, TrafficFigures};
@@ -87,6 +88,12 @@ pub struct Validation {
     /// [`VAL_FLOWS_VPH`] (empty in logs written before 2026-12-17).
     #[serde(default)]
     pub supervised_sweep: Vec<TrafficFigures>,
+    /// The PPO stage's low-flow validation (`--ppo-val-low-flow-weight-s`), when run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub low_flows: Option<LowFlowFigures>,
+    /// Its mean ratio to the initial policy's figures (1: the same), when run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub low_flow_ratio: Option<f64>,
     /// The score the shipped round is chosen by (lower is better).
     pub score: f64,
 }
@@ -490,6 +497,8 @@ pub fn validate(
         supervised,
         waves,
         supervised_sweep,
+        low_flows: None,
+        low_flow_ratio: None,
         score,
     })
 }

@@ -107,6 +107,16 @@ pub struct PpoConfig {
     #[arg(long, value_name = "P", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_replay_failed_waves: f64,
+    /// Weight of the low-flow validation in the score (s per unit of ratio; 0: not run).
+    /// Above 0, each validation also runs the supervised policy at 300-3300 veh/h for an
+    /// hour on four validation seeds of its own (`learn::traffic::low_flows`), and the score
+    /// adds this weight times (the mean over those flows of the pooled delay over the initial
+    /// policy's, minus 1): each low flow counts alike, where the sweep's mean delay is
+    /// carried by the high flows. At 10, 1% more delay at the low flows costs what one point
+    /// of bare success on the validation waves does. Adds about 8 s of one core per validation.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_val_low_flow_weight_s: f64,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

@@ -24,6 +24,7 @@ use crate::control::supervisor::SupervisorConfig;
 use crate::learn::seeds::stream_rng;
 use crate::learn::traffic::bc::SetAdam;
 use crate::learn::traffic::collect::Source;
+use crate::learn::traffic::low_flows::{low_flow_figures, LowFlowFigures};
 use crate::learn::traffic::run::{self, RunClock};
 use crate::learn::traffic::trainer::{test_figures, validate, Validation, TRAIN_SEED_LIMIT};
 use crate::learn::traffic::{TrafficTrainConfig, TrafficTrainError};
@@ -153,6 +154,9 @@ struct Checkpoint {
     /// The waves that collided at their last run (`--ppo-replay-failed-waves`).
     #[serde(default)]
     failed_waves: FailedWaves,
+    /// The initial policy's low-flow figures (`--ppo-val-low-flow-weight-s`).
+    #[serde(default)]
+    low_flow_reference: Option<LowFlowFigures>,
     wall_s: f64,
     real_samples: u64,
     virtual_samples: u64,
@@ -214,6 +218,7 @@ impl PpoTrainer {
             vehicle_critic,
             best: None,
             failed_waves: FailedWaves::default(),
+            low_flow_reference: None,
             wall_s: 0.0,
             real_samples: 0,
             virtual_samples: 0,
@@ -495,12 +500,28 @@ impl PpoTrainer {
 
     fn validate_current(&mut self, record: &mut IterationRecord) -> Result<(), TrafficTrainError> {
         let t = Instant::now();
-        let v = validate(
+        let mut v = validate(
             &self.ck.policy,
             &self.opts.world,
             &self.ck.traffic,
             self.opts.threads,
         )?;
+        let weight_s = self.ck.ppo.ppo_val_low_flow_weight_s;
+        if weight_s > 0.0 {
+            let low = low_flow_figures(&self.ck.policy, &self.opts.world, self.opts.threads)?;
+            let reference = self
+                .ck
+                .low_flow_reference
+                .get_or_insert_with(|| low.clone());
+            let ratio = low.ratio_to(reference);
+            v.score += if ratio.is_finite() && low.collisions == 0 {
+                weight_s * (ratio - 1.0)
+            } else {
+                1e3
+            };
+            v.low_flows = Some(low);
+            v.low_flow_ratio = Some(ratio);
+        }
         run::keep_if_best(
             &mut self.ck.best,
             v.score,
@@ -594,7 +615,7 @@ impl PpoTrainer {
     pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
         let (it, policy) = self.shipped();
         let config = serde_json::json!({
-            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &shield_note(self.ck.ppo.ppo_shield_coef) + &replay_note(self.ck.ppo.ppo_replay_failed_waves),
+            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &shield_note(self.ck.ppo.ppo_shield_coef) + &replay_note(self.ck.ppo.ppo_replay_failed_waves) + &low_flow_note(self.ck.ppo.ppo_val_low_flow_weight_s),
             "algo": self.ck.algo.name(),
             "credit": credit_name(self.ck.ppo.ppo_credit),
             "seed": self.ck.seed,
@@ -680,6 +701,9 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(p.ppo_shield_coef.is_finite() && p.ppo_shield_coef >= 0.0) {
         return bad("--ppo-shield-coef must be >= 0");
     }
+    if !(p.ppo_val_low_flow_weight_s.is_finite() && p.ppo_val_low_flow_weight_s >= 0.0) {
+        return bad("--ppo-val-low-flow-weight-s must be >= 0");
+    }
     if !(0.0..=1.0).contains(&p.ppo_replay_failed_waves) {
         return bad("--ppo-replay-failed-waves must be in [0, 1]");
     }
@@ -704,6 +728,15 @@ fn shield_note(coef: f32) -> String {
 fn replay_note(share: f64) -> String {
     if share > 0.0 {
         format!("; failed waves replayed in {share} of the waves")
+    } else {
+        String::new()
+    }
+}
+
+/// What the provenance's method adds for the low-flow validation.
+fn low_flow_note(weight_s: f64) -> String {
+    if weight_s > 0.0 {
+        format!("; low-flow validation, weight {weight_s} s")
     } else {
         String::new()
     }

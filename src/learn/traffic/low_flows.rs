@@ -1,0 +1,111 @@
+//! The low-flow validation of the PPO stage (`--ppo-val-low-flow-weight-s`): the supervised
+//! policy at every 300 veh/h from 300 to 3300 for an hour on four validation seeds of their
+//! own, scored per flow against the initial policy, so that each low flow counts alike. The
+//! sweep validation's score is a mean of delays and so is carried by the high flows, where
+//! delays are ten times larger; at the low flows the differences between iterates are a
+//! percent or less of delays of a tenth of a second.
+//!
+//! The seeds (1,000,005-1,000,008) are validation seeds that stop 28's rule 1' and stop 29's
+//! rule 4 (1,000,001-1,000,004) do not use, so those rules still judge a run chosen by this
+//! one on arrivals it never saw.
+
+use super::evaluate::traffic_run;
+use super::TrafficTrainError;
+use crate::control::policy::set::SetPolicy;
+use crate::eval::VALIDATION_FIRST_SEED;
+use crate::scenario::WorldParams;
+use serde::{Deserialize, Serialize};
+
+/// Flows of the low-flow validation (veh/h).
+pub const LOW_FLOWS_VPH: [f64; 11] = [
+    300.0, 600.0, 900.0, 1200.0, 1500.0, 1800.0, 2100.0, 2400.0, 2700.0, 3000.0, 3300.0,
+];
+/// Its seeds: the validation set's first seed plus these offsets.
+pub const LOW_FLOW_SEED_OFFSETS: [u64; 4] = [5, 6, 7, 8];
+/// Warm-up of each run (s).
+const WARMUP_S: f64 = 120.0;
+/// Measured window of each run (s).
+const WINDOW_S: f64 = 3600.0;
+
+/// Pooled figures of the low-flow validation: per flow, the total delay over the vehicles
+/// served on all its seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LowFlowFigures {
+    /// Mean supervised delay per flow of [`LOW_FLOWS_VPH`], pooled over the seeds (s).
+    pub delay_mean_s: Vec<f64>,
+    /// Collisions over all the runs (supervised: 0 expected).
+    pub collisions: u64,
+}
+
+impl LowFlowFigures {
+    /// The mean over the flows of this run's pooled delay over `reference`'s (1: the same).
+    pub fn ratio_to(&self, reference: &LowFlowFigures) -> f64 {
+        let n = self.delay_mean_s.len().min(reference.delay_mean_s.len());
+        if n == 0 {
+            return f64::NAN;
+        }
+        let sum: f64 = (self.delay_mean_s.iter().zip(&reference.delay_mean_s))
+            .map(|(d, r)| d / r)
+            .sum();
+        sum / n as f64
+    }
+}
+
+/// Runs the low-flow validation of `policy`, supervised, over `threads`.
+pub fn low_flow_figures(
+    policy: &SetPolicy,
+    world: &WorldParams,
+    threads: usize,
+) -> Result<LowFlowFigures, TrafficTrainError> {
+    let jobs: Vec<(f64, u64)> = LOW_FLOWS_VPH
+        .iter()
+        .flat_map(|&q| (LOW_FLOW_SEED_OFFSETS.iter()).map(move |&k| (q, VALIDATION_FIRST_SEED + k)))
+        .collect();
+    let share = crate::parallel::share_len(jobs.len(), threads.max(1));
+    let parts = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
+        part.iter()
+            .map(|&(q, seed)| traffic_run(policy, world, true, q, seed, WARMUP_S, WINDOW_S))
+            .collect::<Result<Vec<_>, _>>()
+    });
+    let mut total_s = vec![0.0; LOW_FLOWS_VPH.len()];
+    let mut served = vec![0u64; LOW_FLOWS_VPH.len()];
+    let mut collisions = 0;
+    let mut k = 0;
+    for part in parts {
+        for f in part? {
+            let flow = k / LOW_FLOW_SEED_OFFSETS.len();
+            if f.served > 0 && f.delay_mean_s.is_finite() {
+                total_s[flow] += f.delay_mean_s * f.served as f64;
+                served[flow] += f.served;
+            }
+            collisions += f.collisions;
+            k += 1;
+        }
+    }
+    let delay_mean_s = (total_s.iter().zip(&served))
+        .map(|(t, &n)| if n > 0 { t / n as f64 } else { f64::INFINITY })
+        .collect();
+    Ok(LowFlowFigures {
+        delay_mean_s,
+        collisions,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ratio_weighs_each_flow_alike() {
+        let reference = LowFlowFigures {
+            delay_mean_s: vec![0.1, 1.0],
+            collisions: 0,
+        };
+        let run = LowFlowFigures {
+            delay_mean_s: vec![0.11, 1.0],
+            collisions: 0,
+        };
+        assert!((run.ratio_to(&reference) - 1.05).abs() < 1e-12);
+        assert!((reference.ratio_to(&reference) - 1.0).abs() < 1e-12);
+    }
+}
