@@ -29,4 +29,4 @@ for name in sys.argv[1:]:
     bare = sum(d[(q, "policy")]["collisions"] for d in sup for q in flows if (q, "policy") in d)
     cells = " ".join(f"{r:.3f}" for r in ratios)
     gs = " / ".join(f"{g:.2f}" for g in guard)
-    print(f"{name:18s} guard {gs} {'pass' if ok else 'FAIL'} | rule 4 mean {sum(ratios) / len(ratios):.4f} | {cells} | bare collided {bare}")
+    print(f"{name:18s} guard {gs} {'pass' if ok else 'FAIL'} | rule 4 mean {sum(ratios) / len(ratios):.5f} | {cells} | bare collided {bare}")
