@@ -35,9 +35,21 @@ pub struct LowFlowFigures {
     pub delay_mean_s: Vec<f64>,
     /// Collisions over all the runs (supervised: 0 expected).
     pub collisions: u64,
+    /// Measured vehicles not served by the end of their run, over all the runs.
+    #[serde(default)]
+    pub unserved: u64,
+    /// Runs that ended in a deadlock.
+    #[serde(default)]
+    pub deadlocks: u64,
 }
 
 impl LowFlowFigures {
+    /// Whether every run served all its vehicles without a collision or a deadlock: a
+    /// delay mean over the served vehicles alone would reward a policy that leaves some.
+    pub fn all_served_safely(&self) -> bool {
+        self.collisions == 0 && self.unserved == 0 && self.deadlocks == 0
+    }
+
     /// The mean over the flows of this run's pooled delay over `reference`'s (1: the same).
     pub fn ratio_to(&self, reference: &LowFlowFigures) -> f64 {
         let n = self.delay_mean_s.len().min(reference.delay_mean_s.len());
@@ -69,7 +81,7 @@ pub fn low_flow_figures(
     });
     let mut total_s = vec![0.0; LOW_FLOWS_VPH.len()];
     let mut served = vec![0u64; LOW_FLOWS_VPH.len()];
-    let mut collisions = 0;
+    let (mut collisions, mut unserved, mut deadlocks) = (0, 0, 0);
     let mut k = 0;
     for part in parts {
         for f in part? {
@@ -79,6 +91,8 @@ pub fn low_flow_figures(
                 served[flow] += f.served;
             }
             collisions += f.collisions;
+            unserved += f.unserved;
+            deadlocks += u64::from(f.deadlock);
             k += 1;
         }
     }
@@ -88,6 +102,8 @@ pub fn low_flow_figures(
     Ok(LowFlowFigures {
         delay_mean_s,
         collisions,
+        unserved,
+        deadlocks,
     })
 }
 
@@ -97,15 +113,32 @@ mod tests {
 
     #[test]
     fn the_ratio_weighs_each_flow_alike() {
-        let reference = LowFlowFigures {
-            delay_mean_s: vec![0.1, 1.0],
-            collisions: 0,
-        };
-        let run = LowFlowFigures {
-            delay_mean_s: vec![0.11, 1.0],
-            collisions: 0,
-        };
+        let reference = figures(vec![0.1, 1.0]);
+        let run = figures(vec![0.11, 1.0]);
         assert!((run.ratio_to(&reference) - 1.05).abs() < 1e-12);
         assert!((reference.ratio_to(&reference) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn an_unserved_vehicle_a_deadlock_or_a_collision_is_not_a_clean_run() {
+        assert!(figures(vec![0.1]).all_served_safely());
+        for spoil in [
+            |f: &mut LowFlowFigures| f.unserved = 1,
+            |f: &mut LowFlowFigures| f.deadlocks = 1,
+            |f: &mut LowFlowFigures| f.collisions = 2,
+        ] {
+            let mut f = figures(vec![0.1]);
+            spoil(&mut f);
+            assert!(!f.all_served_safely(), "{f:?}");
+        }
+    }
+
+    fn figures(delay_mean_s: Vec<f64>) -> LowFlowFigures {
+        LowFlowFigures {
+            delay_mean_s,
+            collisions: 0,
+            unserved: 0,
+            deadlocks: 0,
+        }
     }
 }

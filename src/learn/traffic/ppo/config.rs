@@ -113,7 +113,8 @@ pub struct PpoConfig {
     /// adds this weight times (the mean over those flows of the pooled delay over the initial
     /// policy's, minus 1): each low flow counts alike, where the sweep's mean delay is
     /// carried by the high flows. At 10, 1% more delay at the low flows costs what one point
-    /// of bare success on the validation waves does. Adds about 8 s of one core per validation.
+    /// of bare success on the validation waves does; a run with an unserved vehicle, a
+    /// deadlock or a collision adds 1000. Adds about 8 s of one core per validation.
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_val_low_flow_weight_s: f64,

@@ -514,7 +514,7 @@ impl PpoTrainer {
                 .low_flow_reference
                 .get_or_insert_with(|| low.clone());
             let ratio = low.ratio_to(reference);
-            v.score += if ratio.is_finite() && low.collisions == 0 {
+            v.score += if ratio.is_finite() && low.all_served_safely() {
                 weight_s * (ratio - 1.0)
             } else {
                 1e3
