@@ -279,6 +279,14 @@ pub struct TrafficTrainConfig {
     /// Window of the per-round validation runs (s).
     #[arg(long, value_name = "S", default_value_t = 120.0)]
     pub val_window_s: f64,
+    /// Paper waves of each validation, bare, from the validation set's first seed
+    /// [default: 200, with `--val-sweep` 1000]. The waves' collision rate is in the score; at
+    /// 1000 waves its standard error is 0.3 points, which a best-of-many choice turns into
+    /// luck (stop 29: chosen at 99.1%, 98.7% over 10,000 unseen waves). 10,000 take about
+    /// 5 s of one core.
+    #[arg(long, value_name = "N")]
+    #[serde(default)]
+    pub val_waves: Option<usize>,
     /// Window of each test-set run written into the file (s).
     #[arg(long, value_name = "S", default_value_t = 600.0)]
     pub test_window_s: f64,

@@ -333,6 +333,22 @@ fn the_sweep_validation_runs_every_flow_bare_and_supervised() {
     assert!(v.supervised_sweep.iter().all(|f| f.collisions == 0));
 }
 
+/// `--val-waves N` sets the validation's paper waves, and refuses zero.
+#[test]
+fn the_validation_runs_as_many_waves_as_asked() {
+    use super::trainer::validate;
+    let traffic = config_from(&["--val-window-s", "5", "--val-waves", "37"]);
+    let world = WorldParams::default();
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    let policy = crate::control::policy::set::SetPolicyFile::load(&file, &world)
+        .expect("shipped file")
+        .policy;
+    let v = validate(&policy, &world, &traffic, 2).expect("validates");
+    assert_eq!(v.waves.episodes, 37);
+    let zero = config_from(&["--val-waves", "0"]);
+    assert!(super::trainer::check_config(&zero).is_err());
+}
+
 /// `--bc-teacher-policy`: a set-policy file behind the supervisor labels every episode
 /// (waves and traffic, without a collision, not as fcfs would); an eight-slot file, or the
 /// option beside `--bc-wave-policy`, is refused with a message that says what to give.

@@ -477,7 +477,10 @@ pub fn validate(
         .last()
         .cloned()
         .ok_or_else(|| TrafficTrainError::Config("validation produced no supervised run".into()))?;
-    let specs = evaluation_set(VALIDATION_FIRST_SEED, plan.episodes);
+    let specs = evaluation_set(
+        VALIDATION_FIRST_SEED,
+        config.val_waves.unwrap_or(plan.episodes),
+    );
     let waves = episodes(policy, world, false, &specs, VALIDATION_FIRST_SEED, threads)?;
     let finite = |d: f64| if d.is_finite() { d } else { 1e3 };
     let delay = supervised_sweep
@@ -577,6 +580,9 @@ pub(super) fn check_config(c: &TrafficTrainConfig) -> Result<(), TrafficTrainErr
     }
     if !(c.bc_lr.is_finite() && c.bc_lr > 0.0) {
         return bad("--bc-lr must be positive");
+    }
+    if c.val_waves == Some(0) {
+        return bad("--val-waves must be at least 1");
     }
     if !(0.0..=1.0).contains(&c.wave_share) {
         return bad("--wave-share must be in [0, 1]");
