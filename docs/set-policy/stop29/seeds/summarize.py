@@ -1,6 +1,6 @@
-"""Test seeds 2-5 (no run chose anything on them): stage 11 against VICS at the low flows,
-and beside the overpass and bare up to 4800 veh/h, with stage 10's figures (stop 28's runs,
-same seeds and arrivals) beside.
+"""Test seeds 2-5 (no run chose anything on them): stages 12 and 11 against VICS at the low
+flows, and beside the overpass and bare up to 4800 veh/h, with stage 10's figures (stop 28's
+runs, same seeds and arrivals) beside.
 
 usage: python3 docs/set-policy/stop29/seeds/summarize.py   (from the repository root)
 Ratios are of mean delays pooled over the seeds (total delay over total served)."""
@@ -20,11 +20,12 @@ def pooled(rs):
 
 vics = [runs(f"{OLD}/stage8-s{s}.json") for s in SEEDS]
 files = {
+    "stage12": [runs(f"docs/set-policy/stop29/seeds/stage12-s{s}.json") for s in SEEDS],
     "stage11": [runs(f"docs/set-policy/stop29/seeds/stage11-s{s}.json") for s in SEEDS],
     "stage10": [runs(f"{OLD}/stage10-s{s}.json") for s in SEEDS],
 }
 low = sorted({q for (q, c) in vics[0] if c == "vics"})
-print("flow  | stage 11 / vics, seeds <= vics | stage 10 / vics, seeds <= vics")
+print("flow  | " + " | ".join(f"{n} / vics, seeds <= vics" for n in files))
 for q in low:
     tv = pooled([d[(q, "vics")] for d in vics])
     cells = []
