@@ -291,7 +291,8 @@ impl PpoTrainer {
         &self.ck.policy
     }
 
-    /// The episodes of iteration `it` (from 1).
+    /// The episodes of iteration `it` (from 1): drawn from the run seed and `it`, and with
+    /// `--ppo-replay-failed-waves` from the waves that failed so far.
     pub fn plans(&self, it: u32) -> Vec<RealEpisode> {
         let (c, p) = (&self.ck.traffic, &self.ck.ppo);
         let mut rng = stream_rng(self.ck.seed, PLAN_STREAM, u64::from(it), 0);
