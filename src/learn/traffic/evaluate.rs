@@ -26,6 +26,50 @@ pub fn controller(
     })
 }
 
+/// One open-traffic run to make: bare or supervised, at a flow, on a seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrafficJob {
+    /// Behind the supervisor.
+    pub supervised: bool,
+    /// Total flow (veh/h).
+    pub flow_vph: f64,
+    /// Run seed.
+    pub seed: u64,
+}
+
+/// The open-traffic runs of `policy` for `jobs`, each with the given warm-up and window (s),
+/// over `threads`; figures in job order.
+pub fn traffic_runs(
+    policy: &SetPolicy,
+    world: &WorldParams,
+    jobs: &[TrafficJob],
+    warmup_s: f64,
+    window_s: f64,
+    threads: usize,
+) -> Result<Vec<TrafficFigures>, TrafficTrainError> {
+    let share = crate::parallel::share_len(jobs.len(), threads.max(1));
+    let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
+        part.iter()
+            .map(|j| {
+                traffic_run(
+                    policy,
+                    world,
+                    j.supervised,
+                    j.flow_vph,
+                    j.seed,
+                    warmup_s,
+                    window_s,
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()
+    });
+    let mut all = Vec::with_capacity(jobs.len());
+    for r in runs {
+        all.extend(r?);
+    }
+    Ok(all)
+}
+
 /// One open-traffic run of the policy at `flow_vph` on `seed` with the given warm-up and
 /// window (s); the usual drain.
 pub fn traffic_run(

@@ -9,7 +9,7 @@
 //! rule 4 (1,000,001-1,000,004) do not use, so those rules still judge a run chosen by this
 //! one on arrivals it never saw.
 
-use super::evaluate::traffic_run;
+use super::evaluate::{traffic_runs, TrafficJob};
 use super::TrafficTrainError;
 use crate::control::policy::set::SetPolicy;
 use crate::eval::VALIDATION_FIRST_SEED;
@@ -69,32 +69,29 @@ pub fn low_flow_figures(
     world: &WorldParams,
     threads: usize,
 ) -> Result<LowFlowFigures, TrafficTrainError> {
-    let jobs: Vec<(f64, u64)> = LOW_FLOWS_VPH
+    let jobs: Vec<TrafficJob> = LOW_FLOWS_VPH
         .iter()
-        .flat_map(|&q| (LOW_FLOW_SEED_OFFSETS.iter()).map(move |&k| (q, VALIDATION_FIRST_SEED + k)))
+        .flat_map(|&flow_vph| {
+            (LOW_FLOW_SEED_OFFSETS.iter()).map(move |&k| TrafficJob {
+                supervised: true,
+                flow_vph,
+                seed: VALIDATION_FIRST_SEED + k,
+            })
+        })
         .collect();
-    let share = crate::parallel::share_len(jobs.len(), threads.max(1));
-    let parts = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
-        part.iter()
-            .map(|&(q, seed)| traffic_run(policy, world, true, q, seed, WARMUP_S, WINDOW_S))
-            .collect::<Result<Vec<_>, _>>()
-    });
+    let runs = traffic_runs(policy, world, &jobs, WARMUP_S, WINDOW_S, threads)?;
     let mut total_s = vec![0.0; LOW_FLOWS_VPH.len()];
     let mut served = vec![0u64; LOW_FLOWS_VPH.len()];
     let (mut collisions, mut unserved, mut deadlocks) = (0, 0, 0);
-    let mut k = 0;
-    for part in parts {
-        for f in part? {
-            let flow = k / LOW_FLOW_SEED_OFFSETS.len();
-            if f.served > 0 && f.delay_mean_s.is_finite() {
-                total_s[flow] += f.delay_mean_s * f.served as f64;
-                served[flow] += f.served;
-            }
-            collisions += f.collisions;
-            unserved += f.unserved;
-            deadlocks += u64::from(f.deadlock);
-            k += 1;
+    for (k, f) in runs.iter().enumerate() {
+        let flow = k / LOW_FLOW_SEED_OFFSETS.len();
+        if f.served > 0 && f.delay_mean_s.is_finite() {
+            total_s[flow] += f.delay_mean_s * f.served as f64;
+            served[flow] += f.served;
         }
+        collisions += f.collisions;
+        unserved += f.unserved;
+        deadlocks += u64::from(f.deadlock);
     }
     let delay_mean_s = (total_s.iter().zip(&served))
         .map(|(t, &n)| if n > 0 { t / n as f64 } else { f64::INFINITY })

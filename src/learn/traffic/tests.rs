@@ -310,10 +310,7 @@ fn the_sweep_validation_runs_every_flow_bare_and_supervised() {
     use super::trainer::{validate, VAL_SWEEP_FLOWS_VPH};
     let traffic = config_from(&["--val-sweep", "--val-window-s", "5"]);
     let world = WorldParams::default();
-    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
-    let policy = crate::control::policy::set::SetPolicyFile::load(&file, &world)
-        .expect("shipped file")
-        .policy;
+    let policy = shipped_set_policy(&world);
     let v = validate(&policy, &world, &traffic, 2).expect("validates");
     assert_eq!(v.bare.len(), VAL_SWEEP_FLOWS_VPH.len());
     assert_eq!(v.supervised_sweep.len(), VAL_SWEEP_FLOWS_VPH.len());
@@ -339,10 +336,7 @@ fn the_validation_runs_as_many_waves_as_asked() {
     use super::trainer::validate;
     let traffic = config_from(&["--val-window-s", "5", "--val-waves", "37"]);
     let world = WorldParams::default();
-    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
-    let policy = crate::control::policy::set::SetPolicyFile::load(&file, &world)
-        .expect("shipped file")
-        .policy;
+    let policy = shipped_set_policy(&world);
     let v = validate(&policy, &world, &traffic, 2).expect("validates");
     assert_eq!(v.waves.episodes, 37);
     let zero = config_from(&["--val-waves", "0"]);
@@ -522,10 +516,7 @@ fn the_rollout_teacher_needs_a_set_policy_and_takes_its_settings() {
 #[test]
 fn raised_labels_are_full_acceleration_or_the_supervisors_bound() {
     let world = WorldParams::default();
-    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
-    let shipped = crate::control::policy::set::SetPolicyFile::load(&file, &world)
-        .expect("shipped set policy")
-        .policy;
+    let shipped = shipped_set_policy(&world);
     let spec = |labels| TeacherSpec {
         set_policy: Some(SetTeacher {
             policy: std::sync::Arc::new(shipped.clone()),
@@ -572,4 +563,12 @@ fn raised_labels_are_full_acceleration_or_the_supervisors_bound() {
         raised > 0 && lowered > 0,
         "{raised} raised, {lowered} lowered"
     );
+}
+
+/// The shipped set policy, `policies/traffic.json`.
+fn shipped_set_policy(world: &WorldParams) -> crate::control::policy::set::SetPolicy {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic.json");
+    crate::control::policy::set::SetPolicyFile::load(&file, world)
+        .expect("the shipped set policy loads")
+        .policy
 }

@@ -6,7 +6,7 @@
 use super::bc::{regress, BcWorkspace, RegressSettings, SetAdam};
 use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
-use super::evaluate::{episodes, traffic_run};
+use super::evaluate::{episodes, traffic_runs, TrafficJob};
 use super::low_flows::LowFlowFigures;
 use super::run::{self, RunClock};
 use super::{TeacherSpec, TrafficTrainConfig, TrafficTrainError};
@@ -464,11 +464,11 @@ pub fn validate(
     let jobs: Vec<(bool, f64)> = (plan.bare_flows_vph.iter().map(|&q| (false, q)))
         .chain(plan.supervised_flows_vph.iter().map(|&q| (true, q)))
         .collect();
-    let mut bare = traffic_jobs(
+    let mut bare = traffic_runs(
         policy,
         world,
-        &jobs,
-        VALIDATION_FIRST_SEED,
+        &on_seed(&jobs, VALIDATION_FIRST_SEED),
+        EVAL_WARMUP_S,
         config.val_window_s,
         threads,
     )?;
@@ -519,7 +519,14 @@ pub fn test_figures(
         .iter()
         .flat_map(|&s| TEST_FLOWS_VPH.iter().map(move |&q| (s, q)))
         .collect();
-    let traffic = traffic_jobs(policy, world, &jobs, TEST_FIRST_SEED, window_s, threads)?;
+    let traffic = traffic_runs(
+        policy,
+        world,
+        &on_seed(&jobs, TEST_FIRST_SEED),
+        EVAL_WARMUP_S,
+        window_s,
+        threads,
+    )?;
     let specs = test_set();
     Ok(SetEvaluation {
         set: "test".into(),
@@ -543,27 +550,15 @@ pub fn test_figures(
     })
 }
 
-/// Open-traffic runs of `policy`, one per `(supervised, flow)` job, on `seed` with the
-/// evaluation warm-up and `window_s`, over `threads`; figures in job order.
-fn traffic_jobs(
-    policy: &SetPolicy,
-    world: &WorldParams,
-    jobs: &[(bool, f64)],
-    seed: u64,
-    window_s: f64,
-    threads: usize,
-) -> Result<Vec<TrafficFigures>, TrafficTrainError> {
-    let share = crate::parallel::share_len(jobs.len(), threads);
-    let runs = crate::parallel::run_parts(jobs.chunks(share), |_, part| {
-        part.iter()
-            .map(|&(sup, q)| traffic_run(policy, world, sup, q, seed, EVAL_WARMUP_S, window_s))
-            .collect::<Result<Vec<_>, _>>()
-    });
-    let mut all = Vec::with_capacity(jobs.len());
-    for r in runs {
-        all.extend(r?);
-    }
-    Ok(all)
+/// Open-traffic jobs on one seed, one per `(supervised, flow)`.
+fn on_seed(jobs: &[(bool, f64)], seed: u64) -> Vec<TrafficJob> {
+    jobs.iter()
+        .map(|&(supervised, flow_vph)| TrafficJob {
+            supervised,
+            flow_vph,
+            seed,
+        })
+        .collect()
 }
 
 /// Refuses settings out of range, before a run starts.

@@ -616,7 +616,7 @@ impl PpoTrainer {
     pub fn policy_file(&self, evaluation: Option<SetEvaluation>) -> SetPolicyFile {
         let (it, policy) = self.shipped();
         let config = serde_json::json!({
-            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &shield_note(self.ck.ppo.ppo_shield_coef) + &replay_note(self.ck.ppo.ppo_replay_failed_waves) + &low_flow_note(self.ck.ppo.ppo_val_low_flow_weight_s),
+            "method": format!("{} on the delay reward ({} credit{}), from {}", self.ck.algo.name(), credit_name(self.ck.ppo.ppo_credit), if self.ck.ppo.ppo_supervised { ", behind the supervisor" } else { "" }, self.ck.init_origin) + &method_notes(&self.ck.ppo),
             "algo": self.ck.algo.name(),
             "credit": credit_name(self.ck.ppo.ppo_credit),
             "seed": self.ck.seed,
@@ -716,29 +716,24 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     Ok(())
 }
 
-/// What the provenance's method adds for shield imitation.
-fn shield_note(coef: f32) -> String {
-    if coef > 0.0 {
-        format!("; shield imitation, weight {coef}")
-    } else {
-        String::new()
+/// What the provenance's method adds for the stage's optional parts (shield imitation, the
+/// replay of failed waves, the low-flow validation), each only when it is on.
+fn method_notes(p: &PpoConfig) -> String {
+    let mut notes = String::new();
+    if p.ppo_shield_coef > 0.0 {
+        notes += &format!("; shield imitation, weight {}", p.ppo_shield_coef);
     }
-}
-
-/// What the provenance's method adds for the replay of failed waves.
-fn replay_note(share: f64) -> String {
-    if share > 0.0 {
-        format!("; failed waves replayed in {share} of the waves")
-    } else {
-        String::new()
+    if p.ppo_replay_failed_waves > 0.0 {
+        notes += &format!(
+            "; failed waves replayed in {} of the waves",
+            p.ppo_replay_failed_waves
+        );
     }
-}
-
-/// What the provenance's method adds for the low-flow validation.
-fn low_flow_note(weight_s: f64) -> String {
-    if weight_s > 0.0 {
-        format!("; low-flow validation, weight {weight_s} s")
-    } else {
-        String::new()
+    if p.ppo_val_low_flow_weight_s > 0.0 {
+        notes += &format!(
+            "; low-flow validation, weight {} s",
+            p.ppo_val_low_flow_weight_s
+        );
     }
+    notes
 }
