@@ -20,7 +20,7 @@ pub mod bc;
 pub mod collect;
 pub mod dataset;
 pub mod evaluate;
-pub mod low_flows;
+pub mod flow_bands;
 pub mod ppo;
 pub mod run;
 pub mod trainer;

@@ -7,7 +7,7 @@ use super::bc::{regress, BcWorkspace, RegressSettings, SetAdam};
 use super::collect::{collect, Collected, Driver, EpisodePlan, Source};
 use super::dataset::Dataset;
 use super::evaluate::{episodes, traffic_runs, TrafficJob};
-use super::low_flows::LowFlowFigures;
+use super::flow_bands::BandFigures;
 use super::run::{self, RunClock};
 use super::{TeacherSpec, TrafficTrainConfig, TrafficTrainError};
 use crate::control::policy::set::{SetEvaluation, SetPolicy, SetPolicyFile, TrafficFigures};
@@ -90,10 +90,16 @@ pub struct Validation {
     pub supervised_sweep: Vec<TrafficFigures>,
     /// The PPO stage's low-flow validation (`--ppo-val-low-flow-weight-s`), when run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub low_flows: Option<LowFlowFigures>,
+    pub low_flows: Option<BandFigures>,
     /// Its mean ratio to the initial policy's figures (1: the same), when run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub low_flow_ratio: Option<f64>,
+    /// The PPO stage's near-capacity validation (`--ppo-val-high-flow-weight-s`), when run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub high_flows: Option<BandFigures>,
+    /// Its mean ratio to the initial policy's figures (1: the same), when run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub high_flow_ratio: Option<f64>,
     /// The score the shipped round is chosen by (lower is better).
     pub score: f64,
 }
@@ -502,6 +508,8 @@ pub fn validate(
         supervised_sweep,
         low_flows: None,
         low_flow_ratio: None,
+        high_flows: None,
+        high_flow_ratio: None,
         score,
     })
 }

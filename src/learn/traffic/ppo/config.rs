@@ -118,9 +118,33 @@ pub struct PpoConfig {
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_val_low_flow_weight_s: f64,
+    /// Weight of the near-capacity validation in the score (s per unit of ratio; 0: not
+    /// run): as `--ppo-val-low-flow-weight-s`, at 5100, 5400 and 5700 veh/h on four
+    /// validation seeds of its own (1,000,009-1,000,012; `learn::traffic::flow_bands`). Near
+    /// capacity the delay moves by factors between iterates, and the sweep validation stops
+    /// at 4800 veh/h. Adds about 3 s of one core per validation.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_val_high_flow_weight_s: f64,
+    /// Share of the open-traffic episodes drawn near capacity (5100-6000 veh/h, the sweep's
+    /// grid) in place of the flows up to `--train-flow-max-vph`, each started after
+    /// `--ppo-high-flow-warmup-s` of unrecorded driving by the current policy: a stretch from
+    /// an empty road ends before the queues of congestion form. 0: off.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_high_flow_share: f64,
+    /// Warm-up of each near-capacity episode (s): the current policy drives (as in the
+    /// episode, bare or supervised), nothing is recorded.
+    #[arg(long, value_name = "S", default_value_t = 120.0)]
+    #[serde(default = "default_high_flow_warmup_s")]
+    pub ppo_high_flow_warmup_s: f64,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,
+}
+
+fn default_high_flow_warmup_s() -> f64 {
+    120.0
 }
 
 fn default_collision_penalty_s() -> f64 {

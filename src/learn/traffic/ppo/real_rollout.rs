@@ -36,6 +36,9 @@ pub struct RealEpisode {
     pub source: Source,
     /// Seed (a training seed: arrivals and noise, or the wave).
     pub seed: u64,
+    /// Open traffic: unrecorded driving before the recorded stretch (s), so that it starts
+    /// in the traffic the flow builds rather than on an empty road (0 for a wave).
+    pub warmup_s: f64,
 }
 
 /// What an episode gave.
@@ -247,14 +250,27 @@ pub fn run_real<R: Rng + ?Sized>(
             config.warmup_s = 0.0;
             config.window_s = duration_s + 10.0;
             config.drain_s = 0.0;
+            let warmup_steps = (ep.warmup_s.max(0.0) / DT_S).round() as u64;
+            config.window_s += ep.warmup_s.max(0.0);
             let steps = (duration_s / DT_S).round().max(1.0) as u64;
             let mut sim = TrafficSim::new(config);
-            for step in 0..steps {
+            // The warm-up: the same driving, no sample and no virtual start kept.
+            let stride = std::mem::replace(&mut r.stride, 0);
+            for step in 0..warmup_steps {
+                scene_of(sim.vehicles(), &mut scene);
+                r.decide(actor, &scene, step, sim.queue_lengths(), rng);
+                sim.step(&r.decision.command_mps2);
+                if sim.finished() {
+                    break;
+                }
+            }
+            r.stride = stride;
+            for step in warmup_steps..warmup_steps + steps {
                 scene_of(sim.vehicles(), &mut scene);
                 let queues = sim.queue_lengths();
                 r.decide(actor, &scene, step, queues, rng);
                 let events = sim.step(&r.decision.command_mps2);
-                let end = if sim.finished() || step + 1 == steps {
+                let end = if sim.finished() || step + 1 == warmup_steps + steps {
                     StepEnd::Truncated(r.decision.value)
                 } else {
                     StepEnd::Continue

@@ -489,6 +489,7 @@ fn real_rollouts_behind_the_supervisor_do_not_collide_and_pay_for_interventions(
             duration_s: 60.0,
         },
         seed: 3,
+        warmup_s: 0.0,
     };
     let settings = |supervisor: Option<SupervisorConfig>, cost: f64| RealSettings {
         supervisor,
@@ -563,6 +564,7 @@ fn a_shadow_supervisor_records_its_replacements_and_the_update_imitates_them() {
             duration_s: 40.0,
         },
         seed: 4,
+        warmup_s: 0.0,
     };
     let settings = |shield_targets: bool| RealSettings {
         shield_targets,
@@ -669,4 +671,66 @@ fn failed_waves_are_replayed_and_an_unused_replay_leaves_the_plans_as_they_were(
     assert!(second.iter().all(|e| first.contains(e)), "{second:?}");
     let r2 = t.train_step().expect("iteration 2");
     assert_eq!(r2.replayed_waves, 8);
+}
+
+#[test]
+fn near_capacity_episodes_are_drawn_with_their_warm_up_and_a_zero_share_leaves_the_plans() {
+    use crate::learn::traffic::collect::Source;
+    let traffic = ["--wave-share", "0", "--ppo-episodes", "16"];
+    let with = |extra: &[&str]| {
+        let args: Vec<&str> = traffic.iter().chain(extra).copied().collect();
+        PpoTrainer::new(tiny_options_with(Algo::Ppo, &args), initial()).expect("trainer")
+    };
+    let plain = with(&[]);
+    let off = with(&["--ppo-high-flow-share", "0"]);
+    assert_eq!(plain.plans(2), off.plans(2));
+    assert!(plain.plans(2).iter().all(|e| e.warmup_s == 0.0));
+
+    let near = with(&[
+        "--ppo-high-flow-share",
+        "1",
+        "--ppo-high-flow-warmup-s",
+        "30",
+    ]);
+    for e in near.plans(1) {
+        let Source::Traffic { flow_vph, .. } = e.source else {
+            panic!("a wave at --wave-share 0: {e:?}");
+        };
+        assert!((5100.0..=6000.0).contains(&flow_vph), "{e:?}");
+        assert_eq!(e.warmup_s, 30.0);
+    }
+}
+
+#[test]
+fn a_warm_up_records_only_the_stretch_after_it_on_a_road_already_full() {
+    use super::real_rollout::{run_real, RealEpisode};
+    use crate::learn::traffic::collect::Source;
+    let p = policy();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let critic = Critic::new(&mut rng).expect("critic");
+    let actor = team_actor(&p, &critic);
+    let settings = real_settings(WorldParams::default());
+    let run = |warmup_s: f64| {
+        let ep = RealEpisode {
+            source: Source::Traffic {
+                flow_vph: 3600.0,
+                duration_s: 20.0,
+            },
+            seed: 5,
+            warmup_s,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        run_real(&ep, &actor, &settings, &mut rng).expect("runs")
+    };
+    let (cold, warm) = (run(0.0), run(30.0));
+    assert_eq!(cold.samples.steps(), 200);
+    assert_eq!(warm.samples.steps(), 200);
+    // From an empty road the first seconds hold few vehicles; after the warm-up the
+    // stretch starts in traffic.
+    assert!(
+        warm.samples.rows() > cold.samples.rows() + 200,
+        "{} rows warm, {} cold",
+        warm.samples.rows(),
+        cold.samples.rows()
+    );
 }

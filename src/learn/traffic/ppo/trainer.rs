@@ -24,7 +24,9 @@ use crate::control::supervisor::SupervisorConfig;
 use crate::learn::seeds::stream_rng;
 use crate::learn::traffic::bc::SetAdam;
 use crate::learn::traffic::collect::Source;
-use crate::learn::traffic::low_flows::{low_flow_figures, LowFlowFigures};
+use crate::learn::traffic::flow_bands::{
+    band_figures, BandFigures, FlowBand, LOW_FLOWS, NEAR_CAPACITY,
+};
 use crate::learn::traffic::run::{self, RunClock};
 use crate::learn::traffic::trainer::{test_figures, validate, Validation, TRAIN_SEED_LIMIT};
 use crate::learn::traffic::{TrafficTrainConfig, TrafficTrainError};
@@ -156,7 +158,10 @@ struct Checkpoint {
     failed_waves: FailedWaves,
     /// The initial policy's low-flow figures (`--ppo-val-low-flow-weight-s`).
     #[serde(default)]
-    low_flow_reference: Option<LowFlowFigures>,
+    low_flow_reference: Option<BandFigures>,
+    /// The initial policy's near-capacity figures (`--ppo-val-high-flow-weight-s`).
+    #[serde(default)]
+    high_flow_reference: Option<BandFigures>,
     wall_s: f64,
     real_samples: u64,
     virtual_samples: u64,
@@ -166,6 +171,10 @@ struct Checkpoint {
     init_provenance: Option<Provenance>,
     init_hyperparameters: serde_json::Value,
 }
+
+/// The near-capacity episodes' flows (`--ppo-high-flow-share`), in steps of 300 veh/h:
+/// 5100-6000.
+const HIGH_FLOW_STEPS: std::ops::RangeInclusive<u32> = 17..=20;
 
 /// Whether the checkpoint file at `path` is a PPO stage's.
 pub fn is_ppo_checkpoint(path: &Path) -> Result<bool, TrafficTrainError> {
@@ -219,6 +228,7 @@ impl PpoTrainer {
             best: None,
             failed_waves: FailedWaves::default(),
             low_flow_reference: None,
+            high_flow_reference: None,
             wall_s: 0.0,
             real_samples: 0,
             virtual_samples: 0,
@@ -299,8 +309,17 @@ impl PpoTrainer {
         let flows = (c.train_flow_max_vph / 300.0).floor().max(1.0) as u32;
         (0..p.ppo_episodes)
             .map(|_| {
+                let mut warmup_s = 0.0;
                 let source = if rng.random_bool(c.wave_share.clamp(0.0, 1.0)) {
                     Source::Wave
+                } else if p.ppo_high_flow_share > 0.0
+                    && rng.random_bool(p.ppo_high_flow_share.clamp(0.0, 1.0))
+                {
+                    warmup_s = p.ppo_high_flow_warmup_s;
+                    Source::Traffic {
+                        flow_vph: 300.0 * f64::from(rng.random_range(HIGH_FLOW_STEPS)),
+                        duration_s: p.ppo_episode_s,
+                    }
                 } else {
                     Source::Traffic {
                         flow_vph: 300.0 * f64::from(rng.random_range(1..=flows)),
@@ -316,7 +335,11 @@ impl PpoTrainer {
                 {
                     seed = self.ck.failed_waves.draw(&mut rng).unwrap_or(seed);
                 }
-                RealEpisode { source, seed }
+                RealEpisode {
+                    source,
+                    seed,
+                    warmup_s,
+                }
             })
             .collect()
     }
@@ -507,21 +530,21 @@ impl PpoTrainer {
             &self.ck.traffic,
             self.opts.threads,
         )?;
-        let weight_s = self.ck.ppo.ppo_val_low_flow_weight_s;
-        if weight_s > 0.0 {
-            let low = low_flow_figures(&self.ck.policy, &self.opts.world, self.opts.threads)?;
-            let reference = self
-                .ck
-                .low_flow_reference
-                .get_or_insert_with(|| low.clone());
-            let ratio = low.ratio_to(reference);
-            v.score += if ratio.is_finite() && low.all_served_safely() {
-                weight_s * (ratio - 1.0)
-            } else {
-                1e3
-            };
-            v.low_flows = Some(low);
+        let (low_w, high_w) = (
+            self.ck.ppo.ppo_val_low_flow_weight_s,
+            self.ck.ppo.ppo_val_high_flow_weight_s,
+        );
+        if low_w > 0.0 {
+            let (figures, ratio, cost) = self.band_score(&LOW_FLOWS, low_w, false)?;
+            v.score += cost;
+            v.low_flows = Some(figures);
             v.low_flow_ratio = Some(ratio);
+        }
+        if high_w > 0.0 {
+            let (figures, ratio, cost) = self.band_score(&NEAR_CAPACITY, high_w, true)?;
+            v.score += cost;
+            v.high_flows = Some(figures);
+            v.high_flow_ratio = Some(ratio);
         }
         run::keep_if_best(
             &mut self.ck.best,
@@ -533,6 +556,31 @@ impl PpoTrainer {
         record.seconds[3] = t.elapsed().as_secs_f64();
         record.wall_s = self.clock.wall_s();
         Ok(())
+    }
+
+    /// `band`'s figures for the current policy, their mean ratio to the initial policy's
+    /// (kept as the reference at the first call) and what they add to the score: `weight_s`
+    /// times (the ratio minus 1), or 1000 for a run that left a vehicle, deadlocked or
+    /// collided. `high` picks the near-capacity reference, else the low-flow one.
+    fn band_score(
+        &mut self,
+        band: &FlowBand,
+        weight_s: f64,
+        high: bool,
+    ) -> Result<(BandFigures, f64, f64), TrafficTrainError> {
+        let figures = band_figures(band, &self.ck.policy, &self.opts.world, self.opts.threads)?;
+        let reference = if high {
+            &mut self.ck.high_flow_reference
+        } else {
+            &mut self.ck.low_flow_reference
+        };
+        let ratio = figures.ratio_to(reference.get_or_insert_with(|| figures.clone()));
+        let cost = if ratio.is_finite() && figures.all_served_safely() {
+            weight_s * (ratio - 1.0)
+        } else {
+            1e3
+        };
+        Ok((figures, ratio, cost))
     }
 
     /// Iteration 0: validates the initial policy (once per run).
@@ -705,6 +753,15 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(p.ppo_val_low_flow_weight_s.is_finite() && p.ppo_val_low_flow_weight_s >= 0.0) {
         return bad("--ppo-val-low-flow-weight-s must be >= 0");
     }
+    if !(p.ppo_val_high_flow_weight_s.is_finite() && p.ppo_val_high_flow_weight_s >= 0.0) {
+        return bad("--ppo-val-high-flow-weight-s must be >= 0");
+    }
+    if !(0.0..=1.0).contains(&p.ppo_high_flow_share) {
+        return bad("--ppo-high-flow-share must be in [0, 1]");
+    }
+    if !(p.ppo_high_flow_warmup_s.is_finite() && p.ppo_high_flow_warmup_s >= 0.0) {
+        return bad("--ppo-high-flow-warmup-s must be >= 0");
+    }
     if !(0.0..=1.0).contains(&p.ppo_replay_failed_waves) {
         return bad("--ppo-replay-failed-waves must be in [0, 1]");
     }
@@ -733,6 +790,18 @@ fn method_notes(p: &PpoConfig) -> String {
         notes += &format!(
             "; low-flow validation, weight {} s",
             p.ppo_val_low_flow_weight_s
+        );
+    }
+    if p.ppo_high_flow_share > 0.0 {
+        notes += &format!(
+            "; {} of the open-traffic episodes near capacity after {} s of warm-up",
+            p.ppo_high_flow_share, p.ppo_high_flow_warmup_s
+        );
+    }
+    if p.ppo_val_high_flow_weight_s > 0.0 {
+        notes += &format!(
+            "; near-capacity validation, weight {} s",
+            p.ppo_val_high_flow_weight_s
         );
     }
     notes

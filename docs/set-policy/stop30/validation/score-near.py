@@ -1,0 +1,31 @@
+"""Rule 6 of stop 30: per flow, the supervised delay pooled over validation seeds
+1,000,013-1,000,016, over stage 12's and over the overpass's; their mean over the flows.
+usage: python3 docs/set-policy/stop30/validation/score-near.py NAME...  (stage12 is the reference)"""
+import json
+import sys
+
+V = "docs/set-policy/stop30/validation"
+SEEDS = [1000013, 1000014, 1000015, 1000016]
+
+
+def pooled(name, controller):
+    total, served, collisions = {}, {}, 0
+    for s in SEEDS:
+        for r in json.load(open(f"{V}/near-{name}-s{s}.json"))["runs"]:
+            if r["controller"] != controller:
+                continue
+            q = r["flow_vph"]
+            total[q] = total.get(q, 0.0) + r["delay_mean_s"] * r["served"]
+            served[q] = served.get(q, 0) + r["served"]
+            collisions += r["collisions"] + r.get("unserved", 0)
+    return {q: total[q] / served[q] for q in sorted(total)}, collisions
+
+
+ref, _ = pooled("stage12", "supervised:policy")
+over, _ = pooled("stage12", "overpass")
+for name in ["stage12"] + [n for n in sys.argv[1:] if n != "stage12"]:
+    d, bad = pooled(name, "supervised:policy")
+    to_ref = [d[q] / ref[q] for q in ref]
+    to_over = [d[q] / over[q] for q in over]
+    cells = " ".join(f"{q:.0f}: {d[q]:.2f} s ({d[q] / over[q]:.2f}x overpass)" for q in d)
+    print(f"{name:28s} rule 6 {sum(to_ref) / len(to_ref):.4f} | {cells} | collided or unserved {bad}")
