@@ -138,6 +138,19 @@ pub struct PpoConfig {
     #[arg(long, value_name = "S", default_value_t = 120.0)]
     #[serde(default = "default_high_flow_warmup_s")]
     pub ppo_high_flow_warmup_s: f64,
+    /// Floor on the bare success over the validation waves (a share, 0-1; 0: none): an
+    /// iterate below it adds 1000 to its score, so it is kept only if every iterate is
+    /// below. The score's own weight on the waves' collision rate (10 s per unit) lets a
+    /// point of bare success trade against 0.1 s of score, which near-capacity gains outbid.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_val_min_wave_success: f64,
+    /// With `--ppo-val-low-flow-weight-s`: ceiling on the low-flow ratio to the initial
+    /// policy (e.g. 1: no worse than the start); an iterate above it adds 1000 to its
+    /// score. None: no ceiling.
+    #[arg(long, value_name = "R")]
+    #[serde(default)]
+    pub ppo_val_low_flow_max_ratio: Option<f64>,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

@@ -734,3 +734,26 @@ fn a_warm_up_records_only_the_stretch_after_it_on_a_road_already_full() {
         cold.samples.rows()
     );
 }
+
+#[test]
+fn an_iterate_below_a_floor_costs_a_thousand_and_no_floor_costs_nothing() {
+    use super::trainer::floors_cost;
+    let plain = tiny_options_with(Algo::Ppo, &[]).ppo;
+    assert_eq!(floors_cost(&plain, 0.5, Some(2.0)), 0.0);
+    let floors = tiny_options_with(
+        Algo::Ppo,
+        &[
+            "--ppo-val-min-wave-success",
+            "0.99",
+            "--ppo-val-low-flow-weight-s",
+            "60",
+            "--ppo-val-low-flow-max-ratio",
+            "1",
+        ],
+    )
+    .ppo;
+    assert_eq!(floors_cost(&floors, 0.991, Some(0.999)), 0.0);
+    assert_eq!(floors_cost(&floors, 0.989, Some(0.999)), 1e3);
+    assert_eq!(floors_cost(&floors, 0.991, Some(1.001)), 1e3);
+    assert_eq!(floors_cost(&floors, 0.989, Some(f64::NAN)), 2e3);
+}

@@ -546,6 +546,7 @@ impl PpoTrainer {
             v.high_flows = Some(figures);
             v.high_flow_ratio = Some(ratio);
         }
+        v.score += floors_cost(&self.ck.ppo, v.waves.success_rate, v.low_flow_ratio);
         run::keep_if_best(
             &mut self.ck.best,
             v.score,
@@ -756,6 +757,17 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(p.ppo_val_high_flow_weight_s.is_finite() && p.ppo_val_high_flow_weight_s >= 0.0) {
         return bad("--ppo-val-high-flow-weight-s must be >= 0");
     }
+    if !(0.0..=1.0).contains(&p.ppo_val_min_wave_success) {
+        return bad("--ppo-val-min-wave-success must be in [0, 1]");
+    }
+    if p.ppo_val_low_flow_max_ratio
+        .is_some_and(|r| !(r.is_finite() && r > 0.0))
+    {
+        return bad("--ppo-val-low-flow-max-ratio must be > 0");
+    }
+    if p.ppo_val_low_flow_max_ratio.is_some() && p.ppo_val_low_flow_weight_s <= 0.0 {
+        return bad("--ppo-val-low-flow-max-ratio needs --ppo-val-low-flow-weight-s (the low flows are run only then)");
+    }
     if !(0.0..=1.0).contains(&p.ppo_high_flow_share) {
         return bad("--ppo-high-flow-share must be in [0, 1]");
     }
@@ -771,6 +783,22 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
         );
     }
     Ok(())
+}
+
+/// What `--ppo-val-min-wave-success` and `--ppo-val-low-flow-max-ratio` add to the score
+/// of a validation with bare success `wave_success` on the waves and `low_flow_ratio`: 1000
+/// for each floor it is on the wrong side of.
+pub(crate) fn floors_cost(p: &PpoConfig, wave_success: f64, low_flow_ratio: Option<f64>) -> f64 {
+    let mut cost = 0.0;
+    if wave_success < p.ppo_val_min_wave_success {
+        cost += 1e3;
+    }
+    if let (Some(max), Some(ratio)) = (p.ppo_val_low_flow_max_ratio, low_flow_ratio) {
+        if ratio.is_nan() || ratio > max {
+            cost += 1e3;
+        }
+    }
+    cost
 }
 
 /// What the provenance's method adds for the stage's optional parts (shield imitation, the
@@ -791,6 +819,15 @@ fn method_notes(p: &PpoConfig) -> String {
             "; low-flow validation, weight {} s",
             p.ppo_val_low_flow_weight_s
         );
+    }
+    if p.ppo_val_min_wave_success > 0.0 {
+        notes += &format!(
+            "; iterates below {} bare success on the validation waves not kept",
+            p.ppo_val_min_wave_success
+        );
+    }
+    if let Some(max) = p.ppo_val_low_flow_max_ratio {
+        notes += &format!("; iterates above {max} of the initial low-flow delay not kept");
     }
     if p.ppo_high_flow_share > 0.0 {
         notes += &format!(
