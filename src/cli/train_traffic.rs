@@ -109,13 +109,18 @@ fn iteration_message(r: &IterationRecord) -> String {
                     )
                 })
                 .collect();
+            let band = |name: &str, ratio: Option<f64>| {
+                ratio.map_or(String::new(), |r| format!(" | {name} x{r:.4}"))
+            };
             format!(
-                " | val bare {} | sup {:.0}: {:.2}s{} | waves succ {:.1}% | score {:.2}",
+                " | val bare {} | sup {:.0}: {:.2}s{} | waves succ {:.2}%{}{} | score {:.2}",
                 bare.join(" "),
                 v.supervised.flow_vph,
                 v.supervised.delay_mean_s,
                 if v.supervised.deadlock { " D" } else { "" },
                 100.0 * v.waves.success_rate,
+                band("low flows", v.low_flow_ratio),
+                band("near capacity", v.high_flow_ratio),
                 v.score
             )
         })
