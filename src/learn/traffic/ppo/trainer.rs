@@ -535,13 +535,22 @@ impl PpoTrainer {
             self.ck.ppo.ppo_val_high_flow_weight_s,
         );
         if low_w > 0.0 {
-            let (figures, ratio, cost) = self.band_score(&LOW_FLOWS, low_w, false)?;
+            let reference = &mut self.ck.low_flow_reference;
+            let (figures, ratio, cost) =
+                band_score(&LOW_FLOWS, low_w, &self.ck.policy, &self.opts, reference)?;
             v.score += cost;
             v.low_flows = Some(figures);
             v.low_flow_ratio = Some(ratio);
         }
         if high_w > 0.0 {
-            let (figures, ratio, cost) = self.band_score(&NEAR_CAPACITY, high_w, true)?;
+            let reference = &mut self.ck.high_flow_reference;
+            let (figures, ratio, cost) = band_score(
+                &NEAR_CAPACITY,
+                high_w,
+                &self.ck.policy,
+                &self.opts,
+                reference,
+            )?;
             v.score += cost;
             v.high_flows = Some(figures);
             v.high_flow_ratio = Some(ratio);
@@ -557,31 +566,6 @@ impl PpoTrainer {
         record.seconds[3] = t.elapsed().as_secs_f64();
         record.wall_s = self.clock.wall_s();
         Ok(())
-    }
-
-    /// `band`'s figures for the current policy, their mean ratio to the initial policy's
-    /// (kept as the reference at the first call) and what they add to the score: `weight_s`
-    /// times (the ratio minus 1), or 1000 for a run that left a vehicle, deadlocked or
-    /// collided. `high` picks the near-capacity reference, else the low-flow one.
-    fn band_score(
-        &mut self,
-        band: &FlowBand,
-        weight_s: f64,
-        high: bool,
-    ) -> Result<(BandFigures, f64, f64), TrafficTrainError> {
-        let figures = band_figures(band, &self.ck.policy, &self.opts.world, self.opts.threads)?;
-        let reference = if high {
-            &mut self.ck.high_flow_reference
-        } else {
-            &mut self.ck.low_flow_reference
-        };
-        let ratio = figures.ratio_to(reference.get_or_insert_with(|| figures.clone()));
-        let cost = if ratio.is_finite() && figures.all_served_safely() {
-            weight_s * (ratio - 1.0)
-        } else {
-            1e3
-        };
-        Ok((figures, ratio, cost))
     }
 
     /// Iteration 0: validates the initial policy (once per run).
@@ -783,6 +767,26 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
         );
     }
     Ok(())
+}
+
+/// `band`'s figures for `policy`, their mean ratio to `reference` (the initial policy's,
+/// set at the first call) and what they add to the score: `weight_s` times (the ratio minus
+/// 1), or 1000 for a run that left a vehicle, deadlocked or collided.
+fn band_score(
+    band: &FlowBand,
+    weight_s: f64,
+    policy: &SetPolicy,
+    opts: &PpoOptions,
+    reference: &mut Option<BandFigures>,
+) -> Result<(BandFigures, f64, f64), TrafficTrainError> {
+    let figures = band_figures(band, policy, &opts.world, opts.threads)?;
+    let ratio = figures.ratio_to(reference.get_or_insert_with(|| figures.clone()));
+    let cost = if ratio.is_finite() && figures.all_served_safely() {
+        weight_s * (ratio - 1.0)
+    } else {
+        1e3
+    };
+    Ok((figures, ratio, cost))
 }
 
 /// What `--ppo-val-min-wave-success` and `--ppo-val-low-flow-max-ratio` add to the score
