@@ -1,10 +1,14 @@
-"""Test seeds 2-5 (no run chose anything on them): stages 12 and 11 against VICS at the low
+"""Test seeds 2-5 (no run chose anything on them): set-policy files against VICS at the low
 flows, and beside the overpass and bare up to 4800 veh/h, with stage 10's figures (stop 28's
 runs, same seeds and arrivals) beside.
 
-usage: python3 docs/set-policy/stop29/seeds/summarize.py   (from the repository root)
+usage: python3 docs/set-policy/stop29/seeds/summarize.py [NAME=DIR ...]   (from the repository root)
+Each NAME=DIR reads DIR/NAME-s2.json to DIR/NAME-s5.json; with none, stop 29's stages 12 and
+11 (docs/set-policy/stop29/seeds). Stage 13 beside stage 12 (stop 30):
+  python3 docs/set-policy/stop29/seeds/summarize.py stage13=docs/set-policy/stop30/seeds stage12=docs/set-policy/stop29/seeds
 Ratios are of mean delays pooled over the seeds (total delay over total served)."""
 import json
+import sys
 
 SEEDS = [2, 3, 4, 5]
 OLD = "docs/set-policy/stop28/seeds"
@@ -19,11 +23,10 @@ def pooled(rs):
 
 
 vics = [runs(f"{OLD}/stage8-s{s}.json") for s in SEEDS]
-files = {
-    "stage12": [runs(f"docs/set-policy/stop29/seeds/stage12-s{s}.json") for s in SEEDS],
-    "stage11": [runs(f"docs/set-policy/stop29/seeds/stage11-s{s}.json") for s in SEEDS],
-    "stage10": [runs(f"{OLD}/stage10-s{s}.json") for s in SEEDS],
-}
+HERE = "docs/set-policy/stop29/seeds"
+chosen = [a.split("=", 1) for a in sys.argv[1:]] or [("stage12", HERE), ("stage11", HERE)]
+files = {name: [runs(f"{folder}/{name}-s{s}.json") for s in SEEDS] for name, folder in chosen}
+files["stage10"] = [runs(f"{OLD}/stage10-s{s}.json") for s in SEEDS]
 low = sorted({q for (q, c) in vics[0] if c == "vics"})
 print("flow  | " + " | ".join(f"{n} / vics, seeds <= vics" for n in files))
 for q in low:

@@ -250,8 +250,9 @@ pub fn run_real<R: Rng + ?Sized>(
             config.warmup_s = 0.0;
             config.window_s = duration_s + 10.0;
             config.drain_s = 0.0;
-            let warmup_steps = (ep.warmup_s.max(0.0) / DT_S).round() as u64;
-            config.window_s += ep.warmup_s.max(0.0);
+            let warmup_s = ep.warmup_s.max(0.0);
+            let warmup_steps = (warmup_s / DT_S).round() as u64;
+            config.window_s += warmup_s;
             let steps = (duration_s / DT_S).round().max(1.0) as u64;
             let mut sim = TrafficSim::new(config);
             // The warm-up: the same driving, no sample and no virtual start kept.

@@ -649,13 +649,17 @@ fn real_settings(world: WorldParams) -> super::real_rollout::RealSettings {
     }
 }
 
+/// A PPO trainer from the tiny options and the test policy, with `base` then `extra` as
+/// arguments.
+fn tiny_ppo_trainer(base: &[&str], extra: &[&str]) -> PpoTrainer {
+    let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+    PpoTrainer::new(tiny_options_with(Algo::Ppo, &args), initial()).expect("trainer")
+}
+
 #[test]
 fn failed_waves_are_replayed_and_an_unused_replay_leaves_the_plans_as_they_were() {
     let waves = ["--wave-share", "1", "--ppo-episodes", "8"];
-    let with = |extra: &[&str]| {
-        let args: Vec<&str> = waves.iter().chain(extra).copied().collect();
-        PpoTrainer::new(tiny_options_with(Algo::Ppo, &args), initial()).expect("trainer")
-    };
+    let with = |extra: &[&str]| tiny_ppo_trainer(&waves, extra);
     let plain = with(&[]);
     let off = with(&["--ppo-replay-failed-waves", "0"]);
     assert_eq!(plain.plans(2), off.plans(2));
@@ -677,10 +681,7 @@ fn failed_waves_are_replayed_and_an_unused_replay_leaves_the_plans_as_they_were(
 fn near_capacity_episodes_are_drawn_with_their_warm_up_and_a_zero_share_leaves_the_plans() {
     use crate::learn::traffic::collect::Source;
     let traffic = ["--wave-share", "0", "--ppo-episodes", "16"];
-    let with = |extra: &[&str]| {
-        let args: Vec<&str> = traffic.iter().chain(extra).copied().collect();
-        PpoTrainer::new(tiny_options_with(Algo::Ppo, &args), initial()).expect("trainer")
-    };
+    let with = |extra: &[&str]| tiny_ppo_trainer(&traffic, extra);
     let plain = with(&[]);
     let off = with(&["--ppo-high-flow-share", "0"]);
     assert_eq!(plain.plans(2), off.plans(2));

@@ -806,7 +806,8 @@ pub(crate) fn floors_cost(p: &PpoConfig, wave_success: f64, low_flow_ratio: Opti
 }
 
 /// What the provenance's method adds for the stage's optional parts (shield imitation, the
-/// replay of failed waves, the low-flow validation), each only when it is on.
+/// replay of failed waves, the low-flow validation, the floors on the choice of iterate,
+/// the near-capacity episodes and validation), each only when it is on.
 fn method_notes(p: &PpoConfig) -> String {
     let mut notes = String::new();
     if p.ppo_shield_coef > 0.0 {
