@@ -135,6 +135,20 @@ impl Mlp {
         })
     }
 
+    /// The same network with `extra` more inputs after the last, their first-layer weights
+    /// zero: the same outputs whatever finite values the new inputs hold.
+    pub fn with_zero_inputs_appended(&self, extra: usize) -> Result<Mlp, NnError> {
+        let mut sizes = self.sizes.clone();
+        sizes[0] += extra;
+        let (w, _) = self.layer_ranges(0);
+        // Weights are column-major `out x in`: the new inputs are `extra` more columns.
+        let mut params = Vec::with_capacity(self.params.len() + extra * self.sizes[1]);
+        params.extend_from_slice(&self.params[w.clone()]);
+        params.resize(params.len() + extra * self.sizes[1], 0.0);
+        params.extend_from_slice(&self.params[w.end..]);
+        Mlp::from_params(&sizes, params)
+    }
+
     /// Layer widths, input first, output last (e.g. `[16, 128, 128, 16]`).
     pub fn sizes(&self) -> &[usize] {
         &self.sizes

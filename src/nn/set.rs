@@ -201,6 +201,17 @@ impl SetNet {
         })
     }
 
+    /// The same network with `extra` more pair features after the last, each with a zero
+    /// weight in the encoder's first layer: the same outputs for every batch whose extra
+    /// inputs are anything finite (each adds exactly zero to a sum), so a trained network can
+    /// go on learning with a wider observation.
+    pub fn with_zero_pair_inputs(&self, extra: usize) -> Result<SetNet, NnError> {
+        SetNet::from_parts(
+            self.encoder.with_zero_inputs_appended(extra)?,
+            self.head.clone(),
+        )
+    }
+
     /// The network's sizes.
     pub fn sizes(&self) -> SetSizes {
         self.sizes
@@ -585,6 +596,16 @@ mod tests {
         out_dim: 2,
     };
 
+    /// The shipped set policy's widths before the list input (15 pair features).
+    const SHIPPED_SIZES: SetSizes = SetSizes {
+        own_dim: 10,
+        pair_dim: 15,
+        encoder_hidden: 32,
+        embed: 24,
+        head_hidden: 48,
+        out_dim: 1,
+    };
+
     fn data(seed: u64) -> (Vec<f32>, Vec<f32>, Vec<u32>) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let u = Uniform::new(-1.5f32, 1.5).unwrap();
@@ -660,14 +681,7 @@ mod tests {
     fn inference_gives_the_training_forwards_bits() {
         // Widths of the shipped network (whole and partial register blocks, a one-output
         // layer), owners in runs and out of them, an element without pairs.
-        let sizes = SetSizes {
-            own_dim: 10,
-            pair_dim: 15,
-            encoder_hidden: 32,
-            embed: 24,
-            head_hidden: 48,
-            out_dim: 1,
-        };
+        let sizes = SHIPPED_SIZES;
         let mut rng = ChaCha8Rng::seed_from_u64(21);
         let net = SetNet::new(sizes, 1.0, &mut rng).unwrap();
         let u = Uniform::new(-1.5f32, 1.5).unwrap();
@@ -692,6 +706,45 @@ mod tests {
                     assert!((a - b).abs() < 1e-5, "{a} against {b}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_zero_weighted_new_pair_input_keeps_every_output() {
+        // The shipped widths: 15 pair features widened to 16.
+        let sizes = SHIPPED_SIZES;
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        let net = SetNet::new(sizes, 1.0, &mut rng).unwrap();
+        let wide = net.with_zero_pair_inputs(1).unwrap();
+        assert_eq!(wide.sizes().pair_dim, 16);
+        assert_eq!(wide.num_params(), net.num_params() + 32);
+        let u = Uniform::new(-1.5f32, 1.5).unwrap();
+        let owner: Vec<u32> = vec![0, 0, 1, 3, 3, 3, 4];
+        let own: Vec<f32> = (0..5 * 10).map(|_| u.sample(&mut rng)).collect();
+        let pairs: Vec<f32> = (0..owner.len() * 15).map(|_| u.sample(&mut rng)).collect();
+        // The new input anything (here +-1 and 0), appended to each pair's row.
+        let wide_pairs: Vec<f32> = pairs
+            .chunks_exact(15)
+            .enumerate()
+            .flat_map(|(p, row)| row.iter().copied().chain([[1.0, -1.0, 0.0][p % 3]]))
+            .collect();
+        let (mut scratch, mut y, mut y_wide) = (
+            SetScratch::default(),
+            DMatrix::zeros(0, 0),
+            DMatrix::zeros(0, 0),
+        );
+        let batch = |pairs| SetBatch {
+            own: &own,
+            pairs,
+            owner: &owner,
+        };
+        net.forward_inference(batch(&pairs), &mut scratch, &mut y);
+        wide.forward_inference(batch(&wide_pairs), &mut scratch, &mut y_wide);
+        let mut cache = SetCache::default();
+        let y_train = wide.forward(batch(&wide_pairs), &mut cache).clone();
+        for ((a, b), c) in y.iter().zip(y_wide.iter()).zip(y_train.iter()) {
+            assert_eq!(a.to_bits(), b.to_bits(), "{a} against {b}");
+            assert!((a - c).abs() < 1e-5, "{a} against {c}");
         }
     }
 

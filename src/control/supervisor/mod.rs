@@ -374,6 +374,18 @@ impl Supervisor {
         }
     }
 
+    /// Updates the priority list as [`Supervisor::supervise`] would for `vehicles` and the
+    /// proposed `accel_mps2`, without deciding anything: a shadow that keeps the list a
+    /// supervisor behind the same controller would hold (the set policy's list input; the
+    /// list is assigned before any command is replaced, so it is the same list).
+    pub fn follow(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
+        let n = vehicles.len().min(accel_mps2.len());
+        let vehicles = &vehicles[..n];
+        self.prepare(vehicles);
+        self.reach(vehicles, &accel_mps2[..n]);
+        self.order(vehicles, true, true);
+    }
+
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per
     /// vehicle of `vehicles`, same order) that would break the property. Returns what it did.
     pub fn supervise(

@@ -212,6 +212,8 @@ fn property_run(
     };
     let mut sup = Supervisor::new(config).expect("sound bound");
     let mut checker = Supervisor::new(config).expect("sound bound");
+    // Follows the same proposals without deciding: must hold the same list throughout.
+    let mut shadow = Supervisor::new(config).expect("sound bound");
     let mut stats = RunStats::default();
     let mut next_key = 0usize;
     let mut accel = Vec::new();
@@ -219,6 +221,7 @@ fn property_run(
     for _ in 0..episodes {
         sup.reset();
         checker.reset();
+        shadow.reset();
         let mut scene = random_scene(&mut rng, &mut checker, &mut next_key);
         for step in 0..steps {
             if entries {
@@ -233,8 +236,15 @@ fn property_run(
                 accel.push(command(&mut rng, mode, st));
             }
             let before = scene.clone();
+            shadow.follow(&scene, &accel);
             let done = sup.supervise(&scene, &mut accel);
             stats.replaced += u64::from(done.replaced);
+            assert_eq!(
+                shadow.priority_keys(),
+                sup.priority_keys(),
+                "a shadow's list differs at step {step}:\n{}",
+                dump(&before)
+            );
             assert_waits_follow_the_list(&sup, &scene);
             for (v, &a) in scene.iter_mut().zip(&accel) {
                 let v0 = v.speed_mps;

@@ -1,6 +1,7 @@
 """Rule 6 of stop 30: per flow, the supervised delay pooled over validation seeds
 1,000,013-1,000,016, over stage 12's and over the overpass's; their mean over the flows.
-usage: python3 docs/set-policy/stop30/validation/score-near.py NAME...  (stage12 is the reference)"""
+usage: python3 docs/set-policy/stop30/validation/score-near.py [--ref REF] NAME...
+(the reference is stage12 unless --ref names another file's runs, e.g. stage13 in stop 31)"""
 import json
 import sys
 
@@ -21,9 +22,13 @@ def pooled(name, controller):
     return {q: total[q] / served[q] for q in sorted(total)}, collisions
 
 
-ref, _ = pooled("stage12", "supervised:policy")
-over, _ = pooled("stage12", "overpass")
-for name in ["stage12"] + [n for n in sys.argv[1:] if n != "stage12"]:
+args = sys.argv[1:]
+REF = "stage12"
+if args[:1] == ["--ref"]:
+    REF, args = args[1], args[2:]
+ref, _ = pooled(REF, "supervised:policy")
+over, _ = pooled(REF, "overpass")
+for name in [REF] + [n for n in args if n != REF]:
     d, bad = pooled(name, "supervised:policy")
     to_ref = [d[q] / ref[q] for q in ref]
     to_over = [d[q] / over[q] for q in over]

@@ -2,6 +2,7 @@
 //! mean command of each vehicle. Serves any scene; buffers are kept between cycles.
 
 use super::{SetFeatures, SetPolicy};
+use crate::control::supervisor::{SupervisorConfig, SupervisorError};
 use crate::control::{ControlError, Controller, DecisionInfo, Scene};
 use crate::nn::SetScratch;
 use crate::scenario::params::ACCEL_MAX_MPS2;
@@ -26,14 +27,34 @@ struct Buffers {
 }
 
 impl SetPolicyController {
-    /// The controller of a (validated) policy.
+    /// The controller of a (validated) policy. A policy with the list input keeps the
+    /// list of a supervisor at the default settings (the paper's noise);
+    /// [`SetPolicyController::with_supervisor_config`] sets others.
     pub fn new(policy: SetPolicy) -> Self {
-        let buffers = Buffers::default();
+        let mut buffers = Buffers::default();
+        if policy.list_input {
+            if let Err(e) = buffers.features.keep_list(SupervisorConfig::default()) {
+                // The default bound is sound (the supervisor's tests), so this is not reached.
+                tracing::error!("the list input is off: {e}");
+            }
+        }
         Self {
             policy,
             buffers,
             full_above_mps2: None,
         }
+    }
+
+    /// The list input follows a supervisor under `config` (that of the supervisor the
+    /// controller runs behind, or would). Nothing changes for a policy without it.
+    pub fn with_supervisor_config(
+        mut self,
+        config: SupervisorConfig,
+    ) -> Result<Self, SupervisorError> {
+        if self.policy.list_input {
+            self.buffers.features.keep_list(config)?;
+        }
+        Ok(self)
     }
 
     /// The same controller, but every command above `threshold_mps2` becomes full
@@ -81,10 +102,11 @@ impl Controller for SetPolicyController {
                 v.key
             )));
         }
+        let b = &mut self.buffers;
         if scene.vehicles.is_empty() {
+            b.features.follow(scene.vehicles, accel_mps2);
             return Ok(DecisionInfo::default());
         }
-        let b = &mut self.buffers;
         b.features.build(scene.vehicles, scene.cycle);
         let raw = b.raw.get_or_insert_with(|| DMatrix::zeros(0, 0));
         self.policy
@@ -102,6 +124,7 @@ impl Controller for SetPolicyController {
             .iter_mut()
             .zip(commands)
             .for_each(|(a, c)| *a = c);
+        b.features.follow(scene.vehicles, accel_mps2);
         Ok(DecisionInfo::default())
     }
 }

@@ -13,7 +13,9 @@
 //! and that neither has cleared (both still at or before the end of their
 //! stretch): conflict kind one-hot; the distances of `i` and of `j` to the start and the end
 //! of their stretches; both speeds; the times both need at their current speed to reach and
-//! to leave their stretch (capped); and the difference of their *priority times* (below).
+//! to leave their stretch (capped); the difference of their *priority times* (below); and,
+//! when the observation keeps the supervisor's list ([`SetFeatures::keep_list`]), whether
+//! `j` is ahead of `i` in it (+1), behind (-1) or either is not in it yet (0).
 //! The `K` kept are those whose later arrival at the
 //! stretch is soonest (ties by key), so the cost per vehicle is bounded.
 //!
@@ -22,10 +24,19 @@
 //! (what a reservation order uses), which the present state alone does not show; it is the
 //! only state the observation keeps between cycles (per key, dropped once a key is gone).
 //!
+//! The list is the one a supervisor behind the same controller holds after the last cycle
+//! (a shadow [`Supervisor`] follows the proposed commands, [`SetFeatures::follow`]; the list
+//! is assigned before any command is replaced, so it is the real supervisor's list whether
+//! one is there or not). It tells the network which of two vehicles the supervisor lets
+//! through first, which the state alone does not show. Without it every such entry is 0,
+//! which is how files made before it (15 pair features) run: their network gets a zero
+//! weight for it on load ([`LEGACY_PAIR_DIM`]).
+//!
 //! Everything is scaled by hand to about unit range (distances /10 m, speeds /10 m/s, times
 //! /10 s), so the network needs no running normaliser. Nothing depends on the order the
 //! scene lists its vehicles in; the neighbour list of each vehicle is in a canonical order.
 
+use crate::control::supervisor::{Supervisor, SupervisorConfig, SupervisorError};
 use crate::control::SceneVehicle;
 use crate::scenario::lanes::{LaneLeaders, LanePlace};
 use crate::scenario::params::BOX_HALF_M;
@@ -36,7 +47,9 @@ use std::collections::HashMap;
 /// Own features per vehicle.
 pub const OWN_DIM: usize = 10;
 /// Relative features per (vehicle, neighbour) pair.
-pub const PAIR_DIM: usize = 15;
+pub const PAIR_DIM: usize = 16;
+/// Pair features of files made before the list input (all but the last of [`PAIR_FEATURES`]).
+pub const LEGACY_PAIR_DIM: usize = 15;
 /// Most neighbours a vehicle sees (the soonest conflicts).
 pub const NEIGHBOURS_MAX: usize = 8;
 /// Scale of distances (m).
@@ -81,6 +94,7 @@ pub const PAIR_FEATURES: [&str; PAIR_DIM] = [
     "own_time_to_clear_10s",
     "other_time_to_clear_10s",
     "other_priority_minus_own_10s",
+    "other_ahead_in_list",
 ];
 
 /// The set observation of one scene (or of many, appended: see [`SetFeatures::append`]).
@@ -99,6 +113,11 @@ pub struct SetFeatures {
     /// Priority time (s) and last cycle seen, per key.
     priority: HashMap<usize, (f64, u64)>,
     scene_priority: Vec<f64>,
+    /// The shadow supervisor that keeps the list (None: the list input is 0).
+    list: Option<Supervisor>,
+    /// Place in the list of each vehicle of the scene being appended (`usize::MAX`: not in it).
+    scene_rank: Vec<usize>,
+    rank_of_key: HashMap<usize, usize>,
 }
 
 impl SetFeatures {
@@ -107,10 +126,54 @@ impl SetFeatures {
         self.own.len() / OWN_DIM
     }
 
-    /// Forgets the priority times (a new episode or session).
+    /// Forgets the priority times and the list (a new episode or session).
     pub fn reset(&mut self) {
         self.priority.clear();
+        if let Some(list) = self.list.as_mut() {
+            list.reset();
+        }
         self.clear();
+    }
+
+    /// Keeps the supervisor's priority list from now on (a shadow supervisor under
+    /// `config`, the real one's settings), for the list input of a network trained with it.
+    pub fn keep_list(&mut self, config: SupervisorConfig) -> Result<(), SupervisorError> {
+        self.list = Some(Supervisor::new(config)?);
+        Ok(())
+    }
+
+    /// Whether the list is kept.
+    pub fn keeps_list(&self) -> bool {
+        self.list.is_some()
+    }
+
+    /// After deciding `scene`: the list follows the proposed commands `accel_mps2` as the
+    /// supervisor's would (nothing when the list is not kept).
+    pub fn follow(&mut self, scene: &[SceneVehicle], accel_mps2: &[f64]) {
+        if let Some(list) = self.list.as_mut() {
+            list.follow(scene, accel_mps2);
+        }
+    }
+
+    /// The place in the kept list of each vehicle of `scene` (`usize::MAX` when not in it).
+    fn update_ranks(&mut self, scene: &[SceneVehicle]) {
+        self.scene_rank.clear();
+        self.scene_rank.resize(scene.len(), usize::MAX);
+        let Some(list) = self.list.as_ref() else {
+            return;
+        };
+        self.rank_of_key.clear();
+        self.rank_of_key.extend(
+            list.priority_keys()
+                .iter()
+                .enumerate()
+                .map(|(r, &k)| (k, r)),
+        );
+        for (rank, v) in self.scene_rank.iter_mut().zip(scene) {
+            if let Some(&r) = self.rank_of_key.get(&v.key) {
+                *rank = r;
+            }
+        }
     }
 
     /// Forgets the rows (keeps the buffers and the priority times).
@@ -153,13 +216,22 @@ impl SetFeatures {
         }));
         self.leaders.build(&self.places);
         self.find_candidates(scene);
+        self.update_ranks(scene);
         for (i, v) in scene.iter().enumerate() {
             let candidates = &self.candidates[i];
             let leader = self.leaders.leader(i).map(|l| (l.gap_m, scene[l.index]));
             push_own(&mut self.own, v, leader, candidates.len());
             for &(_, _, j) in candidates {
                 let gap_s = self.scene_priority[j] - self.scene_priority[i];
-                push_pair(&mut self.pairs, v, &scene[j], gap_s);
+                let (ri, rj) = (self.scene_rank[i], self.scene_rank[j]);
+                let ahead = if ri == usize::MAX || rj == usize::MAX {
+                    0.0
+                } else if rj < ri {
+                    1.0
+                } else {
+                    -1.0
+                };
+                push_pair(&mut self.pairs, v, &scene[j], gap_s, ahead);
                 self.owner.push((base + i) as u32);
             }
         }
@@ -262,7 +334,13 @@ fn push_own(
     ]);
 }
 
-fn push_pair(out: &mut Vec<f32>, i: &SceneVehicle, j: &SceneVehicle, priority_gap_s: f64) {
+fn push_pair(
+    out: &mut Vec<f32>,
+    i: &SceneVehicle,
+    j: &SceneVehicle,
+    priority_gap_s: f64,
+    ahead_in_list: f32,
+) {
     let Some(c) = conflict(i.route, j.route) else {
         return;
     };
@@ -289,6 +367,7 @@ fn push_pair(out: &mut Vec<f32>, i: &SceneVehicle, j: &SceneVehicle, priority_ga
         t(hi_i - i.s_m, i.speed_mps),
         t(hi_j - j.s_m, j.speed_mps),
         (priority_gap_s.clamp(-TIME_CAP_S, TIME_CAP_S) / TIME_CAP_S) as f32,
+        ahead_in_list,
     ]);
 }
 
@@ -343,7 +422,7 @@ mod tests {
         f.build(&[early, late], 30);
         let gap_of = |f: &SetFeatures, owner: u32| {
             let p = f.owner.iter().position(|&o| o == owner).expect("a pair");
-            f.pairs[p * PAIR_DIM + PAIR_DIM - 1]
+            f.pairs[p * PAIR_DIM + PAIR_DIM - 2]
         };
         assert!((gap_of(&f, 0) - 0.3).abs() < 1e-6, "{}", gap_of(&f, 0));
         assert!((gap_of(&f, 1) + 0.3).abs() < 1e-6);
@@ -392,6 +471,53 @@ mod tests {
                 assert_eq!(f.candidates[i], want, "round {round}, vehicle {i}");
             }
         }
+    }
+
+    #[test]
+    fn the_list_input_says_who_the_supervisor_lets_through_first() {
+        // Two crossing vehicles and one that arrives later.
+        let a = veh(3, Route::DU, 30.0, 8.0);
+        let b = veh(8, Route::LR, 20.0, 8.0);
+        let late = veh(1, Route::RL, 5.0, 8.0);
+        let list_entry = |f: &SetFeatures, owner: u32| -> Vec<f32> {
+            (0..f.owner.len())
+                .filter(|&p| f.owner[p] == owner)
+                .map(|p| f.pairs[p * PAIR_DIM + PAIR_DIM - 1])
+                .collect()
+        };
+        // Without the list every entry is 0.
+        let mut plain = SetFeatures::default();
+        plain.build(&[a, b], 0);
+        assert!(list_entry(&plain, 0).iter().all(|&x| x == 0.0));
+        let mut f = SetFeatures::default();
+        f.keep_list(SupervisorConfig::default()).expect("sound");
+        // Not in the list before the first cycle is followed.
+        f.build(&[a, b], 0);
+        assert_eq!(
+            (list_entry(&f, 0), list_entry(&f, 1)),
+            (vec![0.0], vec![0.0])
+        );
+        f.follow(&[a, b], &[0.0, 0.0]);
+        let mut shadow = Supervisor::new(SupervisorConfig::default()).expect("sound");
+        shadow.follow(&[a, b], &[0.0, 0.0]);
+        let keys = shadow.priority_keys().to_vec();
+        assert_eq!(keys.len(), 2);
+        let first_is_a = keys[0] == a.key;
+        // Next cycle: a newcomer is unknown, the two listed see each other on either side.
+        for scene in [[a, b, late], [late, b, a]] {
+            f.build(&scene, 1);
+            let ia = scene.iter().position(|v| v.key == a.key).expect("a") as u32;
+            let ib = scene.iter().position(|v| v.key == b.key).expect("b") as u32;
+            let il = scene.iter().position(|v| v.key == late.key).expect("late") as u32;
+            let (ea, eb) = (list_entry(&f, ia), list_entry(&f, ib));
+            let sign = if first_is_a { -1.0 } else { 1.0 };
+            assert!(ea.contains(&sign) && eb.contains(&-sign), "{ea:?} {eb:?}");
+            assert!(list_entry(&f, il).iter().all(|&x| x == 0.0));
+        }
+        // A reset forgets the list.
+        f.reset();
+        f.build(&[a, b], 0);
+        assert!(list_entry(&f, 0).iter().all(|&x| x == 0.0));
     }
 
     #[test]

@@ -4,13 +4,14 @@
 //! file, a file for another world or observation, and a corrupt network, with the reason;
 //! [`load_policy_controller`] loads either kind and builds the matching controller.
 
-use super::features::{NEIGHBOURS_MAX, OWN_FEATURES, PAIR_FEATURES};
+use super::features::{LEGACY_PAIR_DIM, NEIGHBOURS_MAX, OWN_FEATURES, PAIR_FEATURES};
 use super::{SetPolicy, SetPolicyController};
 use crate::control::policy::file::{
     check_world, save_json, EvalFigures, PolicyFileError, Provenance, POLICY_FORMAT,
     POLICY_FORMAT_VERSION,
 };
 use crate::control::policy::{PolicyController, PolicyFile};
+use crate::control::supervisor::SupervisorConfig;
 use crate::control::Controller;
 use crate::scenario::WorldParams;
 use serde::{Deserialize, Serialize};
@@ -40,6 +41,13 @@ impl SetObservationLayout {
             pairs: PAIR_FEATURES.iter().map(|s| s.to_string()).collect(),
             neighbours_max: NEIGHBOURS_MAX,
         }
+    }
+
+    /// The layout of files made before the list input: the same but its last pair feature.
+    pub fn legacy() -> Self {
+        let mut layout = Self::current();
+        layout.pairs.truncate(LEGACY_PAIR_DIM);
+        layout
     }
 }
 
@@ -207,7 +215,18 @@ impl SetPolicyFile {
                 format!("{OPEN_TRAFFIC_WORLD:?}"),
             ));
         }
+        let mut file = file;
         let layout = SetObservationLayout::current();
+        if file.observation == SetObservationLayout::legacy() && !file.policy.list_input {
+            // Made before the list input: its network gets the input with a zero weight.
+            file.policy
+                .widen_legacy()
+                .map_err(|source| PolicyFileError::Network {
+                    path: origin.to_string(),
+                    source,
+                })?;
+            file.observation = layout.clone();
+        }
         if file.observation != layout {
             let found = format!("{:?}", file.observation);
             return Err(mismatch(
@@ -244,7 +263,15 @@ pub fn load_policy_controller(
     let origin = path.display().to_string();
     if header(&text, &origin)?.kind.as_deref() == Some(SET_KIND) {
         let file = SetPolicyFile::from_json(&text, &origin, world)?;
-        Ok(Box::new(SetPolicyController::new(file.policy)))
+        let controller = SetPolicyController::new(file.policy)
+            .with_supervisor_config(SupervisorConfig::for_world(world))
+            .map_err(|e| PolicyFileError::Mismatch {
+                path: origin.clone(),
+                what: "the list input's supervisor".into(),
+                file: e.to_string(),
+                expected: "a sound noise bound".into(),
+            })?;
+        Ok(Box::new(controller))
     } else {
         let file = PolicyFile::from_json(&text, &origin, world)?;
         Ok(Box::new(PolicyController::from_file(file)))

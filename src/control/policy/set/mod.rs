@@ -15,7 +15,7 @@ pub mod features;
 pub mod file;
 
 pub use controller::SetPolicyController;
-pub use features::{SetFeatures, NEIGHBOURS_MAX, OWN_DIM, PAIR_DIM};
+pub use features::{SetFeatures, LEGACY_PAIR_DIM, NEIGHBOURS_MAX, OWN_DIM, PAIR_DIM};
 pub use file::{load_policy_controller, SetEvaluation, SetPolicyFile, TrafficFigures, SET_KIND};
 
 use crate::nn::{NnError, SetBatch, SetNet, SetScratch, SetSizes};
@@ -48,6 +48,11 @@ pub struct SetPolicy {
     pub net: SetNet,
     /// Shared log standard deviation of the command (m/s^2), in [`LOG_STD_RANGE`].
     pub log_std: f32,
+    /// The network reads the supervisor's priority list (the last pair feature): its
+    /// controller keeps the list ([`SetFeatures::keep_list`]). Off, that input is 0 (files
+    /// made before it, and policies trained without it).
+    #[serde(default)]
+    pub list_input: bool,
 }
 
 impl SetPolicy {
@@ -72,7 +77,19 @@ impl SetPolicy {
         Ok(Self {
             net: SetNet::new(sizes, 0.01, rng)?,
             log_std,
+            list_input: false,
         })
+    }
+
+    /// A network made for the [`LEGACY_PAIR_DIM`] pair features of older files, given the
+    /// list input with a zero weight: the same function of every scene (the new input adds
+    /// exactly zero to each first-layer sum), ready to learn the list. Other sizes pass
+    /// through unchanged.
+    pub fn widen_legacy(&mut self) -> Result<(), NnError> {
+        if self.net.sizes().pair_dim == LEGACY_PAIR_DIM {
+            self.net = self.net.with_zero_pair_inputs(PAIR_DIM - LEGACY_PAIR_DIM)?;
+        }
+        Ok(())
     }
 
     /// Checks sizes and the log-std of a loaded policy.

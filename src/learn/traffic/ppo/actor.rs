@@ -4,6 +4,7 @@
 use super::credit::{VehicleCritic, VehicleCriticScratch};
 use super::critic::{scene_features, Critic, CriticScratch, SCENE_DIM};
 use crate::control::policy::set::{SetFeatures, SetPolicy};
+use crate::control::supervisor::SupervisorConfig;
 use crate::control::SceneVehicle;
 use crate::nn::{gaussian, SetScratch};
 use nalgebra::DMatrix;
@@ -57,6 +58,10 @@ impl Decision {
         flow_vph: f64,
         rng: &mut R,
     ) {
+        if actor.policy.list_input && !self.features.keeps_list() {
+            // A rollout that did not set the list's supervisor: the default world's.
+            let _ = self.features.keep_list(SupervisorConfig::default());
+        }
         self.features.build(scene, cycle);
         self.scene = scene_features(queues, scene.len(), flow_vph);
         match actor.vehicle_critic {
@@ -80,6 +85,7 @@ impl Decision {
         self.log_prob.clear();
         self.command_mps2.clear();
         if scene.is_empty() {
+            self.features.follow(scene, &self.command_mps2);
             return;
         }
         let raw = self.raw.get_or_insert_with(|| DMatrix::zeros(0, 0));
@@ -95,5 +101,6 @@ impl Decision {
             self.log_prob.push(gaussian::log_prob(&[m, log_std], &[a]));
             self.command_mps2.push(f64::from(a));
         }
+        self.features.follow(scene, &self.command_mps2);
     }
 }

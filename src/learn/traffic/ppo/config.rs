@@ -151,6 +151,16 @@ pub struct PpoConfig {
     #[arg(long, value_name = "R")]
     #[serde(default)]
     pub ppo_val_low_flow_max_ratio: Option<f64>,
+    /// Give the policy the supervisor's priority list as an input (each pair: is the other
+    /// vehicle ahead of this one in the list a supervisor behind the policy holds, +1, or
+    /// behind, -1). A network without it (an initial file made before it) gets the input with
+    /// a zero weight, so PPO starts from the same function; rollouts keep the list with a
+    /// shadow supervisor when they run bare, and the file records it. Meant for the supervised
+    /// policy's price: the network proposes commands without knowing whom the supervisor
+    /// lets through first.
+    #[arg(long)]
+    #[serde(default)]
+    pub ppo_list_input: bool,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,

@@ -238,6 +238,12 @@ pub fn run_real<R: Rng + ?Sized>(
         proposed: Vec::new(),
         corrected: Vec::new(),
     };
+    if actor.policy.list_input {
+        // The list of a supervisor of this world, real or not.
+        r.decision
+            .features
+            .keep_list(SupervisorConfig::for_world(&s.world))?;
+    }
     let mut episode_end = EpisodeEnd::Truncated;
     let mut scene = Vec::new();
     match ep.source {

@@ -210,6 +210,9 @@ impl PpoTrainer {
             }
         };
         let mut policy = init.policy;
+        if opts.ppo.ppo_list_input {
+            policy.list_input = true;
+        }
         if let Some(ls) = opts.ppo.ppo_log_std {
             policy.log_std = ls.clamp(LOG_STD_RANGE[0], LOG_STD_RANGE[1]);
         }
