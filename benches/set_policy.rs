@@ -6,7 +6,9 @@
 //! `cargo bench --bench set_policy`.
 //!
 //! The set policy is the shipped `policies/traffic.json` when it loads, else a freshly
-//! initialised one of the same sizes (the cost does not depend on the weights).
+//! initialised one of the same sizes (the cost does not depend on the weights); it is timed
+//! as it is and with the list input on (`--ppo-list-input`: the shadow supervisor's list
+//! update each cycle).
 
 use crossway::control::policy::set::{
     SetFeatures, SetPolicy, SetPolicyController, SetPolicyFile, POLICY_SET_SIZES,
@@ -111,15 +113,24 @@ fn main() {
         .collect();
     let mut eight_slot = PolicyController::load(&root.join("policies/ma-ppo.json"), &world)
         .unwrap_or_else(|e| panic!("{e}"));
+    // The same network reading the supervisor's list (`--ppo-list-input`): the shadow
+    // supervisor's list update is the extra cost.
+    let mut listed = SetPolicyController::new(SetPolicy {
+        list_input: true,
+        ..policy.clone()
+    });
     let mut set = SetPolicyController::new(policy);
     // Interleave the two so both see the same machine load.
     let mut set_times = Vec::new();
     let mut slot_times = Vec::new();
     let mut set_on_eight_times = Vec::new();
     let mut set_real_times = Vec::new();
+    let (mut listed_times, mut listed_real_times) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         set_times.extend(time_decisions(&mut set, &scenes));
         set_real_times.extend(time_decisions(&mut set, &real));
+        listed_times.extend(time_decisions(&mut listed, &scenes));
+        listed_real_times.extend(time_decisions(&mut listed, &real));
         slot_times.extend(time_decisions(&mut eight_slot, &eight));
         set_on_eight_times.extend(time_decisions(&mut set, &eight));
     }
@@ -133,6 +144,14 @@ fn main() {
             real.len()
         ),
         &set_real_times,
+    );
+    report(
+        &format!("set policy with the list input, dense {SCENE_VEHICLES}-vehicle scenes"),
+        &listed_times,
+    );
+    report(
+        "set policy with the list input, open traffic",
+        &listed_real_times,
     );
     report(
         "set policy decide, paper's 8-vehicle scenes",
