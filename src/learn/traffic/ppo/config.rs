@@ -78,6 +78,13 @@ pub struct PpoConfig {
     #[arg(long)]
     #[serde(default)]
     pub ppo_supervised: bool,
+    /// Open-traffic episodes behind the supervisor (as `--ppo-supervised`), the paper's
+    /// waves bare: the waves carry the bare-safety target (99% of them bare) and their
+    /// collisions stay visible to PPO, open traffic is where the supervised delay is
+    /// measured. Implied for every episode by `--ppo-supervised`.
+    #[arg(long)]
+    #[serde(default)]
+    pub ppo_supervised_traffic: bool,
     /// With `--ppo-supervised`: cost of each command the supervisor replaced (s of delay, as
     /// a vehicle-step costs 0.1 s), so the policy also learns to propose safe commands and
     /// stays safe bare. Charged to the team reward (under `--ppo-credit vehicle` the

@@ -758,3 +758,60 @@ fn an_iterate_below_a_floor_costs_a_thousand_and_no_floor_costs_nothing() {
     assert_eq!(floors_cost(&floors, 0.991, Some(1.001)), 1e3);
     assert_eq!(floors_cost(&floors, 0.989, Some(f64::NAN)), 2e3);
 }
+
+/// `--ppo-supervised-traffic` puts open traffic behind the supervisor and leaves the waves
+/// bare; `--ppo-list-input` rollouts carry the list (some pairs +-1), rollouts without it 0.
+#[test]
+fn supervised_traffic_leaves_the_waves_bare_and_list_rollouts_carry_the_list() {
+    use super::real_rollout::{run_real, RealEpisode, RealSettings};
+    use super::trainer::episode_settings;
+    use crate::control::policy::set::PAIR_DIM;
+    use crate::control::supervisor::SupervisorConfig;
+    use crate::learn::traffic::collect::Source;
+    let world = WorldParams::default();
+    let bare = real_settings(world);
+    let sup = RealSettings {
+        supervisor: Some(SupervisorConfig::for_world(&world)),
+        ..bare
+    };
+    let traffic = Source::Traffic {
+        flow_vph: 3600.0,
+        duration_s: 30.0,
+    };
+    let on = tiny_options_with(Algo::Ppo, &["--ppo-supervised-traffic"]).ppo;
+    let off = tiny_options_with(Algo::Ppo, &[]).ppo;
+    assert!(episode_settings(&on, traffic, &bare, &sup)
+        .supervisor
+        .is_some());
+    assert!(episode_settings(&on, Source::Wave, &bare, &sup)
+        .supervisor
+        .is_none());
+    assert!(episode_settings(&off, traffic, &bare, &sup)
+        .supervisor
+        .is_none());
+    let mut p = policy();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let critic = Critic::new(&mut rng).expect("critic");
+    let ep = RealEpisode {
+        source: traffic,
+        seed: 4,
+        warmup_s: 0.0,
+    };
+    let list_entries = |p: &SetPolicy, s: &RealSettings| -> Vec<f32> {
+        let actor = team_actor(p, &critic);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let out = run_real(&ep, &actor, s, &mut rng).expect("runs");
+        out.samples
+            .pairs
+            .chunks_exact(PAIR_DIM)
+            .map(|row| row[PAIR_DIM - 1])
+            .collect()
+    };
+    assert!(list_entries(&p, &sup).iter().all(|&x| x == 0.0));
+    p.list_input = true;
+    for s in [&bare, &sup] {
+        let entries = list_entries(&p, s);
+        assert!(entries.iter().all(|&x| [-1.0, 0.0, 1.0].contains(&x)));
+        assert!(entries.contains(&1.0) && entries.contains(&-1.0));
+    }
+}

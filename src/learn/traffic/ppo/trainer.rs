@@ -371,6 +371,13 @@ impl PpoTrainer {
             collision_penalty_s: p.ppo_collision_penalty_s,
             shield_targets: p.ppo_shield_coef > 0.0,
         };
+        // `--ppo-supervised-traffic`: open traffic behind the supervisor, waves bare.
+        let supervised_traffic = RealSettings {
+            supervisor: Some(SupervisorConfig::for_world(&self.opts.world)),
+            ..settings
+        };
+        let settings_of =
+            |ep: &RealEpisode| episode_settings(&p, ep.source, &settings, &supervised_traffic);
         let actor = Actor {
             policy: &self.ck.policy,
             critic: &self.ck.critic,
@@ -386,7 +393,7 @@ impl PpoTrainer {
             part.iter()
                 .map(|(k, ep)| {
                     let mut rng = stream_rng(seed, NOISE_STREAM, u64::from(it), *k as u64);
-                    run_real(ep, &actor, &settings, &mut rng)
+                    run_real(ep, &actor, settings_of(ep), &mut rng)
                 })
                 .collect::<Result<Vec<_>, _>>()
         });
@@ -764,12 +771,28 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(0.0..=1.0).contains(&p.ppo_replay_failed_waves) {
         return bad("--ppo-replay-failed-waves must be in [0, 1]");
     }
-    if p.ppo_intervention_cost_s > 0.0 && !p.ppo_supervised {
+    if p.ppo_intervention_cost_s > 0.0 && !(p.ppo_supervised || p.ppo_supervised_traffic) {
         return bad(
-            "--ppo-intervention-cost-s needs --ppo-supervised (a bare run has no interventions)",
+            "--ppo-intervention-cost-s needs --ppo-supervised or --ppo-supervised-traffic (a bare run has no interventions)",
         );
     }
     Ok(())
+}
+
+/// The settings an episode of `source` runs with: `supervised` (behind the supervisor) for
+/// open traffic under `--ppo-supervised-traffic`, else `settings` (behind the supervisor
+/// only under `--ppo-supervised`).
+pub(crate) fn episode_settings<'a>(
+    p: &PpoConfig,
+    source: Source,
+    settings: &'a RealSettings,
+    supervised: &'a RealSettings,
+) -> &'a RealSettings {
+    if p.ppo_supervised_traffic && source != Source::Wave {
+        supervised
+    } else {
+        settings
+    }
 }
 
 /// `band`'s figures for `policy`, their mean ratio to `reference` (the initial policy's,
@@ -815,6 +838,12 @@ fn method_notes(p: &PpoConfig) -> String {
     let mut notes = String::new();
     if p.ppo_shield_coef > 0.0 {
         notes += &format!("; shield imitation, weight {}", p.ppo_shield_coef);
+    }
+    if p.ppo_supervised_traffic && !p.ppo_supervised {
+        notes += "; open traffic behind the supervisor, the waves bare";
+    }
+    if p.ppo_list_input {
+        notes += "; the supervisor's list as an input";
     }
     if p.ppo_replay_failed_waves > 0.0 {
         notes += &format!(
