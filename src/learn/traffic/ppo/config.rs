@@ -85,6 +85,12 @@ pub struct PpoConfig {
     #[arg(long)]
     #[serde(default)]
     pub ppo_supervised_traffic: bool,
+    /// A share P of the open-traffic episodes behind the supervisor (drawn per episode),
+    /// the rest bare, the waves bare: the supervised delay is taught while bare collisions
+    /// in traffic stay visible to PPO. `--ppo-supervised-traffic` is P = 1. 0: off.
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    #[serde(default)]
+    pub ppo_supervised_traffic_share: f64,
     /// With `--ppo-supervised`: cost of each command the supervisor replaced (s of delay, as
     /// a vehicle-step costs 0.1 s), so the policy also learns to propose safe commands and
     /// stays safe bare. Charged to the team reward (under `--ppo-credit vehicle` the
@@ -171,6 +177,19 @@ pub struct PpoConfig {
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,
+}
+
+impl PpoConfig {
+    /// Share of the open-traffic episodes behind the supervisor under
+    /// `--ppo-supervised-traffic` (1) or `--ppo-supervised-traffic-share` (0: none; every
+    /// episode under `--ppo-supervised`, which does not go through this).
+    pub fn supervised_traffic_share(&self) -> f64 {
+        if self.ppo_supervised_traffic {
+            1.0
+        } else {
+            self.ppo_supervised_traffic_share
+        }
+    }
 }
 
 fn default_high_flow_warmup_s() -> f64 {

@@ -760,7 +760,7 @@ fn an_iterate_below_a_floor_costs_a_thousand_and_no_floor_costs_nothing() {
 }
 
 /// `--ppo-supervised-traffic` puts open traffic behind the supervisor and leaves the waves
-/// bare; `--ppo-list-input` rollouts carry the list (some pairs +-1), rollouts without it 0.
+/// bare (`--ppo-supervised-traffic-share 0.5` half of it); `--ppo-list-input` rollouts carry the list (some pairs +-1), rollouts without it 0.
 #[test]
 fn supervised_traffic_leaves_the_waves_bare_and_list_rollouts_carry_the_list() {
     use super::real_rollout::{run_real, RealEpisode, RealSettings};
@@ -780,15 +780,19 @@ fn supervised_traffic_leaves_the_waves_bare_and_list_rollouts_carry_the_list() {
     };
     let on = tiny_options_with(Algo::Ppo, &["--ppo-supervised-traffic"]).ppo;
     let off = tiny_options_with(Algo::Ppo, &[]).ppo;
-    assert!(episode_settings(&on, traffic, &bare, &sup)
-        .supervisor
-        .is_some());
-    assert!(episode_settings(&on, Source::Wave, &bare, &sup)
-        .supervisor
-        .is_none());
-    assert!(episode_settings(&off, traffic, &bare, &sup)
-        .supervisor
-        .is_none());
+    let half = tiny_options_with(Algo::Ppo, &["--ppo-supervised-traffic-share", "0.5"]).ppo;
+    let behind = |p: &super::config::PpoConfig, source: Source, draw: f64| {
+        episode_settings(p, source, draw, &bare, &sup)
+            .supervisor
+            .is_some()
+    };
+    for draw in [0.0, 0.49, 0.51, 0.999] {
+        assert!(behind(&on, traffic, draw));
+        assert!(!behind(&on, Source::Wave, draw));
+        assert!(!behind(&off, traffic, draw));
+        assert_eq!(behind(&half, traffic, draw), draw < 0.5);
+        assert!(!behind(&half, Source::Wave, draw));
+    }
     let mut p = policy();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let critic = Critic::new(&mut rng).expect("critic");

@@ -42,6 +42,7 @@ const PLAN_STREAM: u64 = 0x770;
 const NOISE_STREAM: u64 = 0x771;
 const SHUFFLE_STREAM: u64 = 0x772;
 const VIRTUAL_STREAM: u64 = 0x773;
+const SUPERVISED_STREAM: u64 = 0x774;
 /// Tag of a PPO checkpoint (`stage` field).
 pub const PPO_STAGE: &str = "ppo";
 
@@ -376,8 +377,10 @@ impl PpoTrainer {
             supervisor: Some(SupervisorConfig::for_world(&self.opts.world)),
             ..settings
         };
-        let settings_of =
-            |ep: &RealEpisode| episode_settings(&p, ep.source, &settings, &supervised_traffic);
+        let settings_of = |k: usize, ep: &RealEpisode| {
+            let draw: f64 = stream_rng(seed, SUPERVISED_STREAM, u64::from(it), k as u64).random();
+            episode_settings(&p, ep.source, draw, &settings, &supervised_traffic)
+        };
         let actor = Actor {
             policy: &self.ck.policy,
             critic: &self.ck.critic,
@@ -393,7 +396,7 @@ impl PpoTrainer {
             part.iter()
                 .map(|(k, ep)| {
                     let mut rng = stream_rng(seed, NOISE_STREAM, u64::from(it), *k as u64);
-                    run_real(ep, &actor, settings_of(ep), &mut rng)
+                    run_real(ep, &actor, settings_of(*k, ep), &mut rng)
                 })
                 .collect::<Result<Vec<_>, _>>()
         });
@@ -771,7 +774,11 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(0.0..=1.0).contains(&p.ppo_replay_failed_waves) {
         return bad("--ppo-replay-failed-waves must be in [0, 1]");
     }
-    if p.ppo_intervention_cost_s > 0.0 && !(p.ppo_supervised || p.ppo_supervised_traffic) {
+    if !(0.0..=1.0).contains(&p.ppo_supervised_traffic_share) {
+        return bad("--ppo-supervised-traffic-share must be in [0, 1]");
+    }
+    if p.ppo_intervention_cost_s > 0.0 && !(p.ppo_supervised || p.supervised_traffic_share() > 0.0)
+    {
         return bad(
             "--ppo-intervention-cost-s needs --ppo-supervised or --ppo-supervised-traffic (a bare run has no interventions)",
         );
@@ -779,16 +786,18 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     Ok(())
 }
 
-/// The settings an episode of `source` runs with: `supervised` (behind the supervisor) for
-/// open traffic under `--ppo-supervised-traffic`, else `settings` (behind the supervisor
-/// only under `--ppo-supervised`).
+/// The settings an episode of `source` runs with, given its draw (uniform in [0, 1)):
+/// `supervised` (behind the supervisor) for open traffic whose draw is below the supervised
+/// share (`--ppo-supervised-traffic[-share]`), else `settings` (behind the supervisor only
+/// under `--ppo-supervised`).
 pub(crate) fn episode_settings<'a>(
     p: &PpoConfig,
     source: Source,
+    draw: f64,
     settings: &'a RealSettings,
     supervised: &'a RealSettings,
 ) -> &'a RealSettings {
-    if p.ppo_supervised_traffic && source != Source::Wave {
+    if source != Source::Wave && draw < p.supervised_traffic_share() {
         supervised
     } else {
         settings
@@ -839,8 +848,11 @@ fn method_notes(p: &PpoConfig) -> String {
     if p.ppo_shield_coef > 0.0 {
         notes += &format!("; shield imitation, weight {}", p.ppo_shield_coef);
     }
-    if p.ppo_supervised_traffic && !p.ppo_supervised {
-        notes += "; open traffic behind the supervisor, the waves bare";
+    if p.supervised_traffic_share() > 0.0 && !p.ppo_supervised {
+        notes += &format!(
+            "; {} of the open traffic behind the supervisor, the waves bare",
+            p.supervised_traffic_share()
+        );
     }
     if p.ppo_list_input {
         notes += "; the supervisor's list as an input";
