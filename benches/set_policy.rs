@@ -7,13 +7,14 @@
 //!
 //! The set policy is the shipped `policies/traffic.json` when it loads, else a freshly
 //! initialised one of the same sizes (the cost does not depend on the weights); it is timed
-//! as it is and with the list input on (`--ppo-list-input`: the shadow supervisor's list
+//! as it is and with the list input off (`--ppo-list-input` adds the shadow supervisor's list
 //! update each cycle).
 
 use crossway::control::policy::set::{
     SetFeatures, SetPolicy, SetPolicyController, SetPolicyFile, POLICY_SET_SIZES,
 };
 use crossway::control::policy::PolicyController;
+use crossway::control::supervisor::{Supervisor, SupervisorConfig};
 use crossway::control::{initial_scene, Controller, Scene, SceneVehicle};
 use crossway::nn::SetSizes;
 use crossway::scenario::{EpisodeSpec, WorldParams};
@@ -50,6 +51,35 @@ fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Ve
             let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
             black_box((&r, &accel));
         }));
+    }
+    samples
+}
+
+/// As [`time_decisions`], the controller behind a supervisor that gives it its priority list
+/// each cycle (`supervised:policy`, the coordinator's chain); only the controller's decision
+/// is timed, not the supervisor's pass after it.
+fn time_supervised_decisions(
+    ctrl: &mut dyn Controller,
+    scenes: &[Vec<SceneVehicle>],
+) -> Vec<Sample> {
+    let mut supervisor =
+        Supervisor::new(SupervisorConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let mut accel = vec![0.0; 64];
+    let mut samples = Vec::with_capacity(DECISIONS);
+    for (k, s) in scenes.iter().cycle().take(2_000 + DECISIONS).enumerate() {
+        let view = Scene {
+            vehicles: s,
+            cycle: k as u64,
+        };
+        ctrl.observe_priority_list(supervisor.priority_keys());
+        let t = timed(|| {
+            let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
+            black_box((&r, &accel));
+        });
+        supervisor.supervise(s, &mut accel[..s.len()]);
+        if k >= 2_000 {
+            samples.push(t);
+        }
     }
     samples
 }
@@ -105,6 +135,10 @@ fn main() {
         Ok(sizes) => fresh_of_sizes(&sizes),
         Err(_) => shipped_or_fresh(root, &world),
     };
+    println!(
+        "list input (the supervisor's priority list): {}",
+        if policy.list_input { "on" } else { "off" }
+    );
     let scenes = dense_scenes();
     let real = traffic_scenes();
     let real_mean = real.iter().map(|s| s.len()).sum::<usize>() as f64 / real.len().max(1) as f64;
@@ -113,10 +147,10 @@ fn main() {
         .collect();
     let mut eight_slot = PolicyController::load(&root.join("policies/ma-ppo.json"), &world)
         .unwrap_or_else(|e| panic!("{e}"));
-    // The same network reading the supervisor's list (`--ppo-list-input`): the shadow
-    // supervisor's list update is the extra cost.
-    let mut listed = SetPolicyController::new(SetPolicy {
-        list_input: true,
+    // The same network without the supervisor's list (a file made without
+    // `--ppo-list-input`): the shadow supervisor's list update is the difference.
+    let mut unlisted = SetPolicyController::new(SetPolicy {
+        list_input: false,
         ..policy.clone()
     });
     let mut set = SetPolicyController::new(policy);
@@ -126,11 +160,14 @@ fn main() {
     let mut set_on_eight_times = Vec::new();
     let mut set_real_times = Vec::new();
     let (mut listed_times, mut listed_real_times) = (Vec::new(), Vec::new());
+    let (mut given_times, mut given_real_times) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         set_times.extend(time_decisions(&mut set, &scenes));
         set_real_times.extend(time_decisions(&mut set, &real));
-        listed_times.extend(time_decisions(&mut listed, &scenes));
-        listed_real_times.extend(time_decisions(&mut listed, &real));
+        listed_times.extend(time_decisions(&mut unlisted, &scenes));
+        given_times.extend(time_supervised_decisions(&mut set, &scenes));
+        given_real_times.extend(time_supervised_decisions(&mut set, &real));
+        listed_real_times.extend(time_decisions(&mut unlisted, &real));
         slot_times.extend(time_decisions(&mut eight_slot, &eight));
         set_on_eight_times.extend(time_decisions(&mut set, &eight));
     }
@@ -146,11 +183,21 @@ fn main() {
         &set_real_times,
     );
     report(
-        &format!("set policy with the list input, dense {SCENE_VEHICLES}-vehicle scenes"),
+        &format!(
+            "  the same given the list by its supervisor, dense {SCENE_VEHICLES}-vehicle scenes"
+        ),
+        &given_times,
+    );
+    report(
+        "  the same given the list by its supervisor, open traffic",
+        &given_real_times,
+    );
+    report(
+        &format!("  the same without the list input, dense {SCENE_VEHICLES}-vehicle scenes"),
         &listed_times,
     );
     report(
-        "set policy with the list input, open traffic",
+        "  the same without the list input, open traffic",
         &listed_real_times,
     );
     report(

@@ -133,6 +133,12 @@ pub trait Controller: Send {
     /// Forget per-episode state (warm starts, reservations) before a new episode.
     fn reset(&mut self) {}
 
+    /// The priority list of the supervisor behind this controller after the last cycle
+    /// (keys, first = cleared first), given before [`Controller::decide`] by whatever
+    /// supervises it (`supervised:NAME`, the coordinator's chain). Only a set policy with the
+    /// list input reads it; the default ignores it.
+    fn observe_priority_list(&mut self, _keys: &[usize]) {}
+
     /// Writes one command (m/s^2) per vehicle of `scene` into `accel_mps2` (same order and
     /// length). Commands beyond [-5, 5] are clamped once, at the coordinator's output.
     fn decide(

@@ -286,11 +286,8 @@ impl Supervisor {
         assign_orders(&inputs, list, &mut self.order_scratch, &mut self.pairs);
     }
 
-    /// The proposed commands within the limits, and each vehicle's upper stopping point
-    /// one cycle on at full acceleration.
-    fn reach(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
-        let noise = self.config.noise;
-        let mut up = [0.0; HORIZON_STEPS + 1];
+    /// The proposed commands within the limits (the controller's intent the list follows).
+    fn propose(&mut self, accel_mps2: &[f64]) {
         self.proposed.clear();
         self.proposed.extend(accel_mps2.iter().map(|&a| {
             if a.is_finite() {
@@ -299,6 +296,14 @@ impl Supervisor {
                 -ACCEL_MAX_MPS2
             }
         }));
+    }
+
+    /// The proposed commands within the limits, and each vehicle's upper stopping point
+    /// one cycle on at full acceleration.
+    fn reach(&mut self, vehicles: &[SceneVehicle], accel_mps2: &[f64]) {
+        let noise = self.config.noise;
+        let mut up = [0.0; HORIZON_STEPS + 1];
+        self.propose(accel_mps2);
         self.reach_stop.clear();
         for (i, v) in vehicles.iter().enumerate() {
             if self.valid[i] {
@@ -382,7 +387,7 @@ impl Supervisor {
         let n = vehicles.len().min(accel_mps2.len());
         let vehicles = &vehicles[..n];
         self.prepare(vehicles);
-        self.reach(vehicles, &accel_mps2[..n]);
+        self.propose(&accel_mps2[..n]);
         self.order(vehicles, true, true);
     }
 

@@ -47,6 +47,8 @@ impl Controller for Supervised {
         scene: &Scene<'_>,
         accel_mps2: &mut [f64],
     ) -> Result<DecisionInfo, ControlError> {
+        self.inner
+            .observe_priority_list(self.supervisor.priority_keys());
         let info = self.inner.decide(scene, accel_mps2)?;
         self.supervisor.supervise(scene.vehicles, accel_mps2);
         Ok(info)

@@ -241,6 +241,17 @@ impl FallbackChain {
         };
         self.scratch.clear();
         self.scratch.resize(accel_mps2.len(), 0.0);
+        if let Some(s) = &self.supervisor {
+            // The list the supervisor holds after the last cycle, for a policy that reads it.
+            let keys = s.priority_keys();
+            for c in self
+                .links
+                .iter_mut()
+                .filter_map(|l| l.controller.as_mut().ok())
+            {
+                c.observe_priority_list(keys);
+            }
+        }
         for link in &mut self.links {
             let controller = match link.controller.as_mut() {
                 Ok(c) => c,

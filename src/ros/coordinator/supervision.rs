@@ -42,6 +42,11 @@ impl CycleSupervisor {
         self.supervisor.reset();
     }
 
+    /// The priority list after the last supervised cycle (keys, first = cleared first).
+    pub fn priority_keys(&self) -> &[usize] {
+        self.supervisor.priority_keys()
+    }
+
     /// Replaces, in place, every command of `accel_mps2` (one per scene vehicle) that
     /// would break the property; says what it did and how long it took.
     pub fn supervise(

@@ -80,6 +80,12 @@ impl Controller for SetPolicyController {
         self.buffers.features.reset();
     }
 
+    fn observe_priority_list(&mut self, keys: &[usize]) {
+        if self.policy.list_input {
+            self.buffers.features.supply_list(keys);
+        }
+    }
+
     fn decide(
         &mut self,
         scene: &Scene<'_>,
@@ -176,6 +182,58 @@ mod tests {
         assert!(plain.iter().any(|&a| a <= 0.5));
         for (&p, &r) in plain.iter().zip(&raised) {
             assert_eq!(r, if p > 0.5 { ACCEL_MAX_MPS2 } else { p });
+        }
+    }
+
+    /// Behind a supervisor, the list the supervisor supplies and the list the shadow keeps
+    /// give the same commands, bit for bit; and the list changes them.
+    #[test]
+    fn a_supplied_list_gives_the_commands_of_the_shadows_list() {
+        use crate::control::supervisor::{Supervised, Supervisor};
+        use crate::eval::traffic::scene_of;
+        use crate::scenario::traffic::{Demand, TrafficConfig, TrafficSim};
+        let mut policy = controller().policy().clone();
+        policy.list_input = true;
+        let config = SupervisorConfig::default();
+        let mut supplied =
+            Supervised::new(Box::new(SetPolicyController::new(policy.clone())), config)
+                .expect("sound");
+        let mut shadowed = SetPolicyController::new(policy.clone());
+        let mut supervisor = Supervisor::new(config).expect("sound");
+        let mut unlisted_supervisor = Supervisor::new(config).expect("sound");
+        let mut unlisted = SetPolicyController::new(SetPolicy {
+            list_input: false,
+            ..policy
+        });
+        let demand = Demand::new(3600.0).expect("flow");
+        let mut sim = TrafficSim::new(TrafficConfig::new(demand, 5));
+        let (mut scene, mut a, mut b, mut c) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut differs = 0;
+        for _ in 0..400 {
+            scene_of(sim.vehicles(), &mut scene);
+            let view = Scene {
+                vehicles: &scene,
+                cycle: sim.step_index(),
+            };
+            for v in [&mut a, &mut b, &mut c] {
+                v.clear();
+                v.resize(scene.len(), 0.0);
+            }
+            supplied.decide(&view, &mut a).expect("decides");
+            shadowed.decide(&view, &mut b).expect("decides");
+            supervisor.supervise(&scene, &mut b);
+            unlisted.decide(&view, &mut c).expect("decides");
+            unlisted_supervisor.supervise(&scene, &mut c);
+            assert_same_bits(&a, &b);
+            differs += usize::from(a.iter().zip(&c).any(|(x, y)| (x - y).abs() > 1e-6));
+            sim.step(&a);
+        }
+        assert!(differs > 0, "the list input changed no command");
+    }
+
+    fn assert_same_bits(a: &[f64], b: &[f64]) {
+        for (x, y) in a.iter().zip(b) {
+            assert_eq!(x.to_bits(), y.to_bits(), "{x} against {y}");
         }
     }
 

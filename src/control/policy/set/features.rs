@@ -115,6 +115,11 @@ pub struct SetFeatures {
     scene_priority: Vec<f64>,
     /// The shadow supervisor that keeps the list (None: the list input is 0).
     list: Option<Supervisor>,
+    /// The list given for this cycle by the supervisor behind the controller
+    /// ([`SetFeatures::supply_list`]), used in place of the shadow's.
+    supplied: Vec<usize>,
+    /// Whether a list was given for the cycle being decided.
+    supplied_now: bool,
     /// Place in the list of each vehicle of the scene being appended (`usize::MAX`: not in it).
     scene_rank: Vec<usize>,
     rank_of_key: HashMap<usize, usize>,
@@ -132,7 +137,21 @@ impl SetFeatures {
         if let Some(list) = self.list.as_mut() {
             list.reset();
         }
+        self.supplied.clear();
+        self.supplied_now = false;
         self.clear();
+    }
+
+    /// The list of the supervisor the controller runs behind, after the last cycle: this
+    /// cycle's observation reads it, and the shadow does no work ([`SetFeatures::follow`]
+    /// leaves it alone). It is the list the shadow would hold, without computing it again;
+    /// a shadow skipped this way falls behind, so give it every cycle or never.
+    pub fn supply_list(&mut self, keys: &[usize]) {
+        if self.list.is_some() {
+            self.supplied.clear();
+            self.supplied.extend_from_slice(keys);
+            self.supplied_now = true;
+        }
     }
 
     /// Keeps the supervisor's priority list from now on (a shadow supervisor under
@@ -150,6 +169,9 @@ impl SetFeatures {
     /// After deciding `scene`: the list follows the proposed commands `accel_mps2` as the
     /// supervisor's would (nothing when the list is not kept).
     pub fn follow(&mut self, scene: &[SceneVehicle], accel_mps2: &[f64]) {
+        if std::mem::take(&mut self.supplied_now) {
+            return;
+        }
         if let Some(list) = self.list.as_mut() {
             list.follow(scene, accel_mps2);
         }
@@ -162,13 +184,14 @@ impl SetFeatures {
         let Some(list) = self.list.as_ref() else {
             return;
         };
-        self.rank_of_key.clear();
-        self.rank_of_key.extend(
+        let keys = if self.supplied_now {
+            &self.supplied[..]
+        } else {
             list.priority_keys()
-                .iter()
-                .enumerate()
-                .map(|(r, &k)| (k, r)),
-        );
+        };
+        self.rank_of_key.clear();
+        self.rank_of_key
+            .extend(keys.iter().enumerate().map(|(r, &k)| (k, r)));
         for (rank, v) in self.scene_rank.iter_mut().zip(scene) {
             if let Some(&r) = self.rank_of_key.get(&v.key) {
                 *rank = r;
