@@ -28,8 +28,9 @@ const EXACT_TOLERANCE_MPS2: f64 = 5e-5;
 /// The recorded commands.
 const RECORDED: &str = "tests/data/shipped_commands.json";
 /// The policies checked.
-const SET_POLICIES: [&str; 15] = [
+const SET_POLICIES: [&str; 16] = [
     "policies/traffic.json",
+    "policies/traffic-stage13.json",
     "policies/traffic-stage12.json",
     "policies/traffic-stage11.json",
     "policies/traffic-stage10.json",
