@@ -174,6 +174,12 @@ pub struct PpoConfig {
     #[arg(long)]
     #[serde(default)]
     pub ppo_list_input: bool,
+    /// Factor on the policy's step size for the list input's first-layer weights (the
+    /// new input of a trained network starts at zero, and at a fine-tuning step size it
+    /// stays near zero, while a larger step for every weight breaks the trained function).
+    #[arg(long, value_name = "K", default_value_t = 1.0)]
+    #[serde(default = "default_list_lr_scale")]
+    pub ppo_list_lr_scale: f32,
     /// Validation every N iterations (and at the last).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub ppo_eval_every: u32,
@@ -190,6 +196,10 @@ impl PpoConfig {
             self.ppo_supervised_traffic_share
         }
     }
+}
+
+fn default_list_lr_scale() -> f32 {
+    1.0
 }
 
 fn default_high_flow_warmup_s() -> f64 {

@@ -618,6 +618,7 @@ fn a_shadow_supervisor_records_its_replacements_and_the_update_imitates_them() {
         lr_log_std: 0.0,
         target_kl: 0.0,
         shield_coef: 1.0,
+        list_lr_scale: 1.0,
     };
     let stats = update(
         &mut p,
@@ -818,4 +819,30 @@ fn supervised_traffic_leaves_the_waves_bare_and_list_rollouts_carry_the_list() {
         assert!(entries.iter().all(|&x| [-1.0, 0.0, 1.0].contains(&x)));
         assert!(entries.contains(&1.0) && entries.contains(&-1.0));
     }
+}
+
+/// `--ppo-list-lr-scale K`: the list input's weights (the encoder's last input column) move K
+/// times the step, every other weight as it was.
+#[test]
+fn the_list_step_scale_moves_only_the_list_weights_k_times() {
+    use super::update::{list_column, scale_list_step};
+    let mut net = policy().net;
+    let range = list_column(&net);
+    assert_eq!(range.len(), net.sizes().encoder_hidden);
+    let before: Vec<f32> = net.encoder().params().to_vec();
+    // A step of +0.01 on every encoder weight, then the list's scaled by 5.
+    let (encoder, _) = net.parts_mut();
+    encoder.params_mut().iter_mut().for_each(|w| *w += 0.01);
+    scale_list_step(&mut net, &before[range.clone()], 5.0);
+    for (k, (&after, &b)) in net.encoder().params().iter().zip(&before).enumerate() {
+        let want = if range.contains(&k) { 0.05 } else { 0.01 };
+        assert!((after - b - want).abs() < 1e-6, "weight {k}: {}", after - b);
+    }
+    // The column is the last pair feature's: in the layer's weights, input own + pair - 1.
+    let s = net.sizes();
+    let w = net.encoder().layer_weights(0);
+    assert_eq!(w.ncols(), s.own_dim + s.pair_dim);
+    let last = w.column(s.own_dim + s.pair_dim - 1);
+    let flat = &net.encoder().params()[range];
+    assert!(last.iter().zip(flat).all(|(a, b)| a == b));
 }

@@ -436,6 +436,7 @@ impl PpoTrainer {
             },
             target_kl: p.ppo_target_kl,
             shield_coef: p.ppo_shield_coef,
+            list_lr_scale: p.ppo_list_lr_scale,
         };
         samples.normalize_advantages();
         let mut rng = stream_rng(seed, SHUFFLE_STREAM, u64::from(it), 0);
@@ -774,6 +775,9 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(0.0..=1.0).contains(&p.ppo_replay_failed_waves) {
         return bad("--ppo-replay-failed-waves must be in [0, 1]");
     }
+    if !(p.ppo_list_lr_scale.is_finite() && p.ppo_list_lr_scale > 0.0) {
+        return bad("--ppo-list-lr-scale must be a positive number");
+    }
     if !(0.0..=1.0).contains(&p.ppo_supervised_traffic_share) {
         return bad("--ppo-supervised-traffic-share must be in [0, 1]");
     }
@@ -856,6 +860,9 @@ fn method_notes(p: &PpoConfig) -> String {
     }
     if p.ppo_list_input {
         notes += "; the supervisor's list as an input";
+    }
+    if p.ppo_list_lr_scale != 1.0 {
+        notes += &format!("; the list's weights at {} x the step", p.ppo_list_lr_scale);
     }
     if p.ppo_replay_failed_waves > 0.0 {
         notes += &format!(

@@ -13,7 +13,9 @@ use super::samples::{PolicyBatch, Samples};
 use crate::control::policy::set::{SetPolicy, LOG_STD_RANGE, MEAN_SCALE_MPS2};
 use crate::learn::traffic::bc::SetAdam;
 use crate::nn::gaussian::ppo_sample_loss_grad;
-use crate::nn::{clip_global_norm, Adam, AdamConfig, PpoLossConfig, SetBatch, SetCache, SetGrads};
+use crate::nn::{
+    clip_global_norm, Adam, AdamConfig, PpoLossConfig, SetBatch, SetCache, SetGrads, SetNet,
+};
 use nalgebra::DMatrix;
 use rand::seq::SliceRandom;
 use rand::Rng;
@@ -40,6 +42,27 @@ pub struct UpdateSettings {
     pub target_kl: f32,
     /// Weight of the shield-imitation loss (`--ppo-shield-coef`; 0: off).
     pub shield_coef: f32,
+    /// Factor on every policy step of the list input's first-layer weights
+    /// (`--ppo-list-lr-scale`; 1: the same step as every other weight).
+    pub list_lr_scale: f32,
+}
+
+/// Where the list input's first-layer weights lie in the encoder's parameters: the column of
+/// the last pair feature (weights are column-major, `hidden x inputs`).
+pub fn list_column(net: &SetNet) -> std::ops::Range<usize> {
+    let s = net.sizes();
+    let column = s.own_dim + s.pair_dim - 1;
+    column * s.encoder_hidden..(column + 1) * s.encoder_hidden
+}
+
+/// Scales the step just taken on the list input's weights by `k`: each weight goes to
+/// `before + k (after - before)`, where `before` are its values before the step.
+pub fn scale_list_step(net: &mut SetNet, before: &[f32], k: f32) {
+    let range = list_column(net);
+    let (encoder, _) = net.parts_mut();
+    for (w, &b) in encoder.params_mut()[range].iter_mut().zip(before) {
+        *w = b + k * (*w - b);
+    }
 }
 
 /// The optimisers' state.
@@ -242,7 +265,12 @@ pub fn update<R: Rng + ?Sized>(
                     s.max_grad_norm,
                 );
                 if norm.is_finite() {
+                    let before = (s.list_lr_scale != 1.0 && policy.list_input)
+                        .then(|| policy.net.encoder().params()[list_column(&policy.net)].to_vec());
                     opt.policy.apply(&mut policy.net, &pg, s.lr_policy);
+                    if let Some(before) = before {
+                        scale_list_step(&mut policy.net, &before, s.list_lr_scale);
+                    }
                     let mut ls = [policy.log_std];
                     if s.lr_log_std > 0.0 {
                         opt.log_std.step(&mut ls, &d_ls, s.lr_log_std);
