@@ -32,38 +32,15 @@ use timing::{report, timed, Sample};
 /// Timed decisions per controller.
 const DECISIONS: usize = 20_000;
 
-fn time_decisions(ctrl: &mut dyn Controller, scenes: &[Vec<SceneVehicle>]) -> Vec<Sample> {
-    let mut accel = vec![0.0; 64];
-    for (k, s) in scenes.iter().cycle().take(2_000).enumerate() {
-        let view = Scene {
-            vehicles: s,
-            cycle: k as u64,
-        };
-        let _ = ctrl.decide(&view, &mut accel[..s.len()]);
-    }
-    let mut samples = Vec::with_capacity(DECISIONS);
-    for (k, s) in scenes.iter().cycle().take(DECISIONS).enumerate() {
-        let view = Scene {
-            vehicles: s,
-            cycle: 2_000 + k as u64,
-        };
-        samples.push(timed(|| {
-            let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
-            black_box((&r, &accel));
-        }));
-    }
-    samples
-}
-
-/// As [`time_decisions`], the controller behind a supervisor that gives it its priority list
-/// each cycle (`supervised:policy`, the coordinator's chain); only the controller's decision
-/// is timed, not the supervisor's pass after it.
-fn time_supervised_decisions(
+/// `DECISIONS` timed decisions of `ctrl` on `scenes` in turn, after 2,000 untimed ones.
+/// With `supervisor`, the controller runs behind it (`supervised:policy`, the coordinator's
+/// chain): given its priority list before each decision, supervised after it; only the
+/// controller's decision is timed, not the supervisor's pass.
+fn time_decisions(
     ctrl: &mut dyn Controller,
     scenes: &[Vec<SceneVehicle>],
+    mut supervisor: Option<&mut Supervisor>,
 ) -> Vec<Sample> {
-    let mut supervisor =
-        Supervisor::new(SupervisorConfig::default()).unwrap_or_else(|e| panic!("{e}"));
     let mut accel = vec![0.0; 64];
     let mut samples = Vec::with_capacity(DECISIONS);
     for (k, s) in scenes.iter().cycle().take(2_000 + DECISIONS).enumerate() {
@@ -71,12 +48,16 @@ fn time_supervised_decisions(
             vehicles: s,
             cycle: k as u64,
         };
-        ctrl.observe_priority_list(supervisor.priority_keys());
+        if let Some(sup) = supervisor.as_deref() {
+            ctrl.observe_priority_list(sup.priority_keys());
+        }
         let t = timed(|| {
             let r = ctrl.decide(black_box(&view), &mut accel[..s.len()]);
             black_box((&r, &accel));
         });
-        supervisor.supervise(s, &mut accel[..s.len()]);
+        if let Some(sup) = supervisor.as_deref_mut() {
+            sup.supervise(s, &mut accel[..s.len()]);
+        }
         if k >= 2_000 {
             samples.push(t);
         }
@@ -154,6 +135,8 @@ fn main() {
         ..policy.clone()
     });
     let mut set = SetPolicyController::new(policy);
+    let mut supervisor =
+        Supervisor::new(SupervisorConfig::default()).unwrap_or_else(|e| panic!("{e}"));
     // Interleave the two so both see the same machine load.
     let mut set_times = Vec::new();
     let mut slot_times = Vec::new();
@@ -162,14 +145,14 @@ fn main() {
     let (mut listed_times, mut listed_real_times) = (Vec::new(), Vec::new());
     let (mut given_times, mut given_real_times) = (Vec::new(), Vec::new());
     for _ in 0..3 {
-        set_times.extend(time_decisions(&mut set, &scenes));
-        set_real_times.extend(time_decisions(&mut set, &real));
-        listed_times.extend(time_decisions(&mut unlisted, &scenes));
-        given_times.extend(time_supervised_decisions(&mut set, &scenes));
-        given_real_times.extend(time_supervised_decisions(&mut set, &real));
-        listed_real_times.extend(time_decisions(&mut unlisted, &real));
-        slot_times.extend(time_decisions(&mut eight_slot, &eight));
-        set_on_eight_times.extend(time_decisions(&mut set, &eight));
+        set_times.extend(time_decisions(&mut set, &scenes, None));
+        set_real_times.extend(time_decisions(&mut set, &real, None));
+        listed_times.extend(time_decisions(&mut unlisted, &scenes, None));
+        given_times.extend(time_decisions(&mut set, &scenes, Some(&mut supervisor)));
+        given_real_times.extend(time_decisions(&mut set, &real, Some(&mut supervisor)));
+        listed_real_times.extend(time_decisions(&mut unlisted, &real, None));
+        slot_times.extend(time_decisions(&mut eight_slot, &eight, None));
+        set_on_eight_times.extend(time_decisions(&mut set, &eight, None));
     }
     report(
         &format!("set policy decide, dense {SCENE_VEHICLES}-vehicle scenes"),

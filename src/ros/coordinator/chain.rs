@@ -241,17 +241,6 @@ impl FallbackChain {
         };
         self.scratch.clear();
         self.scratch.resize(accel_mps2.len(), 0.0);
-        if let Some(s) = &self.supervisor {
-            // The list the supervisor holds after the last cycle, for a policy that reads it.
-            let keys = s.priority_keys();
-            for c in self
-                .links
-                .iter_mut()
-                .filter_map(|l| l.controller.as_mut().ok())
-            {
-                c.observe_priority_list(keys);
-            }
-        }
         for link in &mut self.links {
             let controller = match link.controller.as_mut() {
                 Ok(c) => c,
@@ -263,6 +252,10 @@ impl FallbackChain {
                     continue;
                 }
             };
+            if let Some(s) = &self.supervisor {
+                // The list the supervisor holds after the last cycle, for a policy that reads it.
+                controller.observe_priority_list(s.priority_keys());
+            }
             let name = controller.name().to_string();
             let started = clock.now();
             let result = controller.decide(scene, &mut self.scratch);

@@ -81,9 +81,8 @@ impl Controller for SetPolicyController {
     }
 
     fn observe_priority_list(&mut self, keys: &[usize]) {
-        if self.policy.list_input {
-            self.buffers.features.supply_list(keys);
-        }
+        // Read only when the list is kept, that is with the list input.
+        self.buffers.features.supply_list(keys);
     }
 
     fn decide(

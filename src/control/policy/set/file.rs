@@ -203,7 +203,7 @@ impl SetPolicyFile {
                 format!("{SET_KIND:?}"),
             ));
         }
-        let file: SetPolicyFile =
+        let mut file: SetPolicyFile =
             serde_json::from_str(text).map_err(|source| PolicyFileError::Parse {
                 path: origin.to_string(),
                 source,
@@ -215,7 +215,6 @@ impl SetPolicyFile {
                 format!("{OPEN_TRAFFIC_WORLD:?}"),
             ));
         }
-        let mut file = file;
         let layout = SetObservationLayout::current();
         if file.observation == SetObservationLayout::legacy() && !file.policy.list_input {
             // Made before the list input: its network gets the input with a zero weight.
