@@ -7,6 +7,7 @@ pub mod clock;
 pub mod cruise;
 pub mod fcfs;
 pub mod following;
+pub mod key_map;
 pub mod link;
 pub mod open_traffic;
 pub mod overpass;

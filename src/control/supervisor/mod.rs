@@ -38,7 +38,7 @@ use crate::scenario::params::{ACCEL_MAX_MPS2, NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
 use envelope::{NoiseBound, ENVELOPE_LEN, FLOOR_SLACK_M, HORIZON_STEPS};
-use order::{assign_orders, OrderInputs, OrderScratch, PriorityList};
+use order::{assign_orders, update_list, OrderInputs, OrderScratch, PriorityList};
 use pairs::OrderedPair;
 
 pub use check::Violation;
@@ -388,7 +388,14 @@ impl Supervisor {
         let vehicles = &vehicles[..n];
         self.prepare(vehicles);
         self.propose(&accel_mps2[..n]);
-        self.order(vehicles, true, true);
+        let inputs = OrderInputs {
+            vehicles,
+            valid: &self.valid,
+            upper: &self.up,
+            lower: &self.low,
+            proposed_mps2: Some(&self.proposed[..]),
+        };
+        update_list(&inputs, &mut self.orders, &mut self.order_scratch);
     }
 
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per

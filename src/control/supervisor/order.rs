@@ -15,10 +15,10 @@
 //!   both holding their proposed commands, passes it.
 
 use super::envelope::{ENVELOPE_LEN, FLOOR_SLACK_M};
-use super::pairs::{pair_geometry, OrderedPair, PairGeometry};
+use super::pairs::{geometry_table, OrderedPair, PairGeometry};
+use crate::control::key_map::KeyMap;
 use crate::control::SceneVehicle;
 use crate::scenario::params::{ACCEL_MAX_MPS2, APPROACH_M, SPEED_MAX_MPS};
-use std::collections::HashMap;
 
 /// A follower passes its leader on the controller's intent only if it would reach its
 /// stretch this much earlier under the proposed commands (s): a margin against passing
@@ -92,7 +92,7 @@ impl Candidate {
 /// Reused buffers of the order assignment (no allocation per cycle once warm).
 #[derive(Debug, Clone, Default)]
 pub struct OrderScratch {
-    index_of_key: HashMap<usize, usize>,
+    index_of_key: KeyMap<usize>,
     /// Position in the list of each scene index (`usize::MAX`: not in it).
     rank: Vec<usize>,
     /// Scene index of each list position.
@@ -153,6 +153,13 @@ pub fn assign_orders(
     s: &mut OrderScratch,
     pairs: &mut Vec<OrderedPair>,
 ) {
+    update_list(inputs, list, s);
+    ordered_pairs(inputs, s, pairs);
+}
+
+/// Updates `list` as [`assign_orders`] does, without the ordered pairs (the shadow that only
+/// keeps the list, [`super::Supervisor::follow`]).
+pub fn update_list(inputs: &OrderInputs<'_>, list: &mut PriorityList, s: &mut OrderScratch) {
     let vs = inputs.vehicles;
     let n = vs.len();
     list.retain(|k| s.index_of_key.contains_key(k));
@@ -207,6 +214,11 @@ pub fn assign_orders(
             }
         }
     }
+}
+
+/// Every ordered pair of the candidates of the last [`update_list`], into `pairs` (cleared
+/// first): the earlier in the list leads.
+fn ordered_pairs(inputs: &OrderInputs<'_>, s: &OrderScratch, pairs: &mut Vec<OrderedPair>) {
     pairs.clear();
     for c in &s.candidates {
         let (follower, leader) = if s.rank[c.i] < s.rank[c.j] {
@@ -267,19 +279,20 @@ fn collect_candidates(inputs: &OrderInputs<'_>, s: &mut OrderScratch) {
     s.candidates.clear();
     s.pair_of.clear();
     s.pair_of.resize(n * n, u32::MAX);
+    let table = geometry_table();
     for i in 0..n {
         if !inputs.valid[i] {
             continue;
         }
+        let ri = vs[i].route.index();
         for j in i + 1..n {
             if !inputs.valid[j] {
                 continue;
             }
             let (a, b) = (&vs[i], &vs[j]);
-            let (Some(gi), Some(gj)) = (
-                pair_geometry(a.route, b.route),
-                pair_geometry(b.route, a.route),
-            ) else {
+            let rj = b.route.index();
+            let (Some(gi), Some(gj)) = (table[12 * ri + rj].as_ref(), table[12 * rj + ri].as_ref())
+            else {
                 continue;
             };
             // Past its stretch, a vehicle can never meet the other again.

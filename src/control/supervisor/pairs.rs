@@ -35,8 +35,14 @@ pub struct PairGeometry {
 /// The geometry of a follower on `follower` behind a leader on `leader`; `None` when the
 /// bodies can never meet.
 pub fn pair_geometry(follower: Route, leader: Route) -> Option<&'static PairGeometry> {
+    geometry_table()[follower.index() * 12 + leader.index()].as_ref()
+}
+
+/// The geometry of every (follower, leader) pair of routes, at `12 * follower + leader`
+/// (route indices): [`pair_geometry`] for loops over many pairs, which fetch it once.
+pub fn geometry_table() -> &'static [Option<PairGeometry>] {
     static TABLE: OnceLock<Vec<Option<PairGeometry>>> = OnceLock::new();
-    TABLE.get_or_init(build)[follower.index() * 12 + leader.index()].as_ref()
+    TABLE.get_or_init(build)
 }
 
 fn build() -> Vec<Option<PairGeometry>> {

@@ -36,13 +36,13 @@
 //! /10 s), so the network needs no running normaliser. Nothing depends on the order the
 //! scene lists its vehicles in; the neighbour list of each vehicle is in a canonical order.
 
+use crate::control::key_map::KeyMap;
 use crate::control::supervisor::{Supervisor, SupervisorConfig, SupervisorError};
 use crate::control::SceneVehicle;
 use crate::scenario::lanes::{LaneLeaders, LanePlace};
 use crate::scenario::params::BOX_HALF_M;
 use crate::scenario::params::DT_S;
 use crate::scenario::{conflict, free_flow_steps, ConflictKind, Route};
-use std::collections::HashMap;
 
 /// Own features per vehicle.
 pub const OWN_DIM: usize = 10;
@@ -111,7 +111,7 @@ pub struct SetFeatures {
     /// Relevant neighbours of each vehicle of the scene being appended, before the cut.
     candidates: Vec<Vec<Candidate>>,
     /// Priority time (s) and last cycle seen, per key.
-    priority: HashMap<usize, (f64, u64)>,
+    priority: KeyMap<(f64, u64)>,
     scene_priority: Vec<f64>,
     /// The shadow supervisor that keeps the list (None: the list input is 0).
     list: Option<Supervisor>,
@@ -122,7 +122,7 @@ pub struct SetFeatures {
     supplied_now: bool,
     /// Place in the list of each vehicle of the scene being appended (`usize::MAX`: not in it).
     scene_rank: Vec<usize>,
-    rank_of_key: HashMap<usize, usize>,
+    rank_of_key: KeyMap<usize>,
 }
 
 impl SetFeatures {
