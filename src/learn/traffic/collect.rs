@@ -189,7 +189,10 @@ struct Runner {
 
 impl Runner {
     /// Decides one scene: the teacher labels it (every `stride`-th step is recorded), the
-    /// driver's commands go to `accel`.
+    /// driver's commands go to `accel`. With the list input, the observation's list is that
+    /// of a shadow supervisor following the driving commands (the teacher's supervised ones,
+    /// or the learner's; behind the supervisor the learner's would be its proposals, a
+    /// difference only in which moves the list makes on intent).
     fn decide(&mut self, scene: &[SceneVehicle], step: u64) {
         let n = scene.len();
         self.label.clear();
@@ -221,6 +224,8 @@ impl Runner {
             None => self.accel.copy_from_slice(&self.sent),
             Some(d) => decide_or_brake(d.as_mut(), &view, &mut self.accel),
         }
+        // The list input (when kept) follows the commands that drive the episode.
+        self.features.follow(scene, &self.accel);
         self.out.steps += 1;
         self.out.vehicle_steps += n as u64;
     }
@@ -244,11 +249,15 @@ pub fn collect(
             SupervisorConfig::for_world(world),
         )?)),
     };
+    let mut features = SetFeatures::default();
+    if policy.list_input {
+        features.keep_list(SupervisorConfig::for_world(world))?;
+    }
     let mut r = Runner {
         teacher: teacher(world, spec, plan.source)?,
         sent: Vec::new(),
         driver,
-        features: SetFeatures::default(),
+        features,
         label: Vec::new(),
         accel: Vec::new(),
         target: Vec::new(),

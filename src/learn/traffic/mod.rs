@@ -306,6 +306,14 @@ pub struct TrafficTrainConfig {
     #[arg(long, value_name = "FILE")]
     #[serde(default)]
     pub bc_init: Option<PathBuf>,
+    /// Clone a policy that reads the supervisor's priority list (the input of
+    /// `--ppo-list-input`, here from the first stage on, so the network learns with it rather
+    /// than meeting it as a zero-weighted input later). Every collected scene's observation
+    /// carries the list of a shadow supervisor that follows the commands driving the
+    /// episode; the file records `list_input`, and the PPO stage after it keeps it.
+    #[arg(long)]
+    #[serde(default)]
+    pub bc_list_input: bool,
     /// Teacher of the paper's waves: this eight-slot policy file behind the supervisor
     /// (e.g. `policies/ma-ppo.json`, the best controller on them) instead of `--bc-teacher`,
     /// which still teaches open traffic.

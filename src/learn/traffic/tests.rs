@@ -572,3 +572,72 @@ fn shipped_set_policy(world: &WorldParams) -> crate::control::policy::set::SetPo
         .expect("the shipped set policy loads")
         .policy
 }
+
+#[test]
+fn cloning_with_the_list_input_carries_the_list_in_every_driver_and_only_then() {
+    use crate::control::policy::set::PAIR_DIM;
+    let world = WorldParams::default();
+    let source = Source::Traffic {
+        flow_vph: 3000.0,
+        duration_s: 40.0,
+    };
+    // The list column of every collected pair row.
+    let list_column = |c: &super::collect::Collected| -> Vec<f32> {
+        c.chunk
+            .data
+            .pairs
+            .chunks(PAIR_DIM)
+            .map(|row| row[PAIR_DIM - 1])
+            .collect()
+    };
+    let mut listed = policy();
+    listed.list_input = true;
+    for driver in [Driver::Teacher, Driver::Learner, Driver::SupervisedLearner] {
+        let plan = EpisodePlan {
+            source,
+            driver,
+            seed: 13,
+        };
+        let with = collect(&plan, &listed, &world, 1, &TeacherSpec::FCFS).expect("collects");
+        let column = list_column(&with);
+        assert!(!column.is_empty(), "{driver:?}: no pairs");
+        let (ahead, behind) = (
+            column.iter().filter(|&&x| x == 1.0).count(),
+            column.iter().filter(|&&x| x == -1.0).count(),
+        );
+        // Both signs appear (each pair is seen from both vehicles), and only +-1 or 0.
+        assert!(
+            ahead > 0 && behind > 0,
+            "{driver:?}: {ahead} ahead, {behind} behind"
+        );
+        assert!(column.iter().all(|&x| x == 1.0 || x == -1.0 || x == 0.0));
+        let without = collect(&plan, &policy(), &world, 1, &TeacherSpec::FCFS).expect("collects");
+        assert!(
+            list_column(&without).iter().all(|&x| x == 0.0),
+            "{driver:?}"
+        );
+    }
+    // The option marks the cloned policy, fresh or from an initial file without the list.
+    let init =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("policies/traffic-stage13.json");
+    let init_arg = init.to_str().expect("utf-8 path").to_string();
+    for args in [
+        vec!["--bc-list-input"],
+        vec!["--bc-list-input", "--bc-init", &init_arg[..]],
+        vec![],
+    ] {
+        let opts = super::TrafficTrainOptions {
+            seed: 5,
+            config: config_from(&args),
+            world,
+            threads: 1,
+            out: std::env::temp_dir().join(format!("crossway-bc-list-{}.json", std::process::id())),
+            command: vec!["test".into()],
+            git_rev: "test".into(),
+            git_dirty: false,
+        };
+        let trainer = super::TrafficTrainer::new(opts).expect("trainer");
+        let listed = trainer.policy_file(None).policy.list_input;
+        assert_eq!(listed, !args.is_empty(), "{args:?}");
+    }
+}

@@ -163,7 +163,7 @@ impl TrafficTrainer {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(opts.seed);
         // From an initial file, its commands come first in the provenance (as the PPO
         // stage's do), so the file says how its whole network was made.
-        let (policy, earlier_commands) = match &opts.config.bc_init {
+        let (mut policy, earlier_commands) = match &opts.config.bc_init {
             Some(path) => {
                 let init = SetPolicyFile::load(path, &opts.world)?;
                 let mut earlier = init.provenance.earlier_commands;
@@ -175,6 +175,9 @@ impl TrafficTrainer {
                 Vec::new(),
             ),
         };
+        if opts.config.bc_list_input {
+            policy.list_input = true;
+        }
         let ck = Checkpoint {
             seed: opts.seed,
             config: opts.config.clone(),
