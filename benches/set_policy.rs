@@ -27,10 +27,12 @@ mod scenes;
 #[path = "common/timing.rs"]
 mod timing;
 use scenes::{dense_scenes, traffic_scenes, SCENES, SCENE_VEHICLES};
-use timing::{report, timed, Sample};
+use timing::{report, report_scene_floor, timed, Sample};
 
 /// Timed decisions per controller.
 const DECISIONS: usize = 20_000;
+// Sample `i` of a dense run timed scene `i % SCENES` (`report_scene_floor`).
+const _: () = assert!(2_000_usize.is_multiple_of(SCENES) && DECISIONS.is_multiple_of(SCENES));
 
 /// `DECISIONS` timed decisions of `ctrl` on `scenes` in turn, after 2,000 untimed ones.
 /// With `supervisor`, the controller runs behind it (`supervised:policy`, the coordinator's
@@ -158,6 +160,7 @@ fn main() {
         &format!("set policy decide, dense {SCENE_VEHICLES}-vehicle scenes"),
         &set_times,
     );
+    report_scene_floor("  the same", &set_times, scenes.len());
     report(
         &format!(
             "set policy decide, open traffic (mean {real_mean:.1} veh, {} scenes)",
@@ -171,6 +174,7 @@ fn main() {
         ),
         &given_times,
     );
+    report_scene_floor("  the same", &given_times, scenes.len());
     report(
         "  the same given the list by its supervisor, open traffic",
         &given_real_times,

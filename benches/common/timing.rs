@@ -77,3 +77,24 @@ pub fn report(name: &str, samples: &[Sample]) -> (Quantiles, Quantiles) {
     );
     (wall, cpu)
 }
+
+/// The least wall time of each scene over its repeats (`samples[i]` timed scene
+/// `i % scenes`), printed as their median and largest: what the code itself costs on its
+/// cheapest and dearest scenes. A p99 far above that largest least time is the machine's
+/// (other work, the hypervisor), not a costly scene.
+#[allow(dead_code)]
+pub fn report_scene_floor(name: &str, samples: &[Sample], scenes: usize) {
+    if scenes == 0 || samples.len() < scenes {
+        return;
+    }
+    let mut least = vec![f64::INFINITY; scenes];
+    for (i, s) in samples.iter().enumerate() {
+        least[i % scenes] = least[i % scenes].min(s.wall_s);
+    }
+    let q = quantiles(least);
+    println!(
+        "{name:<52} each scene's least wall time: p50 {:>7.2} max {:>8.2} us ({scenes} scenes)",
+        q.p50_s * 1e6,
+        q.max_s * 1e6
+    );
+}
