@@ -42,6 +42,11 @@ pub struct ControllerOptions {
     /// supervisor moves it (nobody yields to it, so it can always go; 0: never move it).
     #[arg(long, value_name = "S", default_value_t = crossway::control::supervisor::PROGRESS_AFTER_CYCLES_DEFAULT as f64 * crossway::scenario::params::DT_S)]
     pub supervisor_progress_s: f64,
+    /// Seconds a vehicle may crawl inside the box before the supervisor moves it ahead in
+    /// its priority list where that is free and raises its command as for the list's first
+    /// vehicle (the box-stall rule, docs/supervisor.md; 0: off, the default).
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    pub supervisor_box_stall_s: f64,
     /// `rollout` only: how far each candidate command is rolled forward (s).
     #[arg(long, value_name = "S", default_value_t = crossway::control::rollout::HORIZON_S_DEFAULT)]
     pub rollout_horizon_s: f64,
@@ -115,8 +120,7 @@ impl OpenTrafficNeeds {
 impl ControllerOptions {
     /// `--supervisor-progress-s` in cycles (`None`: the rule is off).
     fn supervisor_progress_cycles(&self) -> Option<u32> {
-        let cycles = (self.supervisor_progress_s / crossway::scenario::params::DT_S).round();
-        (cycles >= 1.0).then_some(cycles.min(u32::MAX as f64) as u32)
+        cycles_of(self.supervisor_progress_s)
     }
 
     /// The supervisor settings these options ask for.
@@ -128,8 +132,15 @@ impl ControllerOptions {
                 noise_c2_m: NOISE_C2_M,
             },
             progress_after_cycles: self.supervisor_progress_cycles(),
+            box_stall_after_cycles: cycles_of(self.supervisor_box_stall_s),
         }
     }
+}
+
+/// A duration in seconds as whole control cycles, `None` below one cycle (a rule that is off).
+fn cycles_of(seconds: f64) -> Option<u32> {
+    let cycles = (seconds / crossway::scenario::params::DT_S).round();
+    (cycles >= 1.0).then_some(cycles.min(u32::MAX as f64) as u32)
 }
 
 /// Prefix of a supervised controller's name: `supervised:NAME` is NAME behind the supervisor.

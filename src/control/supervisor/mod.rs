@@ -34,6 +34,7 @@ pub mod supervised;
 mod tests;
 
 use super::SceneVehicle;
+use crate::control::key_map::KeyMap;
 use crate::scenario::params::{ACCEL_MAX_MPS2, NOISE_C1_DEFAULT, NOISE_C2_M};
 use crate::scenario::WorldParams;
 use counts::{CycleInterventions, Interventions};
@@ -77,6 +78,16 @@ pub struct SupervisorConfig {
     /// hold and left alone, as are commands that are not numbers; a raw command below -5 (a
     /// policy's output before the clamp) is not a hold. `None`: off.
     pub progress_after_cycles: Option<u32>,
+    /// The box-stall rule (off by default): a vehicle inside the box (between its box entry
+    /// and the point where it has passed) that has crawled (below [`CRAWLING_SPEED_MPS`])
+    /// this many cycles in a row is moved ahead in the priority list as far as that is free
+    /// (every vehicle it passes can still keep its bound behind it by braking, as any move
+    /// of the list), and its proposed command is raised to at least
+    /// [`PROGRESS_ACCEL_MPS2`] as the progress rule raises the head's, then checked like any
+    /// other. Near capacity a controller that holds vehicles in the box, while the vehicles
+    /// it yields to keep arriving and passing it in the list, jams the box for tens of
+    /// seconds; the progress rule moves only the list's head. `None`: off.
+    pub box_stall_after_cycles: Option<u32>,
 }
 
 impl Default for SupervisorConfig {
@@ -89,6 +100,7 @@ impl Default for SupervisorConfig {
                 noise_c2_m: NOISE_C2_M,
             },
             progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
+            box_stall_after_cycles: None,
         }
     }
 }
@@ -103,6 +115,7 @@ impl SupervisorConfig {
                 noise_c2_m: world.noise_c2_m,
             },
             progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
+            box_stall_after_cycles: None,
         }
     }
 }
@@ -156,6 +169,12 @@ pub struct Supervisor {
     reach_stop: Vec<f64>,
     interventions: Interventions,
     head: HeadWatch,
+    /// Cycles each key has crawled in the box in a row (the box-stall rule), and its
+    /// next cycle's map.
+    stall_cycles: KeyMap<u32>,
+    stall_next: KeyMap<u32>,
+    /// Whether each vehicle of the scene is stalled in the box (the box-stall rule).
+    stalled: Vec<bool>,
 }
 
 impl Supervisor {
@@ -185,6 +204,9 @@ impl Supervisor {
             reach_stop: Vec::new(),
             interventions: Interventions::default(),
             head: HeadWatch::default(),
+            stall_cycles: KeyMap::default(),
+            stall_next: KeyMap::default(),
+            stalled: Vec::new(),
         })
     }
 
@@ -208,6 +230,28 @@ impl Supervisor {
         self.orders.clear();
         self.interventions.clear();
         self.head = HeadWatch::default();
+        self.stall_cycles.clear();
+    }
+
+    /// The box-stall rule's watch (see [`SupervisorConfig::box_stall_after_cycles`]): counts
+    /// each valid vehicle's crawling cycles in the box and marks those stalled long enough.
+    fn update_stalls(&mut self, vehicles: &[SceneVehicle]) {
+        self.stalled.clear();
+        self.stalled.resize(vehicles.len(), false);
+        let Some(after) = self.config.box_stall_after_cycles else {
+            return;
+        };
+        self.stall_next.clear();
+        for (i, v) in vehicles.iter().enumerate() {
+            let in_box = v.s_m >= v.route.box_entry_s_m() && v.s_m < v.route.passed_s_m();
+            if !self.valid[i] || !in_box || v.speed_mps >= CRAWLING_SPEED_MPS {
+                continue;
+            }
+            let cycles = self.stall_cycles.get(&v.key).copied().unwrap_or(0) + 1;
+            self.stall_next.insert(v.key, cycles);
+            self.stalled[i] = cycles >= after;
+        }
+        std::mem::swap(&mut self.stall_cycles, &mut self.stall_next);
     }
 
     /// The progress rule (see [`SupervisorConfig::progress_after_cycles`]): the index of the
@@ -276,6 +320,7 @@ impl Supervisor {
             upper: &self.up,
             lower: &self.low,
             proposed_mps2: with_commands.then_some(&self.proposed[..]),
+            stalled: with_commands.then_some(&self.stalled[..]),
         };
         let list = if commit {
             &mut self.orders
@@ -388,12 +433,14 @@ impl Supervisor {
         let vehicles = &vehicles[..n];
         self.prepare(vehicles);
         self.propose(&accel_mps2[..n]);
+        self.update_stalls(vehicles);
         let inputs = OrderInputs {
             vehicles,
             valid: &self.valid,
             upper: &self.up,
             lower: &self.low,
             proposed_mps2: Some(&self.proposed[..]),
+            stalled: Some(&self.stalled[..]),
         };
         update_list(&inputs, &mut self.orders, &mut self.order_scratch);
     }
@@ -410,6 +457,7 @@ impl Supervisor {
         self.interventions.begin(n);
         self.prepare(vehicles);
         self.reach(vehicles, accel_mps2);
+        self.update_stalls(vehicles);
         self.order(vehicles, true, true);
         self.group_pairs(n);
         self.low_after.resize(n, [0.0; ENVELOPE_LEN]);
@@ -438,7 +486,7 @@ impl Supervisor {
                     },
                     replaced => replaced,
                 }
-            } else if move_head == Some(i)
+            } else if (move_head == Some(i) || self.stalled[i])
                 && accel_mps2[i] < PROGRESS_ACCEL_MPS2
                 && accel_mps2[i] != -ACCEL_MAX_MPS2
             {

@@ -64,6 +64,9 @@ pub struct OrderInputs<'a> {
     /// Proposed command of each vehicle (finite, within the limits), when the commands are
     /// known: the controller's intent, followed where that is free.
     pub proposed_mps2: Option<&'a [f64]>,
+    /// Vehicles stalled in the box (the supervisor's box-stall rule), when the commands are
+    /// known: each moves ahead in the list as far as that is free.
+    pub stalled: Option<&'a [bool]>,
 }
 
 /// A pair of scene indices whose bodies can still meet.
@@ -211,6 +214,40 @@ pub fn update_list(inputs: &OrderInputs<'_>, list: &mut PriorityList, s: &mut Or
             };
             if pass && try_pass(inputs, s, list, follower, leader) {
                 moves_left -= 1;
+            }
+        }
+    }
+    if let Some(stalled) = inputs.stalled {
+        move_stalled_ahead(inputs, s, list, stalled);
+    }
+}
+
+/// The box-stall rule's moves: each stalled vehicle, taken in list order, moves just ahead
+/// of the earliest vehicle before it in the list that it can meet if that is free
+/// ([`try_pass`] checks every vehicle it passes), else just ahead of the nearest such
+/// vehicle if that is. At most two tries per stalled vehicle (bounds the compute).
+fn move_stalled_ahead(
+    inputs: &OrderInputs<'_>,
+    s: &mut OrderScratch,
+    list: &mut PriorityList,
+    stalled: &[bool],
+) {
+    let n = inputs.vehicles.len();
+    let mut order: Vec<usize> = (0..n)
+        .filter(|&i| stalled.get(i).copied().unwrap_or(false) && s.rank[i] != usize::MAX)
+        .collect();
+    order.sort_by_key(|&i| s.rank[i]);
+    for mover in order {
+        let meets = |p: &usize| s.pair_of[n * s.at[*p] + mover] != u32::MAX;
+        let earliest = (0..s.rank[mover]).find(meets);
+        let nearest = (0..s.rank[mover]).rev().find(meets);
+        let Some(first) = earliest else {
+            continue;
+        };
+        let (first, last) = (s.at[first], nearest.map(|p| s.at[p]));
+        if !try_pass(inputs, s, list, mover, first) {
+            if let Some(last) = last.filter(|&l| l != first) {
+                try_pass(inputs, s, list, mover, last);
             }
         }
     }

@@ -203,11 +203,13 @@ fn property_run(
     mode: Commands,
     noise: Noise,
     entries: bool,
+    box_stall_after_cycles: Option<u32>,
 ) -> RunStats {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let bound = noise_bound(c1);
     let config = SupervisorConfig {
         noise: bound,
+        box_stall_after_cycles,
         ..SupervisorConfig::default()
     };
     let mut sup = Supervisor::new(config).expect("sound bound");
@@ -310,7 +312,7 @@ fn assert_waits_follow_the_list(sup: &Supervisor, scene: &[SceneVehicle]) {
     }
 }
 
-fn suite(scale: usize) -> RunStats {
+fn suite(scale: usize, box_stall_after_cycles: Option<u32>) -> RunStats {
     let mut total = RunStats::default();
     let mut seed = 1;
     for c1 in [1.0 / 30.0, 1.0 / 15.0] {
@@ -322,7 +324,16 @@ fn suite(scale: usize) -> RunStats {
         ] {
             for noise in [Noise::Truncated, Noise::Extreme] {
                 for entries in [false, true] {
-                    let s = property_run(seed, scale, 200, c1, mode, noise, entries);
+                    let s = property_run(
+                        seed,
+                        scale,
+                        200,
+                        c1,
+                        mode,
+                        noise,
+                        entries,
+                        box_stall_after_cycles,
+                    );
                     seed += 1;
                     total.steps += s.steps;
                     total.vehicle_steps += s.vehicle_steps;
@@ -352,7 +363,7 @@ fn property_scenes() -> usize {
 fn the_property_holds_after_every_supervised_step() {
     // 32 configurations x `property_scenes()` scenes x up to 200 steps.
     let scenes = property_scenes();
-    let s = suite(scenes);
+    let s = suite(scenes, None);
     eprintln!("{s:?}");
     let scenes = scenes as u64;
     assert!(s.steps > 3_000 * scenes, "{s:?}");
@@ -610,4 +621,63 @@ fn a_standing_head_of_the_list_is_moved_after_the_progress_time() {
         off.supervise(&scene, &mut a);
         assert_eq!(a, [0.0, 0.0]);
     }
+}
+
+/// The same property, the shadow's list and the absence of waiting cycles with the box-stall
+/// rule on (a short allowance, so that it acts often): its moves and raised commands keep
+/// every guarantee.
+#[test]
+fn the_property_holds_with_the_box_stall_rule() {
+    let scenes = (property_scenes() / 2).max(4);
+    let s = suite(scenes, Some(3));
+    eprintln!("{s:?}");
+    assert!(s.steps > 3_000 * scenes as u64, "{s:?}");
+}
+
+/// The box-stall rule: a vehicle standing in the box, second in the list, held by its
+/// controller, has its command raised once it has crawled the allowance, and only then and
+/// only with the rule on (the progress rule leaves it alone: it is not the head).
+#[test]
+fn a_vehicle_standing_in_the_box_is_raised_after_the_stall_time() {
+    use super::PROGRESS_ACCEL_MPS2;
+    let scene = [
+        // Deeper in the box, moving: the head of the list.
+        SceneVehicle {
+            key: 1,
+            route: Route::DU,
+            s_m: 50.0,
+            speed_mps: 5.0,
+        },
+        // Standing in the box on the opposite straight (no conflict with the head).
+        SceneVehicle {
+            key: 2,
+            route: Route::UD,
+            s_m: 46.0,
+            speed_mps: 0.0,
+        },
+    ];
+    let config = SupervisorConfig {
+        box_stall_after_cycles: Some(10),
+        ..SupervisorConfig::default()
+    };
+    let mut on = Supervisor::new(config).expect("sound");
+    let mut off = Supervisor::new(SupervisorConfig::default()).expect("sound");
+    for cycle in 1..=30 {
+        let mut a = [1.0, -0.1];
+        on.supervise(&scene, &mut a);
+        assert_eq!(on.priority_keys(), &[1, 2]);
+        let expect = if cycle < 10 {
+            -0.1
+        } else {
+            PROGRESS_ACCEL_MPS2
+        };
+        assert_eq!(a, [1.0, expect], "cycle {cycle}");
+        let mut b = [1.0, -0.1];
+        off.supervise(&scene, &mut b);
+        assert_eq!(b, [1.0, -0.1], "cycle {cycle}, rule off");
+    }
+    // Full braking is a deliberate hold, as for the progress rule.
+    let mut a = [1.0, -5.0];
+    on.supervise(&scene, &mut a);
+    assert_eq!(a, [1.0, -5.0]);
 }
