@@ -42,7 +42,7 @@ impl Supervisor {
     /// assign them now (its stored priority list is not changed).
     pub fn violations(&mut self, vehicles: &[SceneVehicle]) -> Vec<Violation> {
         self.prepare(vehicles);
-        self.order(vehicles, false, false);
+        self.order(vehicles, super::OrderPass::Check);
         let mut out = Vec::new();
         for p in &self.pairs {
             let (up, low) = (&self.up[p.follower], &self.low[p.leader]);

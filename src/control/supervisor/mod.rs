@@ -120,6 +120,18 @@ impl SupervisorConfig {
     }
 }
 
+/// What an order pass is for: it sets whether the commands are known, whether the stored
+/// list is updated, and whether the ordered pairs are built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum OrderPass {
+    /// The checker: no commands, a copy of the list, the pairs.
+    Check,
+    /// `supervise`: the commands, the stored list, the pairs.
+    Supervise,
+    /// `follow` (the shadow): the commands, the stored list, no pairs.
+    Follow,
+}
+
 /// The progress rule's memory: which vehicle heads the list and how long it has crawled.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct HeadWatch {
@@ -311,24 +323,29 @@ impl Supervisor {
         }
     }
 
-    /// Orders the pairs of the prepared scene: `commit` updates the stored priority list
-    /// (`supervise`), otherwise a copy is used (`violations`).
-    fn order(&mut self, vehicles: &[SceneVehicle], with_commands: bool, commit: bool) {
+    /// Orders the pairs of the prepared scene for `pass` (see [`OrderPass`]).
+    fn order(&mut self, vehicles: &[SceneVehicle], pass: OrderPass) {
+        let with_commands = pass != OrderPass::Check;
+        let stall_rule = with_commands && self.config.box_stall_after_cycles.is_some();
         let inputs = OrderInputs {
             vehicles,
             valid: &self.valid,
             upper: &self.up,
             lower: &self.low,
             proposed_mps2: with_commands.then_some(&self.proposed[..]),
-            stalled: with_commands.then_some(&self.stalled[..]),
+            stalled: stall_rule.then_some(&self.stalled[..]),
         };
-        let list = if commit {
-            &mut self.orders
-        } else {
+        let list = if pass == OrderPass::Check {
             self.scratch_orders.clone_from(&self.orders);
             &mut self.scratch_orders
+        } else {
+            &mut self.orders
         };
-        assign_orders(&inputs, list, &mut self.order_scratch, &mut self.pairs);
+        if pass == OrderPass::Follow {
+            update_list(&inputs, list, &mut self.order_scratch);
+        } else {
+            assign_orders(&inputs, list, &mut self.order_scratch, &mut self.pairs);
+        }
     }
 
     /// The proposed commands within the limits (the controller's intent the list follows).
@@ -434,15 +451,7 @@ impl Supervisor {
         self.prepare(vehicles);
         self.propose(&accel_mps2[..n]);
         self.update_stalls(vehicles);
-        let inputs = OrderInputs {
-            vehicles,
-            valid: &self.valid,
-            upper: &self.up,
-            lower: &self.low,
-            proposed_mps2: Some(&self.proposed[..]),
-            stalled: Some(&self.stalled[..]),
-        };
-        update_list(&inputs, &mut self.orders, &mut self.order_scratch);
+        self.order(vehicles, OrderPass::Follow);
     }
 
     /// Supervises one cycle: replaces, in place, every command of `accel_mps2` (one per
@@ -458,7 +467,7 @@ impl Supervisor {
         self.prepare(vehicles);
         self.reach(vehicles, accel_mps2);
         self.update_stalls(vehicles);
-        self.order(vehicles, true, true);
+        self.order(vehicles, OrderPass::Supervise);
         self.group_pairs(n);
         self.low_after.resize(n, [0.0; ENVELOPE_LEN]);
         for i in 0..n {
