@@ -144,15 +144,15 @@ fn main() {
     let mut slot_times = Vec::new();
     let mut set_on_eight_times = Vec::new();
     let mut set_real_times = Vec::new();
-    let (mut listed_times, mut listed_real_times) = (Vec::new(), Vec::new());
+    let (mut unlisted_times, mut unlisted_real_times) = (Vec::new(), Vec::new());
     let (mut given_times, mut given_real_times) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         set_times.extend(time_decisions(&mut set, &scenes, None));
         set_real_times.extend(time_decisions(&mut set, &real, None));
-        listed_times.extend(time_decisions(&mut unlisted, &scenes, None));
+        unlisted_times.extend(time_decisions(&mut unlisted, &scenes, None));
         given_times.extend(time_decisions(&mut set, &scenes, Some(&mut supervisor)));
         given_real_times.extend(time_decisions(&mut set, &real, Some(&mut supervisor)));
-        listed_real_times.extend(time_decisions(&mut unlisted, &real, None));
+        unlisted_real_times.extend(time_decisions(&mut unlisted, &real, None));
         slot_times.extend(time_decisions(&mut eight_slot, &eight, None));
         set_on_eight_times.extend(time_decisions(&mut set, &eight, None));
     }
@@ -181,11 +181,11 @@ fn main() {
     );
     report(
         &format!("  the same without the list input, dense {SCENE_VEHICLES}-vehicle scenes"),
-        &listed_times,
+        &unlisted_times,
     );
     report(
         "  the same without the list input, open traffic",
-        &listed_real_times,
+        &unlisted_real_times,
     );
     report(
         "set policy decide, paper's 8-vehicle scenes",
