@@ -5,7 +5,8 @@
 //! Layers, each depending only on those before it: `scenario` (the world) <- `nn` (networks)
 //! <- `control` (controllers) <- `learn`, `eval` <- `ros`, `record`, `report` <- the CLI.
 //! `experiment` (grids of training runs, e.g. the paper's Fig. 9) sits on `learn` and `eval`.
-//! `stats` (the one percentile rule) depends on nothing and serves every layer.
+//! `stats` (the one percentile rule) depends on nothing and serves every layer;
+//! `build_info` (the revision the binary was built from) likewise.
 
 // Numerical code indexes several arrays with one loop variable, and solver and training entry
 // points take many scalar settings: these three style lints are allowed crate-wide; every other
@@ -16,6 +17,7 @@
     clippy::type_complexity
 )]
 
+pub mod build_info;
 pub mod control;
 pub mod eval;
 pub mod experiment;

@@ -138,13 +138,12 @@ fn noise_depth(a: NoiseDepthArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let git = super::train::git;
+    let (git_rev, git_dirty) = super::train::build_revision();
     let settings = RunSettings {
         threads: a.threads,
         command: std::env::args().collect(),
-        git_rev: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
-        git_dirty: git(&["status", "--porcelain", "--untracked-files=no"])
-            .is_some_and(|s| !s.is_empty()),
+        git_rev,
+        git_dirty,
     };
     let bar = if a.no_progress {
         ProgressBar::hidden()

@@ -20,7 +20,7 @@ use std::process::ExitCode;
 
 /// Crossway: real-time coordinator for automated vehicles at an unsignalized intersection.
 #[derive(Debug, Parser)]
-#[command(name = "crossway", version, about, long_about = None)]
+#[command(name = "crossway", version = crossway::build_info::VERSION, about, long_about = None)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,

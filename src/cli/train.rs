@@ -102,6 +102,22 @@ pub(super) fn git(args: &[&str]) -> Option<String> {
         .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
+/// The revision a training run records: the binary's own (`build_info`), since that is the
+/// code that trains; a checkout at another revision is only where it runs, said in the log.
+pub(super) fn build_revision() -> (String, bool) {
+    let (rev, dirty) = crossway::build_info::provenance_revision();
+    if let Some(here) = git(&["rev-parse", "HEAD"]).filter(|h| *h != rev) {
+        tracing::warn!(
+            "this binary was built at {rev}; the checkout it runs in is at {here}: the files \
+             written record the binary's revision"
+        );
+    }
+    if dirty {
+        tracing::warn!("this binary's code differed from {rev} when it was built (git_dirty)");
+    }
+    (rev, dirty)
+}
+
 /// Runs `crossway train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let algo = args.config.algo;
@@ -118,9 +134,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let git_rev = git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into());
-    let git_dirty =
-        git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    let (git_rev, git_dirty) = build_revision();
     if args.world == World::Traffic {
         return super::train_traffic::run(
             &super::train_traffic::TrafficArgs {

@@ -78,9 +78,12 @@ pub struct Provenance {
     /// Command lines of earlier segments when the run was resumed from checkpoints.
     #[serde(default)]
     pub earlier_commands: Vec<Vec<String>>,
-    /// `git rev-parse HEAD` of the code, or "unknown".
+    /// The commit of the code that trained (the binary's own revision, `build_info`), or
+    /// "unknown". Files written before 2026-12-25 (stop 33) record the checkout the trainer
+    /// ran in instead, which is the same unless a binary was run from another checkout.
     pub git_rev: String,
-    /// Whether the work tree had uncommitted changes.
+    /// Whether that code had uncommitted changes (the binary's sources at build time; before
+    /// stop 33, the checkout's tracked files).
     pub git_dirty: bool,
     /// Worker threads used.
     pub threads: usize,

@@ -74,9 +74,9 @@ pub struct RunSettings {
     pub threads: usize,
     /// Command line recorded in the policy file.
     pub command: Vec<String>,
-    /// Git revision recorded in the policy file.
+    /// Git revision recorded in the policy file (the binary's, `build_info`).
     pub git_rev: String,
-    /// Uncommitted changes when run.
+    /// Whether the binary's code had uncommitted changes when built.
     pub git_dirty: bool,
 }
 
