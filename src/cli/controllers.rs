@@ -11,7 +11,7 @@ use crossway::control::shield::{Fallback, Shield, ShieldConfig};
 use crossway::control::signal::{Signal, SignalTiming};
 use crossway::control::stop::AllWayStop;
 use crossway::control::supervisor::envelope::NoiseBound;
-use crossway::control::supervisor::{Supervised, SupervisorConfig};
+use crossway::control::supervisor::{BoxStallScope, Supervised, SupervisorConfig};
 use crossway::control::vics::{Vics, VicsConfig};
 use crossway::control::Controller;
 use crossway::scenario::params::{NOISE_C1_DEFAULT, NOISE_C2_M};
@@ -44,9 +44,14 @@ pub struct ControllerOptions {
     pub supervisor_progress_s: f64,
     /// Seconds a vehicle may crawl inside the box before the supervisor moves it ahead in
     /// its priority list where that is free and raises its command as for the list's first
-    /// vehicle (the box-stall rule, docs/supervisor.md; 0: off, the default).
-    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    /// vehicle (the box-stall rule, docs/supervisor.md; 0: off). With the default scope it
+    /// applies only while the set policy decides.
+    #[arg(long, value_name = "S", default_value_t = BOX_STALL_S_DEFAULT)]
     pub supervisor_box_stall_s: f64,
+    /// Whose decisions the box-stall rule applies to: `holders`, only while a controller
+    /// that may hold vehicles standing in the box decides (the set policy), or `every`.
+    #[arg(long, value_enum, value_name = "SCOPE", default_value_t = BoxStallScopeArg::Holders)]
+    pub supervisor_box_stall_scope: BoxStallScopeArg,
     /// `rollout` only: how far each candidate command is rolled forward (s).
     #[arg(long, value_name = "S", default_value_t = crossway::control::rollout::HORIZON_S_DEFAULT)]
     pub rollout_horizon_s: f64,
@@ -133,8 +138,26 @@ impl ControllerOptions {
             },
             progress_after_cycles: self.supervisor_progress_cycles(),
             box_stall_after_cycles: cycles_of(self.supervisor_box_stall_s),
+            box_stall_scope: match self.supervisor_box_stall_scope {
+                BoxStallScopeArg::Holders => BoxStallScope::Holders,
+                BoxStallScopeArg::Every => BoxStallScope::Every,
+            },
         }
     }
+}
+
+/// `--supervisor-box-stall-s`'s default: on at one second, scoped to the set policy
+/// (validation, docs/supervisor.md: a fifth less supervised delay at 5700 veh/h over ten
+/// hours, the paper's waves and the flows up to 4800 veh/h unchanged to the digit).
+pub const BOX_STALL_S_DEFAULT: f64 = 1.0;
+
+/// `--supervisor-box-stall-scope` (see [`BoxStallScope`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BoxStallScopeArg {
+    /// Only while a controller that may hold vehicles in the box decides (the set policy).
+    Holders,
+    /// Whoever decides.
+    Every,
 }
 
 /// A duration in seconds as whole control cycles, `None` below one cycle (a rule that is off).

@@ -140,6 +140,15 @@ pub trait Controller: Send {
     /// list input reads it; the default ignores it.
     fn observe_priority_list(&mut self, _keys: &[usize]) {}
 
+    /// Whether this controller may hold vehicles standing in the box while the vehicles it
+    /// yields to pass them in the supervisor's list (a learned policy may; a planner that
+    /// schedules every box departure, or a rule that never stops inside the box, does not).
+    /// The supervisor's box-stall rule, in its default scope, applies only while such a
+    /// controller decides ([`supervisor::BoxStallScope`]). The default says no.
+    fn may_stall_in_box(&self) -> bool {
+        false
+    }
+
     /// Writes one command (m/s^2) per vehicle of `scene` into `accel_mps2` (same order and
     /// length). Commands beyond [-5, 5] are clamped once, at the coordinator's output.
     fn decide(

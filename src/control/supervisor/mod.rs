@@ -31,7 +31,7 @@ pub mod order;
 pub mod pairs;
 pub mod supervised;
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 use super::SceneVehicle;
 use crate::control::key_map::KeyMap;
@@ -88,6 +88,24 @@ pub struct SupervisorConfig {
     /// it yields to keep arriving and passing it in the list, jams the box for tens of
     /// seconds; the progress rule moves only the list's head. `None`: off.
     pub box_stall_after_cycles: Option<u32>,
+    /// Whose decisions the box-stall rule applies to.
+    pub box_stall_scope: BoxStallScope,
+}
+
+/// Whose decisions the box-stall rule ([`SupervisorConfig::box_stall_after_cycles`])
+/// applies to. The stall watch counts every cycle either way, so a vehicle that has stood
+/// in the box under one controller is stalled the cycle another that the rule applies to
+/// takes over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BoxStallScope {
+    /// Only while the deciding controller may hold vehicles in the box
+    /// ([`crate::control::Controller::may_stall_in_box`]: the set policy): near capacity
+    /// it cut the supervised network's delay by a fifth, while for VICS, which plans its own
+    /// box departures, it added a quarter at 4800 veh/h (docs/supervisor.md).
+    #[default]
+    Holders,
+    /// Whoever decides.
+    Every,
 }
 
 impl Default for SupervisorConfig {
@@ -101,6 +119,7 @@ impl Default for SupervisorConfig {
             },
             progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
             box_stall_after_cycles: None,
+            box_stall_scope: BoxStallScope::Holders,
         }
     }
 }
@@ -116,6 +135,7 @@ impl SupervisorConfig {
             },
             progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
             box_stall_after_cycles: None,
+            box_stall_scope: BoxStallScope::Holders,
         }
     }
 }
@@ -187,6 +207,9 @@ pub struct Supervisor {
     stall_next: KeyMap<u32>,
     /// Whether each vehicle of the scene is stalled in the box (the box-stall rule).
     stalled: Vec<bool>,
+    /// Whether the controller deciding this cycle may hold vehicles in the box (set by
+    /// whoever runs the supervisor behind it; `true` until told otherwise).
+    decider_may_stall: bool,
 }
 
 impl Supervisor {
@@ -219,7 +242,22 @@ impl Supervisor {
             stall_cycles: KeyMap::default(),
             stall_next: KeyMap::default(),
             stalled: Vec::new(),
+            decider_may_stall: true,
         })
+    }
+
+    /// Says whether the controller whose commands the next cycles check may hold vehicles
+    /// standing in the box ([`crate::control::Controller::may_stall_in_box`]); with the
+    /// default scope the box-stall rule moves stalled vehicles only while it may. A
+    /// supervisor that is never told assumes it may (the rule then applies as configured).
+    pub fn set_decider_may_stall(&mut self, may_stall: bool) {
+        self.decider_may_stall = may_stall;
+    }
+
+    /// Whether the box-stall rule moves stalled vehicles this cycle.
+    fn box_stall_applies(&self) -> bool {
+        self.config.box_stall_after_cycles.is_some()
+            && (self.config.box_stall_scope == BoxStallScope::Every || self.decider_may_stall)
     }
 
     /// The settings.
@@ -253,6 +291,7 @@ impl Supervisor {
         let Some(after) = self.config.box_stall_after_cycles else {
             return;
         };
+        let applies = self.box_stall_applies();
         self.stall_next.clear();
         for (i, v) in vehicles.iter().enumerate() {
             let in_box = v.s_m >= v.route.box_entry_s_m() && v.s_m < v.route.passed_s_m();
@@ -261,7 +300,7 @@ impl Supervisor {
             }
             let cycles = self.stall_cycles.get(&v.key).copied().unwrap_or(0) + 1;
             self.stall_next.insert(v.key, cycles);
-            self.stalled[i] = cycles >= after;
+            self.stalled[i] = applies && cycles >= after;
         }
         std::mem::swap(&mut self.stall_cycles, &mut self.stall_next);
     }
@@ -326,7 +365,7 @@ impl Supervisor {
     /// Orders the pairs of the prepared scene for `pass` (see [`OrderPass`]).
     fn order(&mut self, vehicles: &[SceneVehicle], pass: OrderPass) {
         let with_commands = pass != OrderPass::Check;
-        let stall_rule = with_commands && self.config.box_stall_after_cycles.is_some();
+        let stall_rule = with_commands && self.box_stall_applies();
         let inputs = OrderInputs {
             vehicles,
             valid: &self.valid,

@@ -50,6 +50,8 @@ impl Controller for Supervised {
         self.inner
             .observe_priority_list(self.supervisor.priority_keys());
         let info = self.inner.decide(scene, accel_mps2)?;
+        self.supervisor
+            .set_decider_may_stall(self.inner.may_stall_in_box());
         self.supervisor.supervise(scene.vehicles, accel_mps2);
         Ok(info)
     }

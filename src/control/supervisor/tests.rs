@@ -634,28 +634,32 @@ fn the_property_holds_with_the_box_stall_rule() {
     assert!(s.steps > 3_000 * scenes as u64, "{s:?}");
 }
 
-/// The box-stall rule: a vehicle standing in the box, second in the list, held by its
-/// controller, has its command raised once it has crawled the allowance, and only then and
-/// only with the rule on (the progress rule leaves it alone: it is not the head).
-#[test]
-fn a_vehicle_standing_in_the_box_is_raised_after_the_stall_time() {
-    use super::PROGRESS_ACCEL_MPS2;
-    let scene = [
-        // Deeper in the box, moving: the head of the list.
+/// The box-stall rule's scene: key 1 deeper in the box and moving (the head of the list),
+/// key 2 standing in the box on the opposite straight (no conflict with the head).
+pub(crate) fn standing_in_the_box() -> [SceneVehicle; 2] {
+    [
         SceneVehicle {
             key: 1,
             route: Route::DU,
             s_m: 50.0,
             speed_mps: 5.0,
         },
-        // Standing in the box on the opposite straight (no conflict with the head).
         SceneVehicle {
             key: 2,
             route: Route::UD,
             s_m: 46.0,
             speed_mps: 0.0,
         },
-    ];
+    ]
+}
+
+/// The box-stall rule: a vehicle standing in the box, second in the list, held by its
+/// controller, has its command raised once it has crawled the allowance, and only then and
+/// only with the rule on (the progress rule leaves it alone: it is not the head).
+#[test]
+fn a_vehicle_standing_in_the_box_is_raised_after_the_stall_time() {
+    use super::PROGRESS_ACCEL_MPS2;
+    let scene = standing_in_the_box();
     let config = SupervisorConfig {
         box_stall_after_cycles: Some(10),
         ..SupervisorConfig::default()
@@ -680,4 +684,49 @@ fn a_vehicle_standing_in_the_box_is_raised_after_the_stall_time() {
     let mut a = [1.0, -5.0];
     on.supervise(&scene, &mut a);
     assert_eq!(a, [1.0, -5.0]);
+}
+
+/// The box-stall rule's scope: with the default scope it moves a stalled vehicle only while
+/// the deciding controller may hold vehicles in the box, though the watch counts every
+/// cycle (so the rule acts the first cycle such a controller decides again); scoped to
+/// every controller it acts whoever decides.
+#[test]
+fn the_box_stall_rule_applies_only_while_a_controller_that_may_stall_decides() {
+    use super::{BoxStallScope, PROGRESS_ACCEL_MPS2};
+    let scene = standing_in_the_box();
+    let holders = SupervisorConfig {
+        box_stall_after_cycles: Some(10),
+        ..SupervisorConfig::default()
+    };
+    assert_eq!(holders.box_stall_scope, BoxStallScope::Holders);
+    let every = SupervisorConfig {
+        box_stall_scope: BoxStallScope::Every,
+        ..holders
+    };
+    let mut scoped = Supervisor::new(holders).expect("sound");
+    let mut everyone = Supervisor::new(every).expect("sound");
+    scoped.set_decider_may_stall(false);
+    everyone.set_decider_may_stall(false);
+    for cycle in 1..=20 {
+        let mut a = [1.0, -0.1];
+        scoped.supervise(&scene, &mut a);
+        assert_eq!(
+            a,
+            [1.0, -0.1],
+            "cycle {cycle}: a planner decides, not moved"
+        );
+        let mut b = [1.0, -0.1];
+        everyone.supervise(&scene, &mut b);
+        let expect = if cycle < 10 {
+            -0.1
+        } else {
+            PROGRESS_ACCEL_MPS2
+        };
+        assert_eq!(b, [1.0, expect], "cycle {cycle}: scope every");
+    }
+    // A controller that may stall takes over: the vehicle has crawled 20 cycles already.
+    scoped.set_decider_may_stall(true);
+    let mut a = [1.0, -0.1];
+    scoped.supervise(&scene, &mut a);
+    assert_eq!(a, [1.0, PROGRESS_ACCEL_MPS2]);
 }

@@ -155,6 +155,9 @@ pub struct FallbackChain {
     last_resort: Brake,
     scratch: Vec<f64>,
     supervisor: Option<CycleSupervisor>,
+    /// Whether the controller that decided the last cycle may hold vehicles in the box
+    /// (told to the supervisor for its box-stall rule; the last resort does not).
+    decider_may_stall: bool,
 }
 
 impl FallbackChain {
@@ -165,6 +168,7 @@ impl FallbackChain {
             last_resort: Brake,
             scratch: Vec::new(),
             supervisor: None,
+            decider_may_stall: false,
         }
     }
 
@@ -187,9 +191,11 @@ impl FallbackChain {
         accel_mps2: &mut [f64],
         clock: &dyn Clock,
     ) -> Option<SupervisedCycle> {
-        self.supervisor
-            .as_mut()
-            .map(|s| s.supervise(scene, accel_mps2, clock))
+        let may_stall = self.decider_may_stall;
+        self.supervisor.as_mut().map(|s| {
+            s.set_decider_may_stall(may_stall);
+            s.supervise(scene, accel_mps2, clock)
+        })
     }
 
     /// Names in order, the last resort last.
@@ -286,11 +292,13 @@ impl FallbackChain {
                 }),
                 None => {
                     accel_mps2.copy_from_slice(&self.scratch);
+                    self.decider_may_stall = controller.may_stall_in_box();
                     decision.decider = Decider::Link(name);
                     return decision;
                 }
             }
         }
+        self.decider_may_stall = false;
         self.last_resort_decide(scene, accel_mps2);
         decision
     }
@@ -456,6 +464,64 @@ mod tests {
             "policy: unavailable: cannot load policies/x.json: missing"
         );
         assert!(d.policy_compute_s.is_none());
+    }
+
+    /// Test controller: sends the first vehicle on and holds the second, crawling.
+    struct Holder {
+        may_stall: bool,
+    }
+
+    impl Controller for Holder {
+        fn name(&self) -> &str {
+            "holder"
+        }
+        fn may_stall_in_box(&self) -> bool {
+            self.may_stall
+        }
+        fn decide(
+            &mut self,
+            _scene: &Scene<'_>,
+            accel_mps2: &mut [f64],
+        ) -> Result<DecisionInfo, ControlError> {
+            accel_mps2.iter_mut().for_each(|a| *a = -0.1);
+            accel_mps2[0] = 1.0;
+            Ok(DecisionInfo::default())
+        }
+    }
+
+    /// The chain tells its supervisor who decided: the box-stall rule (default scope) moves
+    /// a vehicle standing in the box only when the deciding link may hold vehicles there.
+    #[test]
+    fn the_box_stall_rule_follows_the_deciding_link() {
+        use crate::control::supervisor::SupervisorConfig;
+        let scene = crate::control::supervisor::tests::standing_in_the_box();
+        let config = SupervisorConfig {
+            box_stall_after_cycles: Some(10),
+            ..SupervisorConfig::default()
+        };
+        let last_command = |may_stall: bool| {
+            let mut c = FallbackChain::new(vec![ChainLink {
+                name: "holder".into(),
+                controller: Ok(Box::new(Holder { may_stall })),
+                budget: None,
+            }])
+            .supervised(CycleSupervisor::new(config).expect("sound"));
+            let mut a = [0.0; 2];
+            for cycle in 0..15 {
+                let s = Scene {
+                    vehicles: &scene,
+                    cycle,
+                };
+                c.decide(&s, &mut a, &SystemClock);
+                c.supervise(&s, &mut a, &SystemClock);
+            }
+            a[1]
+        };
+        assert_eq!(last_command(false), -0.1);
+        assert_eq!(
+            last_command(true),
+            crate::control::supervisor::PROGRESS_ACCEL_MPS2
+        );
     }
 
     #[test]

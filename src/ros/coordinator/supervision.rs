@@ -47,6 +47,12 @@ impl CycleSupervisor {
         self.supervisor.priority_keys()
     }
 
+    /// Says whether the controller that decided this cycle may hold vehicles in the box
+    /// (see [`Supervisor::set_decider_may_stall`]).
+    pub fn set_decider_may_stall(&mut self, may_stall: bool) {
+        self.supervisor.set_decider_may_stall(may_stall);
+    }
+
     /// Replaces, in place, every command of `accel_mps2` (one per scene vehicle) that
     /// would break the property; says what it did and how long it took.
     pub fn supervise(

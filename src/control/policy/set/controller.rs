@@ -76,6 +76,11 @@ impl Controller for SetPolicyController {
         "policy"
     }
 
+    /// A learned policy may hold vehicles standing in the box (the box-stall rule's case).
+    fn may_stall_in_box(&self) -> bool {
+        true
+    }
+
     fn reset(&mut self) {
         self.buffers.features.reset();
     }
