@@ -78,7 +78,8 @@ pub struct SupervisorConfig {
     /// hold and left alone, as are commands that are not numbers; a raw command below -5 (a
     /// policy's output before the clamp) is not a hold. `None`: off.
     pub progress_after_cycles: Option<u32>,
-    /// The box-stall rule (off by default): a vehicle inside the box (between its box entry
+    /// The box-stall rule (off in this default; the CLI turns it on at 1 s, scoped to the
+    /// set policy, `--supervisor-box-stall-s`): a vehicle inside the box (between its box entry
     /// and the point where it has passed) that has crawled (below [`CRAWLING_SPEED_MPS`])
     /// this many cycles in a row is moved ahead in the priority list as far as that is free
     /// (every vehicle it passes can still keep its bound behind it by braking, as any move
