@@ -50,8 +50,8 @@ pub struct ControllerOptions {
     pub supervisor_box_stall_s: f64,
     /// Whose decisions the box-stall rule applies to: `holders`, only while a controller
     /// that may hold vehicles standing in the box decides (the set policy), or `every`.
-    #[arg(long, value_enum, value_name = "SCOPE", default_value_t = BoxStallScopeArg::Holders)]
-    pub supervisor_box_stall_scope: BoxStallScopeArg,
+    #[arg(long, value_enum, value_name = "SCOPE", default_value_t = BoxStallScope::Holders)]
+    pub supervisor_box_stall_scope: BoxStallScope,
     /// `rollout` only: how far each candidate command is rolled forward (s).
     #[arg(long, value_name = "S", default_value_t = crossway::control::rollout::HORIZON_S_DEFAULT)]
     pub rollout_horizon_s: f64,
@@ -123,11 +123,6 @@ impl OpenTrafficNeeds {
 }
 
 impl ControllerOptions {
-    /// `--supervisor-progress-s` in cycles (`None`: the rule is off).
-    fn supervisor_progress_cycles(&self) -> Option<u32> {
-        cycles_of(self.supervisor_progress_s)
-    }
-
     /// The supervisor settings these options ask for.
     pub fn supervisor_config(&self) -> SupervisorConfig {
         SupervisorConfig {
@@ -136,12 +131,9 @@ impl ControllerOptions {
                 noise_c1: self.supervisor_noise.unwrap_or(NOISE_C1_DEFAULT),
                 noise_c2_m: NOISE_C2_M,
             },
-            progress_after_cycles: self.supervisor_progress_cycles(),
+            progress_after_cycles: cycles_of(self.supervisor_progress_s),
             box_stall_after_cycles: cycles_of(self.supervisor_box_stall_s),
-            box_stall_scope: match self.supervisor_box_stall_scope {
-                BoxStallScopeArg::Holders => BoxStallScope::Holders,
-                BoxStallScopeArg::Every => BoxStallScope::Every,
-            },
+            box_stall_scope: self.supervisor_box_stall_scope,
         }
     }
 }
@@ -150,15 +142,6 @@ impl ControllerOptions {
 /// (validation, docs/supervisor.md: a fifth less supervised delay at 5700 veh/h over ten
 /// hours, the paper's waves and the flows up to 4800 veh/h unchanged to the digit).
 pub const BOX_STALL_S_DEFAULT: f64 = 1.0;
-
-/// `--supervisor-box-stall-scope` (see [`BoxStallScope`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum BoxStallScopeArg {
-    /// Only while a controller that may hold vehicles in the box decides (the set policy).
-    Holders,
-    /// Whoever decides.
-    Every,
-}
 
 /// A duration in seconds as whole control cycles, `None` below one cycle (a rule that is off).
 fn cycles_of(seconds: f64) -> Option<u32> {

@@ -97,11 +97,12 @@ pub struct SupervisorConfig {
 /// applies to. The stall watch counts every cycle either way, so a vehicle that has stood
 /// in the box under one controller is stalled the cycle another that the rule applies to
 /// takes over.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum BoxStallScope {
-    /// Only while the deciding controller may hold vehicles in the box
-    /// ([`crate::control::Controller::may_stall_in_box`]: the set policy): near capacity
-    /// it cut the supervised network's delay by a fifth, while for VICS, which plans its own
+    /// Only while the deciding controller may hold vehicles in the box (the set policy).
+    ///
+    /// Decided by [`crate::control::Controller::may_stall_in_box`]. Near capacity the rule
+    /// cut the supervised network's delay by a fifth, while for VICS, which plans its own
     /// box departures, it added a quarter at 4800 veh/h (docs/supervisor.md).
     #[default]
     Holders,
@@ -134,9 +135,7 @@ impl SupervisorConfig {
                 noise_c1: world.noise_c1,
                 noise_c2_m: world.noise_c2_m,
             },
-            progress_after_cycles: Some(PROGRESS_AFTER_CYCLES_DEFAULT),
-            box_stall_after_cycles: None,
-            box_stall_scope: BoxStallScope::Holders,
+            ..Self::default()
         }
     }
 }

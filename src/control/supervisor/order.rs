@@ -105,6 +105,8 @@ pub struct OrderScratch {
     candidates: Vec<Candidate>,
     /// Candidate index of each scene pair (`n * i + j`), `u32::MAX` if none.
     pair_of: Vec<u32>,
+    /// The stalled vehicles of the box-stall rule, in list order.
+    movers: Vec<usize>,
 }
 
 impl OrderScratch {
@@ -233,11 +235,13 @@ fn move_stalled_ahead(
     stalled: &[bool],
 ) {
     let n = inputs.vehicles.len();
-    let mut order: Vec<usize> = (0..n)
-        .filter(|&i| stalled.get(i).copied().unwrap_or(false) && s.rank[i] != usize::MAX)
-        .collect();
-    order.sort_by_key(|&i| s.rank[i]);
-    for mover in order {
+    let mut movers = std::mem::take(&mut s.movers);
+    movers.clear();
+    movers.extend(
+        (0..n).filter(|&i| stalled.get(i).copied().unwrap_or(false) && s.rank[i] != usize::MAX),
+    );
+    movers.sort_by_key(|&i| s.rank[i]);
+    for &mover in &movers {
         let meets = |p: &usize| s.pair_of[n * s.at[*p] + mover] != u32::MAX;
         let earliest = (0..s.rank[mover]).find(meets);
         let nearest = (0..s.rank[mover]).rev().find(meets);
@@ -251,6 +255,7 @@ fn move_stalled_ahead(
             }
         }
     }
+    s.movers = movers;
 }
 
 /// Every ordered pair of the candidates of the last [`update_list`], into `pairs` (cleared
