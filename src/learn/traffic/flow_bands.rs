@@ -1,6 +1,7 @@
 //! The flow bands of the PPO stage's validation, each scored per flow against the initial
 //! policy so that each of its flows counts alike: the supervised policy at every flow of the
-//! band for an hour on four validation seeds of the band's own.
+//! band for an hour (near capacity, optionally longer) on four validation seeds of the
+//! band's own.
 //!
 //! - The low flows (`--ppo-val-low-flow-weight-s`), 300-3300 veh/h: the sweep validation's
 //!   score is a mean of delays and so is carried by the high flows, where delays are ten
@@ -44,8 +45,9 @@ pub const NEAR_CAPACITY: FlowBand = FlowBand {
 };
 /// Warm-up of each run (s).
 const WARMUP_S: f64 = 120.0;
-/// Measured window of each run (s).
-const WINDOW_S: f64 = 3600.0;
+/// Measured window of each run (s): an hour (the near-capacity band's can be longer,
+/// `--ppo-val-high-flow-window-s`).
+pub const BAND_WINDOW_S: f64 = 3600.0;
 
 /// Pooled figures of a band's validation: per flow, the total delay over the vehicles
 /// served on all its seeds.
@@ -83,11 +85,13 @@ impl BandFigures {
     }
 }
 
-/// Runs `band`'s validation of `policy`, supervised, over `threads`.
+/// Runs `band`'s validation of `policy`, supervised, `window_s` measured per flow and seed
+/// after the warm-up, over `threads`.
 pub fn band_figures(
     band: &FlowBand,
     policy: &SetPolicy,
     world: &WorldParams,
+    window_s: f64,
     threads: usize,
 ) -> Result<BandFigures, TrafficTrainError> {
     let jobs: Vec<TrafficJob> = (band.flows_vph.iter())
@@ -99,7 +103,7 @@ pub fn band_figures(
             })
         })
         .collect();
-    let runs = traffic_runs(policy, world, &jobs, WARMUP_S, WINDOW_S, threads)?;
+    let runs = traffic_runs(policy, world, &jobs, WARMUP_S, window_s, threads)?;
     let mut total_s = vec![0.0; band.flows_vph.len()];
     let mut served = vec![0u64; band.flows_vph.len()];
     let (mut collisions, mut unserved, mut deadlocks) = (0, 0, 0);
@@ -164,6 +168,22 @@ mod tests {
         {
             assert!(*k > 4, "{k}");
         }
+    }
+
+    #[test]
+    fn the_window_is_what_each_run_measures() {
+        use rand::SeedableRng;
+        let band = FlowBand {
+            flows_vph: &[1200.0],
+            seed_offsets: &[9],
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let policy = SetPolicy::new(-0.7, &mut rng).expect("policy");
+        let world = WorldParams::default();
+        let run = |window_s| band_figures(&band, &policy, &world, window_s, 1).expect("runs");
+        let (short, long) = (run(60.0), run(600.0));
+        assert_eq!(short, run(60.0), "deterministic");
+        assert_ne!(short.delay_mean_s, long.delay_mean_s);
     }
 
     fn figures(delay_mean_s: Vec<f64>) -> BandFigures {

@@ -5,6 +5,7 @@
 
 use super::credit::Credit;
 use super::reward::COLLISION_PENALTY_S;
+use crate::learn::traffic::flow_bands::BAND_WINDOW_S;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the PPO stage.
@@ -139,6 +140,14 @@ pub struct PpoConfig {
     #[arg(long, value_name = "S", default_value_t = 0.0)]
     #[serde(default)]
     pub ppo_val_high_flow_weight_s: f64,
+    /// Measured window of the near-capacity validation per flow and seed (s; 4 seeds, 3
+    /// flows). One hour at 5700 veh/h is a handful of queue build-ups: two policies' hours
+    /// on the same arrivals can differ by 2x either way, and four of them do not tell a 10%
+    /// change from the seed (docs/set-policy.md, stop 34). 36000 (ten hours) costs about 25
+    /// min of one core per validation, so validate less often (`--ppo-eval-every 25`).
+    #[arg(long, value_name = "S", default_value_t = BAND_WINDOW_S)]
+    #[serde(default = "default_high_flow_window_s")]
+    pub ppo_val_high_flow_window_s: f64,
     /// Share of the open-traffic episodes drawn near capacity (5100-6000 veh/h, the sweep's
     /// grid) in place of the flows up to `--train-flow-max-vph`, each started after
     /// `--ppo-high-flow-warmup-s` of unrecorded driving by the current policy: a stretch from
@@ -204,6 +213,10 @@ fn default_list_lr_scale() -> f32 {
 
 fn default_high_flow_warmup_s() -> f64 {
     120.0
+}
+
+fn default_high_flow_window_s() -> f64 {
+    BAND_WINDOW_S
 }
 
 fn default_collision_penalty_s() -> f64 {

@@ -679,6 +679,24 @@ fn failed_waves_are_replayed_and_an_unused_replay_leaves_the_plans_as_they_were(
 }
 
 #[test]
+fn the_near_capacity_window_defaults_to_an_hour_and_refuses_less_than_a_minute() {
+    use crate::learn::traffic::flow_bands::BAND_WINDOW_S;
+    let opts = tiny_options(Algo::Ppo);
+    assert_eq!(opts.ppo.ppo_val_high_flow_window_s, BAND_WINDOW_S);
+    let long = tiny_options_with(Algo::Ppo, &["--ppo-val-high-flow-window-s", "36000"]);
+    assert_eq!(long.ppo.ppo_val_high_flow_window_s, 36000.0);
+    let short = tiny_options_with(Algo::Ppo, &["--ppo-val-high-flow-window-s", "30"]);
+    assert!(PpoTrainer::new(short, initial()).is_err());
+    // Settings written before the option (checkpoints, policy files) load with an hour.
+    let mut v = serde_json::to_value(&opts.ppo).expect("to json");
+    if let Some(map) = v.as_object_mut() {
+        map.remove("ppo_val_high_flow_window_s");
+    }
+    let old: PpoConfig = serde_json::from_value(v).expect("old settings");
+    assert_eq!(old.ppo_val_high_flow_window_s, BAND_WINDOW_S);
+}
+
+#[test]
 fn near_capacity_episodes_are_drawn_with_their_warm_up_and_a_zero_share_leaves_the_plans() {
     use crate::learn::traffic::collect::Source;
     let traffic = ["--wave-share", "0", "--ppo-episodes", "16"];

@@ -25,7 +25,7 @@ use crate::learn::seeds::stream_rng;
 use crate::learn::traffic::bc::SetAdam;
 use crate::learn::traffic::collect::Source;
 use crate::learn::traffic::flow_bands::{
-    band_figures, BandFigures, FlowBand, LOW_FLOWS, NEAR_CAPACITY,
+    band_figures, BandFigures, FlowBand, BAND_WINDOW_S, LOW_FLOWS, NEAR_CAPACITY,
 };
 use crate::learn::traffic::run::{self, RunClock};
 use crate::learn::traffic::trainer::{test_figures, validate, Validation, TRAIN_SEED_LIMIT};
@@ -550,8 +550,14 @@ impl PpoTrainer {
         );
         if low_w > 0.0 {
             let reference = &mut self.ck.low_flow_reference;
-            let (figures, ratio, cost) =
-                band_score(&LOW_FLOWS, low_w, &self.ck.policy, &self.opts, reference)?;
+            let (figures, ratio, cost) = band_score(
+                &LOW_FLOWS,
+                BAND_WINDOW_S,
+                low_w,
+                &self.ck.policy,
+                &self.opts,
+                reference,
+            )?;
             v.score += cost;
             v.low_flows = Some(figures);
             v.low_flow_ratio = Some(ratio);
@@ -560,6 +566,7 @@ impl PpoTrainer {
             let reference = &mut self.ck.high_flow_reference;
             let (figures, ratio, cost) = band_score(
                 &NEAR_CAPACITY,
+                self.ck.ppo.ppo_val_high_flow_window_s,
                 high_w,
                 &self.ck.policy,
                 &self.opts,
@@ -755,6 +762,9 @@ fn check(p: &PpoConfig) -> Result<(), TrafficTrainError> {
     if !(p.ppo_val_high_flow_weight_s.is_finite() && p.ppo_val_high_flow_weight_s >= 0.0) {
         return bad("--ppo-val-high-flow-weight-s must be >= 0");
     }
+    if !(p.ppo_val_high_flow_window_s.is_finite() && p.ppo_val_high_flow_window_s >= 60.0) {
+        return bad("--ppo-val-high-flow-window-s must be at least 60 (s per flow and seed)");
+    }
     if !(0.0..=1.0).contains(&p.ppo_val_min_wave_success) {
         return bad("--ppo-val-min-wave-success must be in [0, 1]");
     }
@@ -813,12 +823,13 @@ pub(crate) fn episode_settings<'a>(
 /// 1), or 1000 for a run that left a vehicle, deadlocked or collided.
 fn band_score(
     band: &FlowBand,
+    window_s: f64,
     weight_s: f64,
     policy: &SetPolicy,
     opts: &PpoOptions,
     reference: &mut Option<BandFigures>,
 ) -> Result<(BandFigures, f64, f64), TrafficTrainError> {
-    let figures = band_figures(band, policy, &opts.world, opts.threads)?;
+    let figures = band_figures(band, policy, &opts.world, window_s, opts.threads)?;
     let ratio = figures.ratio_to(reference.get_or_insert_with(|| figures.clone()));
     let cost = if ratio.is_finite() && figures.all_served_safely() {
         weight_s * (ratio - 1.0)
@@ -893,8 +904,8 @@ fn method_notes(p: &PpoConfig) -> String {
     }
     if p.ppo_val_high_flow_weight_s > 0.0 {
         notes += &format!(
-            "; near-capacity validation, weight {} s",
-            p.ppo_val_high_flow_weight_s
+            "; near-capacity validation, weight {} s, {} s per flow and seed",
+            p.ppo_val_high_flow_weight_s, p.ppo_val_high_flow_window_s
         );
     }
     notes
