@@ -653,6 +653,14 @@ pub(crate) fn standing_in_the_box() -> [SceneVehicle; 2] {
     ]
 }
 
+/// The library default with the box-stall rule on at 1 s (10 cycles), as the CLI runs it.
+pub(crate) fn box_stall_config() -> SupervisorConfig {
+    SupervisorConfig {
+        box_stall_after_cycles: Some(10),
+        ..SupervisorConfig::default()
+    }
+}
+
 /// The box-stall rule: a vehicle standing in the box, second in the list, held by its
 /// controller, has its command raised once it has crawled the allowance, and only then and
 /// only with the rule on (the progress rule leaves it alone: it is not the head).
@@ -660,10 +668,7 @@ pub(crate) fn standing_in_the_box() -> [SceneVehicle; 2] {
 fn a_vehicle_standing_in_the_box_is_raised_after_the_stall_time() {
     use super::PROGRESS_ACCEL_MPS2;
     let scene = standing_in_the_box();
-    let config = SupervisorConfig {
-        box_stall_after_cycles: Some(10),
-        ..SupervisorConfig::default()
-    };
+    let config = box_stall_config();
     let mut on = Supervisor::new(config).expect("sound");
     let mut off = Supervisor::new(SupervisorConfig::default()).expect("sound");
     for cycle in 1..=30 {
@@ -694,10 +699,7 @@ fn a_vehicle_standing_in_the_box_is_raised_after_the_stall_time() {
 fn the_box_stall_rule_applies_only_while_a_controller_that_may_stall_decides() {
     use super::{BoxStallScope, PROGRESS_ACCEL_MPS2};
     let scene = standing_in_the_box();
-    let holders = SupervisorConfig {
-        box_stall_after_cycles: Some(10),
-        ..SupervisorConfig::default()
-    };
+    let holders = box_stall_config();
     assert_eq!(holders.box_stall_scope, BoxStallScope::Holders);
     let every = SupervisorConfig {
         box_stall_scope: BoxStallScope::Every,

@@ -493,12 +493,9 @@ mod tests {
     /// a vehicle standing in the box only when the deciding link may hold vehicles there.
     #[test]
     fn the_box_stall_rule_follows_the_deciding_link() {
-        use crate::control::supervisor::SupervisorConfig;
-        let scene = crate::control::supervisor::tests::standing_in_the_box();
-        let config = SupervisorConfig {
-            box_stall_after_cycles: Some(10),
-            ..SupervisorConfig::default()
-        };
+        use crate::control::supervisor::tests::{box_stall_config, standing_in_the_box};
+        let scene = standing_in_the_box();
+        let config = box_stall_config();
         let last_command = |may_stall: bool| {
             let mut c = FallbackChain::new(vec![ChainLink {
                 name: "holder".into(),
